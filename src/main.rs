@@ -1,0 +1,376 @@
+//! The `nozzle-grasp` command: parses arguments, calls the library, prints.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use nozzle_grasp::contacts_file::{ContactsFile, describe_score_error};
+use nozzle_grasp::error::InputError;
+use nozzle_grasp::models;
+use nozzle_grasp::score::{
+    self, FingerShape, Fingertip, PinchParams, ScoreOptions, Stability, StiffnessOverride,
+};
+use nozzle_grasp::sweep::{self, Parameter, PinchSetup, SweepRow};
+
+/// Exit code for bad input (unreadable or malformed file, invalid contact, unknown model).
+const EXIT_INPUT: u8 = 2;
+
+#[derive(Parser)]
+#[command(
+    name = "nozzle-grasp",
+    version,
+    about = "Grasp a spent rocket stage by its nozzle rim: ISM grasp stability, sweeps"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Score a grasp's stability: the nozzle pinch from flags, or any N-contact grasp from a JSON file.
+    Score(ScoreArgs),
+    /// One-at-a-time sensitivity analysis of the nozzle pinch around the nominal (paper §2.4, Table 2).
+    Sweep(SweepArgs),
+}
+
+#[derive(Args, Clone)]
+struct PinchArgs {
+    /// Target: star13b, star24c, star48b, or a target .toml file.
+    #[arg(long, default_value = "star24c")]
+    target: String,
+    /// Grip force of each finger F_n (N).
+    #[arg(long, default_value_t = 180.0)]
+    force: f64,
+    /// Fingertip sphere radius r_f (m), or "planar" for flat pads (then give --stiffness).
+    #[arg(long, default_value = "0.01")]
+    finger_radius: String,
+    /// Hoop radius of curvature r of the nozzle wall at the contact (m) (paper Table 1: 0.04).
+    #[arg(long, default_value_t = 0.04)]
+    nozzle_radius: f64,
+    /// Wall thickness t (m); default: the target model's.
+    #[arg(long)]
+    wall: Option<f64>,
+    /// Gripper yaw ψ about the wall normal (degrees).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    psi_deg: f64,
+    /// Contact depth below the nozzle exit plane (m): places the contact relative to the target's COM.
+    #[arg(long, default_value_t = 0.01)]
+    depth: f64,
+    /// Fingertip material (a name from models/materials).
+    #[arg(long, default_value = "aluminium")]
+    finger_material: String,
+    /// Wall material; default: the target model's.
+    #[arg(long)]
+    wall_material: Option<String>,
+    /// Contact stiffness override for both contacts: k_n (N/m) k_t (N/m) k_θ (N·m/rad).
+    #[arg(long, num_args = 3, value_names = ["KN", "KT", "KTHETA"])]
+    stiffness: Option<Vec<f64>>,
+}
+
+#[derive(Args)]
+struct ScoreArgs {
+    /// An N-contact grasp as JSON (schema in README.md); replaces the pinch flags.
+    #[arg(long)]
+    contacts: Option<PathBuf>,
+    #[command(flatten)]
+    pinch: PinchArgs,
+    /// Print the full result as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// The parameter to sweep; all five when omitted.
+    #[arg(long, value_enum)]
+    parameter: Option<Parameter>,
+    /// Values to use instead of the defaults (in the parameter's unit: N, m, deg, kg), comma-separated.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    values: Option<Vec<f64>>,
+    /// Also write the rows as CSV to this file.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Print the rows as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    pinch: PinchArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Score(a) => run_score(a),
+        Command::Sweep(a) => run_sweep(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}
+
+struct Failure {
+    message: String,
+    code: u8,
+}
+
+impl From<InputError> for Failure {
+    fn from(e: InputError) -> Self {
+        Self {
+            message: e.to_string(),
+            code: EXIT_INPUT,
+        }
+    }
+}
+
+fn input_failure(message: String) -> Failure {
+    Failure {
+        message,
+        code: EXIT_INPUT,
+    }
+}
+
+fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
+    let target = models::target(&a.target)?;
+    let shape = if a.finger_radius.eq_ignore_ascii_case("planar") {
+        FingerShape::Planar
+    } else {
+        let r: f64 = a.finger_radius.parse().map_err(|_| {
+            input_failure(format!(
+                "--finger-radius: expected metres or 'planar', got '{}'",
+                a.finger_radius
+            ))
+        })?;
+        FingerShape::Sphere { radius: r }
+    };
+    let stiffness = match a.stiffness.as_deref() {
+        Some([kn, kt, kth]) => StiffnessOverride::full(*kn, *kt, *kth),
+        _ => StiffnessOverride::default(),
+    };
+    let wall_material = match &a.wall_material {
+        Some(m) => models::material(m)?,
+        None => target.nozzle.material.clone(),
+    };
+    let params = PinchParams {
+        hoop_radius: a.nozzle_radius,
+        wall_thickness: a.wall.unwrap_or(target.nozzle.wall_thickness),
+        force: a.force,
+        psi: a.psi_deg.to_radians(),
+        finger: Fingertip {
+            shape,
+            material: models::material(&a.finger_material)?,
+            stiffness,
+        },
+        wall_material,
+    };
+    if !(a.depth >= 0.0 && a.depth <= target.nozzle.length) {
+        return Err(input_failure(format!(
+            "--depth must lie in [0, {}] m (the nozzle's length)",
+            target.nozzle.length
+        )));
+    }
+    Ok(PinchSetup {
+        target,
+        depth: a.depth,
+        azimuth: 0.0,
+        params,
+        mass_scale: 1.0,
+    })
+}
+
+fn run_score(a: ScoreArgs) -> Result<(), Failure> {
+    let opts = ScoreOptions::default();
+    let (description, stability) = if let Some(path) = &a.contacts {
+        let file = ContactsFile::read(path)?;
+        let grasp = file.to_grasp(path)?;
+        let s = score::evaluate(&grasp, &opts).map_err(|e| describe_score_error(path, &e))?;
+        (serde_json::json!({ "contacts_file": path }), s)
+    } else {
+        let setup = pinch_setup(&a.pinch)?;
+        let s = setup
+            .evaluate(&opts)
+            .map_err(|e| input_failure(e.to_string()))?;
+        (pinch_description(&setup), s)
+    };
+    if a.json {
+        let mut v = serde_json::to_value(&stability).expect("serialisable");
+        v.as_object_mut()
+            .expect("object")
+            .insert("input".into(), description);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        print_stability(&description, &stability);
+    }
+    Ok(())
+}
+
+fn pinch_description(s: &PinchSetup) -> serde_json::Value {
+    let p = &s.params;
+    serde_json::json!({
+        "target": s.target.name,
+        "target_mass_kg": s.target.mass.mass * s.mass_scale,
+        "force_n": p.force,
+        "finger": p.finger.shape,
+        "finger_material": p.finger.material.name,
+        "wall_material": p.wall_material.name,
+        "nozzle_radius_m": p.hoop_radius,
+        "wall_thickness_m": p.wall_thickness,
+        "psi_rad": p.psi,
+        "depth_m": s.depth,
+        "frame": "pinch: origin mid-wall at the contact, x circumferential, y along the wall toward the exit, z radially outward",
+    })
+}
+
+fn print_stability(desc: &serde_json::Value, s: &Stability) {
+    if let Some(t) = desc.get("target") {
+        println!(
+            "{} nozzle pinch: F_n {} N per finger, fingertip {}, r {} m, t {} m, psi {:.1} deg, depth {} m",
+            t.as_str().unwrap_or("?"),
+            desc["force_n"],
+            desc["finger"],
+            desc["nozzle_radius_m"],
+            desc["wall_thickness_m"],
+            desc["psi_rad"].as_f64().unwrap_or(0.0).to_degrees(),
+            desc["depth_m"]
+        );
+    } else {
+        println!("grasp from {}", desc["contacts_file"]);
+    }
+    let eig: Vec<String> = s
+        .eigenvalues
+        .iter()
+        .map(|x| {
+            if x.is_finite() {
+                format!("{x:.4e}")
+            } else {
+                "rigid".into()
+            }
+        })
+        .collect();
+    println!("eigenvalues of M^-1 K_o (1/s^2): {}", eig.join("  "));
+    let hz = s
+        .softest_mode_hz
+        .map(|f| format!(", softest mode {f:.3} Hz"))
+        .unwrap_or_default();
+    println!(
+        "lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})",
+        s.lambda_min, s.class, hz, s.softest_mode_axis
+    );
+    if s.balanced {
+        println!("equilibrium: balanced (asymmetry {:.1e})", s.asymmetry);
+    } else {
+        let w = s.net_wrench;
+        println!(
+            "equilibrium: NOT balanced: net force [{:.3}, {:.3}, {:.3}] N, moment [{:.3}, {:.3}, {:.3}] N*m, asymmetry {:.3e}; eigenvalues are of K_o's symmetric part",
+            w[0], w[1], w[2], w[3], w[4], w[5], s.asymmetry
+        );
+    }
+    if s.rigid_modes > 0 {
+        println!(
+            "planar pads: {} rolling mode(s) rigid (line-contact limit) and removed from the eigenproblem",
+            s.rigid_modes
+        );
+    }
+    for (i, c) in s.contacts.iter().enumerate() {
+        let a = c
+            .contact_radius
+            .map(|a| format!(", a {:.3} mm", a * 1e3))
+            .unwrap_or_default();
+        println!(
+            "contact {i}: k_n {:.3e} N/m, k_t {:.3e} N/m, k_theta {:.3e} N*m/rad{a} ({:?}, {})",
+            c.k_n,
+            c.k_t,
+            c.k_theta,
+            c.stiffness_source,
+            match c.contact_model {
+                score::ContactModel::Hertzian { .. } => "Hertzian point".to_string(),
+                score::ContactModel::PlanarLimit { concave: true, .. } =>
+                    "planar line-contact limit; on a concave wall the real pad bears on its edges"
+                        .to_string(),
+                score::ContactModel::PlanarLimit { .. } => "planar line-contact limit".to_string(),
+            }
+        );
+    }
+}
+
+fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
+    let nominal = pinch_setup(&a.pinch)?;
+    let opts = ScoreOptions::default();
+    let params: Vec<Parameter> = a
+        .parameter
+        .map(|p| vec![p])
+        .unwrap_or_else(|| Parameter::ALL.to_vec());
+    let mut rows: Vec<SweepRow> = Vec::new();
+    for p in &params {
+        let values = a.values.clone().unwrap_or_else(|| p.default_values());
+        rows.extend(sweep::sweep(&nominal, *p, &values, &opts));
+    }
+    if let Some(path) = &a.csv {
+        write_csv_file(path, &rows)?;
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&rows).expect("serialisable")
+        );
+        return Ok(());
+    }
+    println!(
+        "{}: one-at-a-time sweep around F_n {} N, r_f {}, r {} m, psi {} deg",
+        nominal.target.name,
+        a.pinch.force,
+        a.pinch.finger_radius,
+        a.pinch.nozzle_radius,
+        a.pinch.psi_deg
+    );
+    let mut last = None;
+    for r in &rows {
+        if last != Some(r.parameter) {
+            println!(
+                "\n{:>14} {:>12} {:>16} {:>9} {:>10}",
+                r.parameter.name(),
+                format!("value ({})", r.unit),
+                "lambda_min 1/s^2",
+                "class",
+                "mode Hz"
+            );
+            last = Some(r.parameter);
+        }
+        let mark = if r.nominal { "*" } else { " " };
+        match (r.lambda_min, r.class) {
+            (Some(l), Some(c)) => println!(
+                "{:>14} {:>12} {:>16.6e} {:>9} {:>10}",
+                mark,
+                r.value,
+                l,
+                c.to_string(),
+                r.softest_mode_hz
+                    .map(|f| format!("{f:.3}"))
+                    .unwrap_or_else(|| "-".into())
+            ),
+            _ => println!(
+                "{:>14} {:>12} {:>16} {}",
+                mark,
+                r.value,
+                "invalid",
+                r.note.as_deref().unwrap_or("")
+            ),
+        }
+    }
+    println!("\n* nominal");
+    Ok(())
+}
+
+fn write_csv_file(path: &Path, rows: &[SweepRow]) -> Result<(), Failure> {
+    let mut f = std::fs::File::create(path)
+        .map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))?;
+    sweep::write_csv(rows, &mut f)
+        .map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))
+}

@@ -1,0 +1,122 @@
+//! The world as data: materials and targets from `models/`. The shipped files are embedded in the binary, so
+//! names like `star24c` and `aluminium` work from any directory; a path to a file of the same form works too.
+
+pub mod target;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::error::InputError;
+use crate::score::Material;
+
+pub use target::{NozzleProfile, Target, WallSite};
+
+const MATERIALS_TOML: &str = include_str!("../../models/materials/materials.toml");
+
+/// The shipped target files: (name, file content).
+pub const TARGETS: &[(&str, &str)] = &[
+    ("star13b", include_str!("../../models/targets/star13b.toml")),
+    ("star24c", include_str!("../../models/targets/star24c.toml")),
+    ("star48b", include_str!("../../models/targets/star48b.toml")),
+];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MaterialEntry {
+    #[allow(dead_code)]
+    description: String,
+    #[serde(default)]
+    aliases: Vec<String>,
+    youngs_modulus: f64,
+    poisson_ratio: f64,
+}
+
+fn normalise(name: &str) -> String {
+    name.trim().to_ascii_lowercase().replace(['_', ' '], "-")
+}
+
+/// Looks up a shipped material by name or alias (case-insensitive).
+pub fn material(name: &str) -> Result<Material, InputError> {
+    let table: BTreeMap<String, MaterialEntry> = toml::from_str(MATERIALS_TOML)
+        .expect("models/materials/materials.toml is valid (checked by tests)");
+    let want = normalise(name);
+    for (key, e) in &table {
+        if normalise(key) == want || e.aliases.iter().any(|a| normalise(a) == want) {
+            return Ok(Material::new(key, e.youngs_modulus, e.poisson_ratio));
+        }
+    }
+    Err(InputError::UnknownModel {
+        kind: "material",
+        name: name.to_string(),
+        known: table.keys().cloned().collect::<Vec<_>>().join(", "),
+    })
+}
+
+/// Names of the shipped materials.
+pub fn material_names() -> Vec<String> {
+    let table: BTreeMap<String, MaterialEntry> =
+        toml::from_str(MATERIALS_TOML).expect("valid materials file");
+    table.into_keys().collect()
+}
+
+/// Loads a target by shipped name (`star13b`, `star24c`, `star48b`, case-insensitive, dashes ignored) or from a
+/// TOML file path.
+pub fn target(name_or_path: &str) -> Result<Target, InputError> {
+    let key = normalise(name_or_path).replace('-', "");
+    if let Some((_, text)) = TARGETS.iter().find(|(n, _)| *n == key) {
+        return Target::from_toml(text, Path::new(&format!("models/targets/{key}.toml")));
+    }
+    let path = Path::new(name_or_path);
+    if path.exists() || name_or_path.ends_with(".toml") {
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
+            path: path.into(),
+            source,
+        })?;
+        return Target::from_toml(&text, path);
+    }
+    Err(InputError::UnknownModel {
+        kind: "target",
+        name: name_or_path.to_string(),
+        known: format!(
+            "{} (or a path to a target .toml file)",
+            TARGETS.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
+        ),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn materials_resolve_by_name_and_alias() {
+        let al = material("Aluminum").unwrap();
+        assert_eq!((al.youngs_modulus, al.poisson_ratio), (68.9e9, 0.33));
+        assert_eq!(
+            material("ti-6al-4v").unwrap().name.as_deref(),
+            Some("titanium")
+        );
+        assert!(
+            material("unobtainium")
+                .unwrap_err()
+                .to_string()
+                .contains("aluminium")
+        );
+        assert_eq!(material_names().len(), 4);
+    }
+
+    #[test]
+    fn every_shipped_target_loads() {
+        for (name, _) in TARGETS {
+            let t = target(name).unwrap();
+            t.mass.validate().unwrap();
+        }
+        assert!(target("STAR-24C").is_ok());
+        assert!(matches!(
+            target("star99"),
+            Err(InputError::UnknownModel { .. })
+        ));
+    }
+}

@@ -1,0 +1,280 @@
+//! Fixed-size symmetric 6×6 eigenvalue solver for the hot path.
+//!
+//! Householder reduction to tridiagonal form followed by the implicit QL algorithm with Wilkinson-type shifts,
+//! eigenvalues only. It is a few hundred flops on stack arrays, several times faster than a general dynamic solver.
+//! [`crate::score::ism`] checks it against nalgebra's `SymmetricEigen` in tests.
+
+/// A 6×6 matrix as row arrays (row-major), the layout the fast path works in.
+pub type Mat6 = [[f64; 6]; 6];
+
+const N: usize = 6;
+
+/// Reduces the symmetric matrix `a` (only its lower triangle is read) to tridiagonal form by Householder
+/// reflections. Returns the diagonal `d` and the sub-diagonal `e` (`e[i]` couples `d[i]` and `d[i+1]`, `e[5] = 0`).
+pub fn tridiagonalize(a: &Mat6) -> ([f64; N], [f64; N]) {
+    let mut a = *a;
+    let mut d = [0.0; N];
+    let mut e = [0.0; N];
+    for k in 0..N - 2 {
+        d[k] = a[k][k];
+        // x = a[k+1.., k]
+        let mut norm2 = 0.0;
+        for i in k + 1..N {
+            norm2 += a[i][k] * a[i][k];
+        }
+        let norm = norm2.sqrt();
+        if norm == 0.0 {
+            e[k] = 0.0;
+            continue;
+        }
+        let x0 = a[k + 1][k];
+        let alpha = if x0 > 0.0 { -norm } else { norm };
+        e[k] = alpha;
+        let mut v = [0.0; N];
+        for i in k + 1..N {
+            v[i] = a[i][k];
+        }
+        v[k + 1] -= alpha;
+        // |v|² = |x|² − 2 α x0 + α² = 2(|x|² − α x0)
+        let vnorm2 = 2.0 * (norm2 - alpha * x0);
+        if vnorm2 <= f64::MIN_POSITIVE {
+            continue;
+        }
+        let inv = 1.0 / vnorm2.sqrt();
+        for vi in v.iter_mut().skip(k + 1) {
+            *vi *= inv;
+        }
+        // p = A_sub v (symmetric: use full trailing block built from the lower triangle)
+        let mut p = [0.0; N];
+        for i in k + 1..N {
+            let mut s = 0.0;
+            for j in k + 1..N {
+                let aij = if j <= i { a[i][j] } else { a[j][i] };
+                s += aij * v[j];
+            }
+            p[i] = s;
+        }
+        let mut kk = 0.0;
+        for i in k + 1..N {
+            kk += v[i] * p[i];
+        }
+        let mut q = [0.0; N];
+        for i in k + 1..N {
+            q[i] = p[i] - kk * v[i];
+        }
+        for i in k + 1..N {
+            for j in k + 1..=i {
+                a[i][j] -= 2.0 * (v[i] * q[j] + q[i] * v[j]);
+            }
+        }
+    }
+    d[N - 2] = a[N - 2][N - 2];
+    d[N - 1] = a[N - 1][N - 1];
+    e[N - 2] = a[N - 1][N - 2];
+    e[N - 1] = 0.0;
+    (d, e)
+}
+
+/// Eigenvalues of a symmetric tridiagonal matrix (diagonal `d`, sub-diagonal `e` as from [`tridiagonalize`]) by
+/// implicit QL iterations. Returns them in no particular order.
+pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
+    for l in 0..N {
+        let mut iter = 0;
+        loop {
+            let mut m = l;
+            while m < N - 1 {
+                let dd = d[m].abs() + d[m + 1].abs();
+                if e[m].abs() <= f64::EPSILON * dd {
+                    break;
+                }
+                m += 1;
+            }
+            if m == l {
+                break;
+            }
+            iter += 1;
+            if iter > 64 {
+                // Does not happen for finite symmetric input; leave the best estimate rather than loop forever.
+                break;
+            }
+            let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
+            let mut r = (g * g + 1.0).sqrt();
+            g = d[m] - d[l] + e[l] / (g + if g >= 0.0 { r } else { -r });
+            let (mut s, mut c, mut p) = (1.0, 1.0, 0.0);
+            let mut underflow = false;
+            let mut i = m;
+            while i > l {
+                i -= 1;
+                let f = s * e[i];
+                let b = c * e[i];
+                r = (f * f + g * g).sqrt();
+                e[i + 1] = r;
+                if r == 0.0 {
+                    d[i + 1] -= p;
+                    e[m] = 0.0;
+                    underflow = true;
+                    break;
+                }
+                s = f / r;
+                c = g / r;
+                g = d[i + 1] - p;
+                r = (d[i] - g) * s + 2.0 * c * b;
+                p = s * r;
+                d[i + 1] = g + p;
+                g = c * r - b;
+            }
+            if underflow {
+                continue;
+            }
+            d[l] -= p;
+            e[l] = g;
+            e[m] = 0.0;
+        }
+    }
+    d
+}
+
+/// All six eigenvalues of a symmetric 6×6 matrix (lower triangle read), ascending.
+pub fn sym6_eigenvalues(a: &Mat6) -> [f64; N] {
+    let (d, e) = tridiagonalize(a);
+    let mut w = tridiagonal_eigenvalues(d, e);
+    w.sort_unstable_by(f64::total_cmp);
+    w
+}
+
+/// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read).
+pub fn sym6_min_eigenvalue(a: &Mat6) -> f64 {
+    let (d, e) = tridiagonalize(a);
+    tridiagonal_eigenvalues(d, e)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// In-place Cholesky factorisation of a symmetric 6×6 matrix (lower triangle read, lower factor written).
+/// Returns `false` as soon as a pivot is not positive, i.e. the matrix is not positive definite.
+pub fn cholesky6(a: &mut Mat6) -> bool {
+    for j in 0..N {
+        let mut s = a[j][j];
+        for k in 0..j {
+            s -= a[j][k] * a[j][k];
+        }
+        if s.is_nan() || s <= 0.0 {
+            return false;
+        }
+        let ljj = s.sqrt();
+        a[j][j] = ljj;
+        let inv = 1.0 / ljj;
+        for i in j + 1..N {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= a[i][k] * a[j][k];
+            }
+            a[i][j] = s * inv;
+        }
+    }
+    true
+}
+
+/// `true` when the symmetric 6×6 matrix (lower triangle read) is positive definite (one Cholesky pass).
+pub fn is_positive_definite6(a: &Mat6) -> bool {
+    let mut m = *a;
+    cholesky6(&mut m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix6, SymmetricEigen};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn to_na(a: &Mat6) -> Matrix6<f64> {
+        Matrix6::from_fn(|i, j| a[i][j])
+    }
+
+    fn check(a: &Mat6) {
+        let ours = sym6_eigenvalues(a);
+        let mut reference: Vec<f64> = SymmetricEigen::new(to_na(a))
+            .eigenvalues
+            .iter()
+            .copied()
+            .collect();
+        reference.sort_by(f64::total_cmp);
+        let scale = reference
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()))
+            .max(1e-300);
+        for (x, y) in ours.iter().zip(&reference) {
+            assert!(
+                (x - y).abs() <= 1e-12 * scale,
+                "ours {ours:?} vs nalgebra {reference:?}"
+            );
+        }
+        assert!((sym6_min_eigenvalue(a) - reference[0]).abs() <= 1e-12 * scale);
+        if reference[0] > 1e-9 * scale {
+            assert!(is_positive_definite6(a));
+        } else if reference[0] < -1e-9 * scale {
+            assert!(!is_positive_definite6(a));
+        }
+    }
+
+    #[test]
+    fn matches_nalgebra_on_random_symmetric_matrices() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..2000 {
+            let mut a = [[0.0; 6]; 6];
+            let scale = 10f64.powf(rng.random_range(-3.0..8.0));
+            for i in 0..6 {
+                for j in 0..=i {
+                    let x = rng.random_range(-1.0..1.0) * scale;
+                    a[i][j] = x;
+                    a[j][i] = x;
+                }
+            }
+            check(&a);
+        }
+    }
+
+    #[test]
+    fn handles_diagonal_repeated_and_zero_matrices() {
+        let mut a = [[0.0; 6]; 6];
+        check(&a);
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] = [3.0, 3.0, 3.0, -1.0, 0.0, 1e9][i];
+        }
+        check(&a);
+        assert_eq!(sym6_eigenvalues(&a), [-1.0, 0.0, 3.0, 3.0, 3.0, 1e9]);
+        // Rank-one matrix: five zero eigenvalues and 6.
+        let b = [[1.0; 6]; 6];
+        check(&b);
+        let w = sym6_eigenvalues(&b);
+        assert!((w[5] - 6.0).abs() < 1e-12 && w[0].abs() < 1e-12);
+    }
+
+    #[test]
+    fn widely_spread_spectrum_keeps_small_eigenvalue_accuracy() {
+        // Stiffness-like spectrum: 1e7 translations, O(1) rotation; rotated by a random orthogonal matrix.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let q = nalgebra::Matrix6::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0))
+            .qr()
+            .q();
+        let diag =
+            Matrix6::from_diagonal(&nalgebra::Vector6::new(2.0e7, 4.9e7, 2.1e7, 3.1, 0.7, 5.6));
+        let m = q * diag * q.transpose();
+        let a: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+        let w = sym6_eigenvalues(&a);
+        assert!((w[0] - 0.7).abs() < 1e-7, "{w:?}");
+        assert!((w[1] - 3.1).abs() < 1e-7);
+    }
+
+    #[test]
+    fn cholesky_detects_indefinite() {
+        let mut a = [[0.0; 6]; 6];
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        assert!(is_positive_definite6(&a));
+        a[4][4] = -1e-12;
+        assert!(!is_positive_definite6(&a));
+    }
+}

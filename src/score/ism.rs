@@ -1,0 +1,559 @@
+//! Grasp assembly K_o = Σ T_iᵀ K_c,i T_i (+ gravity) (paper Eqs. 5–6, ism.md §4), the spatial mass matrix and
+//! the stability measure: the generalised eigenvalues of K_o v = λ M v (Bruyninckx et al. 1998; ism.md §5).
+
+use nalgebra::{DMatrix, Matrix3, Matrix6, SymmetricEigen, Vector3, Vector6};
+use serde::Serialize;
+
+use super::compliance::ComplianceSource;
+use super::contact::{Contact, ContactModel, ContactStiffness};
+use super::eig;
+use crate::error::{ContactError, ScoreError};
+
+/// Rigid-body mass properties.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MassProperties {
+    /// Mass m (kg).
+    pub mass: f64,
+    /// Centre of mass (m, world frame).
+    pub com: Vector3<f64>,
+    /// Inertia tensor about the COM, world axes (kg·m²).
+    pub inertia: Matrix3<f64>,
+}
+
+/// [v×], the cross-product matrix.
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+fn blocks(m: &Matrix6<f64>) -> [Matrix3<f64>; 4] {
+    [
+        m.fixed_view::<3, 3>(0, 0).into_owned(),
+        m.fixed_view::<3, 3>(0, 3).into_owned(),
+        m.fixed_view::<3, 3>(3, 0).into_owned(),
+        m.fixed_view::<3, 3>(3, 3).into_owned(),
+    ]
+}
+
+fn from_blocks(
+    a: &Matrix3<f64>,
+    b: &Matrix3<f64>,
+    c: &Matrix3<f64>,
+    d: &Matrix3<f64>,
+) -> Matrix6<f64> {
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(a);
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(b);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(c);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(d);
+    m
+}
+
+impl MassProperties {
+    /// Checks m > 0 and a symmetric positive-definite inertia that satisfies the triangle inequality.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.mass.is_finite() && self.mass > 0.0) {
+            return Err(format!("mass must be positive (kg), got {}", self.mass));
+        }
+        if !self.com.iter().all(|x| x.is_finite()) {
+            return Err("com must be finite".into());
+        }
+        let i = &self.inertia;
+        if !i.iter().all(|x| x.is_finite()) || (i - i.transpose()).norm() > 1e-9 * i.norm() {
+            return Err("inertia must be a finite symmetric 3×3 matrix".into());
+        }
+        let p = SymmetricEigen::new(*i).eigenvalues;
+        let (mut a, mut b, mut c) = (p[0], p[1], p[2]);
+        if a > b {
+            std::mem::swap(&mut a, &mut b);
+        }
+        if b > c {
+            std::mem::swap(&mut b, &mut c);
+        }
+        if a > b {
+            std::mem::swap(&mut a, &mut b);
+        }
+        if a <= 0.0 {
+            return Err(format!(
+                "inertia must be positive definite, principal moments {a}, {b}, {c} kg·m²"
+            ));
+        }
+        if a + b < c * (1.0 - 1e-9) {
+            return Err(format!(
+                "inertia violates the triangle inequality (principal moments {a}, {b}, {c} kg·m²)"
+            ));
+        }
+        Ok(())
+    }
+
+    /// The spatial mass matrix about `reference` (world axes), twist order (v, ω):
+    /// M = [[m I, −m[c×]], [m[c×], I_c − m[c×][c×]]] with c = COM − reference.
+    pub fn spatial_matrix(&self, reference: &Vector3<f64>) -> Matrix6<f64> {
+        let c = skew(&(self.com - reference));
+        let m = self.mass;
+        from_blocks(
+            &(Matrix3::identity() * m),
+            &(-c * m),
+            &(c * m),
+            &(self.inertia - c * c * m),
+        )
+    }
+
+    /// Mass and inertia scaled by `factor` (same shape, same COM).
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self {
+            mass: self.mass * factor,
+            com: self.com,
+            inertia: self.inertia * factor,
+        }
+    }
+
+    /// The same body seen in another frame: `rotation` maps this frame's coordinates to the new one's, then
+    /// `translation` is added (x' = R x + t).
+    pub fn transformed(&self, rotation: &Matrix3<f64>, translation: &Vector3<f64>) -> Self {
+        Self {
+            mass: self.mass,
+            com: rotation * self.com + translation,
+            inertia: rotation * self.inertia * rotation.transpose(),
+        }
+    }
+}
+
+/// Adds contact `s`'s T_iᵀ K_c T_i to `k_o` for reference point `reference`, with
+/// T_i = [[R_iᵀ, −R_iᵀ[p_i×]], [0, R_iᵀ]] and p_i = contact − reference (paper Eq. 5).
+pub fn add_contact(k_o: &mut Matrix6<f64>, s: &ContactStiffness, reference: &Vector3<f64>) {
+    let r = &s.frame;
+    let rt = r.transpose();
+    let [a, b, c, d] = blocks(&s.k_c);
+    let (a, b, c, d) = (r * a * rt, r * b * rt, r * c * rt, r * d * rt);
+    let p = skew(&(s.position - reference));
+    let b2 = b - a * p;
+    let c2 = p * a + c;
+    let d2 = p * b2 - c * p + d;
+    let add = from_blocks(&a, &b2, &c2, &d2);
+    *k_o += add;
+}
+
+/// The gravity term of Eq. 5: force f_g = m g at the COM adds [[0, 0], [[f_g×], −[f_g×][c×]]], c = COM − reference.
+pub fn gravity_stiffness(
+    body: &MassProperties,
+    gravity: &Vector3<f64>,
+    reference: &Vector3<f64>,
+) -> Matrix6<f64> {
+    let fg = skew(&(gravity * body.mass));
+    let c = skew(&(body.com - reference));
+    let z = Matrix3::zeros();
+    from_blocks(&z, &z, &fg, &(-fg * c))
+}
+
+/// A grasp: contacts on a body, the reference point O_w and gravity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    /// The contacts.
+    pub contacts: Vec<Contact>,
+    /// The grasped body.
+    pub body: MassProperties,
+    /// Reference point O_w (m, world); the λ do not depend on it.
+    pub reference_point: Vector3<f64>,
+    /// Gravitational acceleration (m/s², world); zero in orbit (Eq. 6).
+    pub gravity: Vector3<f64>,
+}
+
+/// Stability class from the sign of λ_min (paper §2.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StabilityClass {
+    /// All λ > 0: asymptotically stable.
+    Stable,
+    /// λ_min ≈ 0 (within the relative tolerance) with the rest positive.
+    Marginal,
+    /// Some λ < 0.
+    Unstable,
+}
+
+impl std::fmt::Display for StabilityClass {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Stable => "stable",
+            Self::Marginal => "marginal",
+            Self::Unstable => "unstable",
+        })
+    }
+}
+
+/// Options of the stability evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoreOptions {
+    /// |λ_min| ≤ tol · max|λ| counts as zero (marginal). Default 1e-9: well above round-off (~1e-15) and well
+    /// below any physical stiffness ratio of a real grasp.
+    pub marginal_tolerance: f64,
+    /// The grasp is out of equilibrium when its net force exceeds this fraction of the summed contact force
+    /// magnitudes (or its net moment the same times the largest lever arm). Default 1e-9.
+    pub balance_tolerance: f64,
+}
+
+impl Default for ScoreOptions {
+    fn default() -> Self {
+        Self {
+            marginal_tolerance: 1e-9,
+            balance_tolerance: 1e-9,
+        }
+    }
+}
+
+/// Classifies ascending eigenvalues (non-finite entries are rigid modes and only count as positive).
+pub fn classify(eigenvalues: &[f64], tol: f64) -> StabilityClass {
+    let scale = eigenvalues
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let min = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
+    if min < -tol * scale {
+        StabilityClass::Unstable
+    } else if min <= tol * scale {
+        StabilityClass::Marginal
+    } else {
+        StabilityClass::Stable
+    }
+}
+
+/// Per-contact part of the stability report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ContactReport {
+    /// Normal stiffness k_n (N/m).
+    pub k_n: f64,
+    /// Tangential stiffness k_t (N/m).
+    pub k_t: f64,
+    /// Torsional stiffness k_θ (N·m/rad).
+    pub k_theta: f64,
+    /// Hertz contact radius a (m), when evaluated.
+    pub contact_radius: Option<f64>,
+    /// Hertz effective radius R_e (m), when evaluated.
+    pub effective_radius: Option<f64>,
+    /// Where k_n, k_t, k_θ came from.
+    pub stiffness_source: ComplianceSource,
+    /// The contact model (Hertzian point, or planar line-contact limit).
+    pub contact_model: ContactModel,
+}
+
+/// The full stability analysis of a grasp.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stability {
+    /// Generalised eigenvalues λ of K_o v = λ M v (s⁻²), ascending; `null` in JSON (∞ here) for rigid modes.
+    pub eigenvalues: Vec<f64>,
+    /// λ_min (s⁻²), the score.
+    pub lambda_min: f64,
+    /// Stability class.
+    pub class: StabilityClass,
+    /// √λ_min / 2π (Hz), the softest natural frequency; `None` unless λ_min > 0.
+    pub softest_mode_hz: Option<f64>,
+    /// The softest mode as a twist (v m/s, ω rad/s) about the reference point, world axes, M-normalised.
+    pub softest_mode: [f64; 6],
+    /// The component (tx, ty, tz, rx, ry, rz) holding most of the softest mode's kinetic energy.
+    pub softest_mode_axis: &'static str,
+    /// K_o (rows), about the reference point, world axes; not symmetrised.
+    pub stiffness_matrix: [[f64; 6]; 6],
+    /// M (rows), about the reference point, world axes.
+    pub mass_matrix: [[f64; 6]; 6],
+    /// Net wrench on the object (force N; moment N·m about the reference point), world: zero at equilibrium.
+    pub net_wrench: [f64; 6],
+    /// ‖K_o − K_oᵀ‖_F / ‖K_o‖_F.
+    pub asymmetry: f64,
+    /// `false` when the net wrench is not zero (see [`ScoreOptions::balance_tolerance`]): the eigenvalues are then
+    /// those of K_o's symmetric part, and the imbalance is reported, not hidden.
+    pub balanced: bool,
+    /// Number of rigid modes (planar pads' line contacts) removed as constraints.
+    pub rigid_modes: usize,
+    /// Per-contact compliances and models.
+    pub contacts: Vec<ContactReport>,
+}
+
+fn rows(m: &Matrix6<f64>) -> [[f64; 6]; 6] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+const AXES: [&str; 6] = ["tx", "ty", "tz", "rx", "ry", "rz"];
+
+fn validate_contact(i: usize, c: &Contact) -> Result<(), ContactError> {
+    let bad = |field: &'static str, reason: String| ContactError::Invalid {
+        index: i,
+        field,
+        reason,
+    };
+    let finite3 = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+    if !finite3(&c.position) {
+        return Err(bad("position", "must be finite".into()));
+    }
+    let n = c.object_normal.norm();
+    if !finite3(&c.object_normal) || (n - 1.0).abs() > 1e-6 {
+        return Err(bad(
+            "object_normal",
+            format!("must be a unit vector, has length {n}"),
+        ));
+    }
+    let d = c.object_direction.norm();
+    if !finite3(&c.object_direction) || (d - 1.0).abs() > 1e-6 {
+        return Err(bad(
+            "object_direction",
+            format!("must be a unit vector, has length {d}"),
+        ));
+    }
+    let dot = c.object_normal.dot(&c.object_direction);
+    if dot.abs() > 1e-6 {
+        return Err(bad(
+            "object_direction",
+            format!("must be perpendicular to object_normal (dot product {dot})"),
+        ));
+    }
+    if !c
+        .object_curvatures
+        .iter()
+        .chain(&c.finger_curvatures)
+        .all(|k| k.is_finite())
+    {
+        return Err(bad("curvatures", "must be finite".into()));
+    }
+    if c.finger_curvatures.iter().any(|k| *k < 0.0) {
+        return Err(bad(
+            "finger_curvatures",
+            "a fingertip must be convex or flat (curvatures ≥ 0)".into(),
+        ));
+    }
+    if !(c.normal_force.is_finite() && c.normal_force > 0.0) {
+        return Err(bad(
+            "normal_force",
+            format!("must be positive (N), got {}", c.normal_force),
+        ));
+    }
+    if !c.psi.is_finite() {
+        return Err(bad("psi", "must be finite".into()));
+    }
+    if !(c.tangential_force.iter().all(|x| x.is_finite()) && c.torsional_moment.is_finite()) {
+        return Err(bad("tangential_force", "preloads must be finite".into()));
+    }
+    for (field, m) in [
+        ("finger_material", &c.finger_material),
+        ("object_material", &c.object_material),
+    ] {
+        if let Some(m) = m {
+            m.validate().map_err(|r| bad(field, r))?;
+        }
+    }
+    for (field, v) in [
+        ("stiffness.normal", c.stiffness.normal),
+        ("stiffness.tangential", c.stiffness.tangential),
+        ("stiffness.torsional", c.stiffness.torsional),
+    ] {
+        if let Some(v) = v
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(bad(field, format!("must be positive, got {v}")));
+        }
+    }
+    Ok(())
+}
+
+/// Builds every contact's K_c (validating inputs), K_o about the reference point (with gravity) and the net wrench.
+pub fn assemble(
+    grasp: &Grasp,
+) -> Result<(Matrix6<f64>, Vec<ContactStiffness>, Vector6<f64>), ScoreError> {
+    if grasp.contacts.is_empty() {
+        return Err(ScoreError::NoContacts);
+    }
+    grasp.body.validate().map_err(ScoreError::Mass)?;
+    let o = grasp.reference_point;
+    let mut k_o = Matrix6::zeros();
+    let mut wrench = Vector6::zeros();
+    let mut stiff = Vec::with_capacity(grasp.contacts.len());
+    for (i, c) in grasp.contacts.iter().enumerate() {
+        validate_contact(i, c)?;
+        let s = c.stiffness(i)?;
+        add_contact(&mut k_o, &s, &o);
+        let moment = (s.position - o).cross(&s.force) + s.moment;
+        wrench += Vector6::new(
+            s.force.x, s.force.y, s.force.z, moment.x, moment.y, moment.z,
+        );
+        stiff.push(s);
+    }
+    if grasp.gravity != Vector3::zeros() {
+        k_o += gravity_stiffness(&grasp.body, &grasp.gravity, &o);
+        let fg = grasp.gravity * grasp.body.mass;
+        let mg = (grasp.body.com - o).cross(&fg);
+        wrench += Vector6::new(fg.x, fg.y, fg.z, mg.x, mg.y, mg.z);
+    }
+    Ok((k_o, stiff, wrench))
+}
+
+/// Scores a grasp: all generalised eigenvalues, λ_min, class, softest mode, net wrench and asymmetry.
+///
+/// K_o and M are reported about the grasp's reference point; the eigenproblem itself is solved about the COM
+/// (assembled there directly), where it is best conditioned: the λ are invariant to the reference point, and this
+/// way they are also numerically independent of it (a far reference point would otherwise cost digits through
+/// the cancellation of large lever-arm terms).
+pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreError> {
+    let (k_o, stiff, wrench) = assemble(grasp)?;
+    let o = grasp.reference_point;
+    let com = grasp.body.com;
+    let m = grasp.body.spatial_matrix(&o);
+    let knorm = k_o.norm();
+    let asymmetry = if knorm > 0.0 {
+        (k_o - k_o.transpose()).norm() / knorm
+    } else {
+        0.0
+    };
+
+    let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
+    for s in &stiff {
+        add_contact(&mut k_com, s, &com);
+    }
+    let k_s = (k_com + k_com.transpose()) * 0.5;
+    let m_com = grasp.body.spatial_matrix(&com);
+
+    // Rigid rotation directions (planar pads) become constraints: restrict to their complement. A pure rotation
+    // constraint reads the same about any point.
+    let rigid: Vec<Vector6<f64>> = stiff
+        .iter()
+        .flat_map(|s| {
+            s.rigid_rotations
+                .iter()
+                .map(|d| Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z))
+        })
+        .collect();
+    let (q, n_rigid) = constraint_complement(&rigid);
+    let kq = q.transpose() * DMatrix::from_column_slice(6, 6, k_s.as_slice()) * &q;
+    let mq = q.transpose() * DMatrix::from_column_slice(6, 6, m_com.as_slice()) * &q;
+    let chol = mq
+        .cholesky()
+        .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?;
+    let l_inv = chol
+        .l()
+        .try_inverse()
+        .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
+    let a = &l_inv * &kq * l_inv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let se = SymmetricEigen::new(a);
+    let mut order: Vec<usize> = (0..se.eigenvalues.len()).collect();
+    order.sort_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j]));
+    let mut eigenvalues: Vec<f64> = order.iter().map(|&i| se.eigenvalues[i]).collect();
+    eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
+    let lambda_min = eigenvalues[0];
+    let class = classify(&eigenvalues, opts.marginal_tolerance);
+    // Mode as a twist about the COM, x = Q L⁻ᵀ y, then moved to the reference point: v_o = v_c + ω × (o − c).
+    let y = se.eigenvectors.column(order[0]).into_owned();
+    let x = &q * (l_inv.transpose() * y);
+    let (v_c, w) = (
+        Vector3::new(x[0], x[1], x[2]),
+        Vector3::new(x[3], x[4], x[5]),
+    );
+    let v_o = v_c + w.cross(&(o - com));
+    let x6 = Vector6::new(v_o.x, v_o.y, v_o.z, w.x, w.y, w.z);
+    let mx = m * x6;
+    let axis = (0..6)
+        .max_by(|&i, &j| (x6[i] * mx[i]).abs().total_cmp(&(x6[j] * mx[j]).abs()))
+        .unwrap_or(0);
+
+    // Equilibrium from the net wrench itself, scaled by the contact forces and lever arms.
+    let f_scale: f64 =
+        stiff.iter().map(|s| s.force.norm()).sum::<f64>() + grasp.body.mass * grasp.gravity.norm();
+    let l_scale = stiff
+        .iter()
+        .map(|s| (s.position - o).norm())
+        .fold(1e-3, f64::max);
+    let tol = opts.balance_tolerance * f_scale;
+    let balanced = Vector3::new(wrench[0], wrench[1], wrench[2]).norm() <= tol
+        && Vector3::new(wrench[3], wrench[4], wrench[5]).norm() <= tol * l_scale;
+
+    Ok(Stability {
+        softest_mode_hz: (class == StabilityClass::Stable)
+            .then(|| lambda_min.sqrt() / (2.0 * std::f64::consts::PI)),
+        eigenvalues,
+        lambda_min,
+        class,
+        softest_mode: std::array::from_fn(|i| x6[i]),
+        softest_mode_axis: AXES[axis],
+        stiffness_matrix: rows(&k_o),
+        mass_matrix: rows(&m),
+        net_wrench: std::array::from_fn(|i| wrench[i]),
+        asymmetry,
+        balanced,
+        rigid_modes: n_rigid,
+        contacts: stiff
+            .iter()
+            .map(|s| ContactReport {
+                k_n: s.compliance.k_n,
+                k_t: s.compliance.k_t,
+                k_theta: s.compliance.k_theta,
+                contact_radius: s.compliance.contact_radius,
+                effective_radius: s.compliance.effective_radius,
+                stiffness_source: s.compliance.source,
+                contact_model: s.model,
+            })
+            .collect(),
+    })
+}
+
+/// An orthonormal basis (6 × (6 − r)) of the complement of the span of `dirs`, and r, the span's rank.
+fn constraint_complement(dirs: &[Vector6<f64>]) -> (DMatrix<f64>, usize) {
+    if dirs.is_empty() {
+        return (DMatrix::identity(6, 6), 0);
+    }
+    let d = DMatrix::from_columns(
+        &dirs
+            .iter()
+            .map(|v| nalgebra::DVector::from_column_slice(v.as_slice()))
+            .collect::<Vec<_>>(),
+    );
+    // Eigen-decompose the projector-like D Dᵀ: eigenvectors with ~0 eigenvalue span the complement.
+    let se = SymmetricEigen::new(&d * d.transpose());
+    let top = se.eigenvalues.iter().fold(0.0f64, |m, x| m.max(*x));
+    let free: Vec<usize> = (0..6)
+        .filter(|&i| se.eigenvalues[i] <= 1e-9 * top)
+        .collect();
+    let q = DMatrix::from_columns(
+        &free
+            .iter()
+            .map(|&i| se.eigenvectors.column(i).into_owned())
+            .collect::<Vec<_>>(),
+    );
+    (q, 6 - free.len())
+}
+
+/// Precomputed Cholesky reduction for one mass matrix: the hot path for scoring many grasps of one target
+/// about one reference point. Eigenvalues come from the fixed-size solver in [`eig`].
+#[derive(Debug, Clone, Copy)]
+pub struct Metric {
+    l_inv: Matrix6<f64>,
+    l_inv_t: Matrix6<f64>,
+}
+
+impl Metric {
+    /// From a symmetric positive-definite mass matrix M; `None` when M is not positive definite.
+    pub fn new(m: &Matrix6<f64>) -> Option<Self> {
+        let l_inv = m.cholesky()?.l().try_inverse()?;
+        Some(Self {
+            l_inv,
+            l_inv_t: l_inv.transpose(),
+        })
+    }
+
+    /// L⁻¹ sym(K) L⁻ᵀ, whose ordinary eigenvalues are the generalised λ.
+    pub fn reduce(&self, k: &Matrix6<f64>) -> Matrix6<f64> {
+        let ks = (k + k.transpose()) * 0.5;
+        self.l_inv * ks * self.l_inv_t
+    }
+
+    /// All six λ, ascending.
+    pub fn eigenvalues(&self, k: &Matrix6<f64>) -> [f64; 6] {
+        eig::sym6_eigenvalues(&self.reduce(k).data.0)
+    }
+
+    /// λ_min only.
+    pub fn lambda_min(&self, k: &Matrix6<f64>) -> f64 {
+        eig::sym6_min_eigenvalue(&self.reduce(k).data.0)
+    }
+
+    /// `true` when every λ > 0, i.e. sym(K_o) is positive definite (M is): one 6×6 Cholesky, no reduction.
+    pub fn is_stable(k: &Matrix6<f64>) -> bool {
+        let ks = (k + k.transpose()) * 0.5;
+        eig::is_positive_definite6(&ks.data.0)
+    }
+}
