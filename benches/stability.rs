@@ -1,1 +1,83 @@
-fn main() {}
+//! The two-contact nozzle pinch scored end to end (build contacts → K_o → λ), single-threaded and as a rayon
+//! batch of 100k candidates. Targets (issue 2): ≥ 1 M grasps/s per core with all six λ, ≥ 3 M/s per core for the
+//! λ_min / positive-definiteness fast path.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use nozzle_grasp::models;
+use nozzle_grasp::score::{
+    FingerShape, Fingertip, PinchParams, PinchScorer, ScoreOptions, StiffnessOverride, evaluate_pinch,
+};
+use rayon::prelude::*;
+
+fn nominal() -> PinchParams {
+    let al = models::material("aluminium").unwrap();
+    PinchParams {
+        hoop_radius: 0.04,
+        wall_thickness: 0.002,
+        force: 180.0,
+        psi: 0.0,
+        finger: Fingertip {
+            shape: FingerShape::Sphere { radius: 0.01 },
+            material: al,
+            stiffness: StiffnessOverride::default(),
+        },
+        wall_material: al,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let target = models::target("star24c").unwrap();
+    let scorer = PinchScorer::new(&target.mass).unwrap();
+    let site = target.wall_site(0.01, 0.0);
+    let p = nominal();
+
+    let mut g = c.benchmark_group("pinch_single");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("all_six_eigenvalues", |b| {
+        b.iter(|| scorer.eigenvalues(black_box(&site), black_box(&p)).unwrap())
+    });
+    g.bench_function("lambda_min", |b| b.iter(|| scorer.lambda_min(black_box(&site), black_box(&p)).unwrap()));
+    g.bench_function("is_stable", |b| b.iter(|| scorer.is_stable(black_box(&site), black_box(&p)).unwrap()));
+    g.bench_function("stiffness_only", |b| b.iter(|| scorer.stiffness(black_box(&site), black_box(&p)).unwrap()));
+    g.bench_function("full_report", |b| {
+        b.iter(|| evaluate_pinch(&target.mass, black_box(&site), black_box(&p), &ScoreOptions::default()).unwrap())
+    });
+    g.finish();
+
+    // 100k candidates around the rim: 1000 sites (azimuth × depth) × 100 yaw angles.
+    let sites: Vec<_> =
+        (0..1000).map(|i| target.wall_site(0.002 + 0.03 * (i % 10) as f64 / 10.0, i as f64 * 0.00628)).collect();
+    let params: Vec<PinchParams> =
+        (0..100).map(|j| PinchParams { psi: (-30.0 + 0.6 * j as f64).to_radians(), ..nominal() }).collect();
+    let n = sites.len() * params.len();
+    let mut g = c.benchmark_group("pinch_batch_100k");
+    g.throughput(Throughput::Elements(n as u64));
+    g.sample_size(20);
+    g.bench_function("all_six_eigenvalues_rayon", |b| {
+        b.iter(|| {
+            sites
+                .par_iter()
+                .map(|s| params.iter().map(|p| scorer.eigenvalues(s, p).unwrap()[0]).fold(f64::INFINITY, f64::min))
+                .reduce(|| f64::INFINITY, f64::min)
+        })
+    });
+    g.bench_function("lambda_min_rayon", |b| {
+        b.iter(|| {
+            sites
+                .par_iter()
+                .map(|s| params.iter().map(|p| scorer.lambda_min(s, p).unwrap()).fold(f64::INFINITY, f64::min))
+                .reduce(|| f64::INFINITY, f64::min)
+        })
+    });
+    g.bench_function("is_stable_rayon", |b| {
+        b.iter(|| {
+            sites.par_iter().map(|s| params.iter().filter(|p| scorer.is_stable(s, p).unwrap()).count()).sum::<usize>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -28,14 +28,9 @@ impl MaterialSpec {
     fn resolve(&self) -> Result<Material, InputError> {
         match self {
             Self::Name(n) => models::material(n),
-            Self::Constants {
-                youngs_modulus,
-                poisson_ratio,
-            } => Ok(Material {
-                name: None,
-                youngs_modulus: *youngs_modulus,
-                poisson_ratio: *poisson_ratio,
-            }),
+            Self::Constants { youngs_modulus, poisson_ratio } => {
+                Ok(Material { name: None, youngs_modulus: *youngs_modulus, poisson_ratio: *poisson_ratio })
+            }
         }
     }
 }
@@ -106,9 +101,7 @@ fn unit(v: [f64; 3], field: &str, i: usize) -> Result<Vector3<f64>, String> {
     let v = Vector3::from(v);
     let n = v.norm();
     if !(n.is_finite() && n > 1e-12) {
-        return Err(format!(
-            "contacts[{i}].{field}: must be a non-zero finite vector"
-        ));
+        return Err(format!("contacts[{i}].{field}: must be a non-zero finite vector"));
     }
     Ok(v / n)
 }
@@ -119,20 +112,13 @@ impl ContactsFile {
         let de = &mut serde_json::Deserializer::from_str(text);
         serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
-            if path == "." {
-                e.into_inner().to_string()
-            } else {
-                format!("{path}: {}", e.into_inner())
-            }
+            if path == "." { e.into_inner().to_string() } else { format!("{path}: {}", e.into_inner()) }
         })
     }
 
     /// Reads and parses a file.
     pub fn read(path: &Path) -> Result<Self, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
-            path: path.into(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
         Self::parse(&text).map_err(|m| InputError::invalid(path, m))
     }
 
@@ -148,15 +134,9 @@ impl ContactsFile {
         body.validate().map_err(|e| bad(format!("target: {e}")))?;
         let mut contacts = Vec::with_capacity(self.contacts.len());
         for (i, c) in self.contacts.iter().enumerate() {
-            let material =
-                |m: &Option<MaterialSpec>, f: &str| -> Result<Option<Material>, InputError> {
-                    m.as_ref()
-                        .map(|m| {
-                            m.resolve()
-                                .map_err(|e| bad(format!("contacts[{i}].{f}: {e}")))
-                        })
-                        .transpose()
-                };
+            let material = |m: &Option<MaterialSpec>, f: &str| -> Result<Option<Material>, InputError> {
+                m.as_ref().map(|m| m.resolve().map_err(|e| bad(format!("contacts[{i}].{f}: {e}")))).transpose()
+            };
             contacts.push(Contact {
                 position: Vector3::from(c.position),
                 object_normal: unit(c.object_normal, "object_normal", i).map_err(bad)?,
@@ -187,11 +167,9 @@ impl ContactsFile {
 /// Puts the file's name and the JSON path (`contacts[i].field`) on a scoring error.
 pub fn describe_score_error(path: &Path, e: &ScoreError) -> InputError {
     let msg = match e {
-        ScoreError::Contact(ContactError::Invalid {
-            index,
-            field,
-            reason,
-        }) => format!("contacts[{index}].{field}: {reason}"),
+        ScoreError::Contact(ContactError::Invalid { index, field, reason }) => {
+            format!("contacts[{index}].{field}: {reason}")
+        }
         ScoreError::Contact(c) => format!("contacts[{}]: {c}", contact_index(c)),
         other => other.to_string(),
     };

@@ -7,9 +7,7 @@ use clap::{Args, Parser, Subcommand};
 use nozzle_grasp::contacts_file::{ContactsFile, describe_score_error};
 use nozzle_grasp::error::InputError;
 use nozzle_grasp::models;
-use nozzle_grasp::score::{
-    self, FingerShape, Fingertip, PinchParams, ScoreOptions, Stability, StiffnessOverride,
-};
+use nozzle_grasp::score::{self, FingerShape, Fingertip, PinchParams, ScoreOptions, Stability, StiffnessOverride};
 use nozzle_grasp::sweep::{self, Parameter, PinchSetup, SweepRow};
 
 /// Exit code for bad input (unreadable or malformed file, invalid contact, unknown model).
@@ -120,18 +118,12 @@ struct Failure {
 
 impl From<InputError> for Failure {
     fn from(e: InputError) -> Self {
-        Self {
-            message: e.to_string(),
-            code: EXIT_INPUT,
-        }
+        Self { message: e.to_string(), code: EXIT_INPUT }
     }
 }
 
 fn input_failure(message: String) -> Failure {
-    Failure {
-        message,
-        code: EXIT_INPUT,
-    }
+    Failure { message, code: EXIT_INPUT }
 }
 
 fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
@@ -140,10 +132,7 @@ fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
         FingerShape::Planar
     } else {
         let r: f64 = a.finger_radius.parse().map_err(|_| {
-            input_failure(format!(
-                "--finger-radius: expected metres or 'planar', got '{}'",
-                a.finger_radius
-            ))
+            input_failure(format!("--finger-radius: expected metres or 'planar', got '{}'", a.finger_radius))
         })?;
         FingerShape::Sphere { radius: r }
     };
@@ -153,18 +142,14 @@ fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
     };
     let wall_material = match &a.wall_material {
         Some(m) => models::material(m)?,
-        None => target.nozzle.material.clone(),
+        None => target.nozzle.material,
     };
     let params = PinchParams {
         hoop_radius: a.nozzle_radius,
         wall_thickness: a.wall.unwrap_or(target.nozzle.wall_thickness),
         force: a.force,
         psi: a.psi_deg.to_radians(),
-        finger: Fingertip {
-            shape,
-            material: models::material(&a.finger_material)?,
-            stiffness,
-        },
+        finger: Fingertip { shape, material: models::material(&a.finger_material)?, stiffness },
         wall_material,
     };
     if !(a.depth >= 0.0 && a.depth <= target.nozzle.length) {
@@ -173,40 +158,39 @@ fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
             target.nozzle.length
         )));
     }
-    Ok(PinchSetup {
-        target,
-        depth: a.depth,
-        azimuth: 0.0,
-        params,
-        mass_scale: 1.0,
-    })
+    Ok(PinchSetup { target, depth: a.depth, azimuth: 0.0, params, mass_scale: 1.0 })
 }
 
 fn run_score(a: ScoreArgs) -> Result<(), Failure> {
     let opts = ScoreOptions::default();
-    let (description, stability) = if let Some(path) = &a.contacts {
+    let (description, header, stability) = if let Some(path) = &a.contacts {
         let file = ContactsFile::read(path)?;
         let grasp = file.to_grasp(path)?;
         let s = score::evaluate(&grasp, &opts).map_err(|e| describe_score_error(path, &e))?;
-        (serde_json::json!({ "contacts_file": path }), s)
+        let header = format!("grasp from {} ({} contacts)", path.display(), grasp.contacts.len());
+        (serde_json::json!({ "contacts_file": path }), header, s)
     } else {
         let setup = pinch_setup(&a.pinch)?;
-        let s = setup
-            .evaluate(&opts)
-            .map_err(|e| input_failure(e.to_string()))?;
-        (pinch_description(&setup), s)
+        let s = setup.evaluate(&opts).map_err(|e| input_failure(e.to_string()))?;
+        let p = &setup.params;
+        let header = format!(
+            "{} nozzle pinch: F_n {} N per finger, fingertip {}, r {} m, t {} m, psi {:.1} deg, depth {} m",
+            setup.target.name,
+            p.force,
+            p.finger.shape,
+            p.hoop_radius,
+            p.wall_thickness,
+            p.psi.to_degrees(),
+            setup.depth
+        );
+        (pinch_description(&setup), header, s)
     };
     if a.json {
         let mut v = serde_json::to_value(&stability).expect("serialisable");
-        v.as_object_mut()
-            .expect("object")
-            .insert("input".into(), description);
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).expect("serialisable")
-        );
+        v.as_object_mut().expect("object").insert("input".into(), description);
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
-        print_stability(&description, &stability);
+        print_stability(&header, &stability);
     }
     Ok(())
 }
@@ -228,41 +212,13 @@ fn pinch_description(s: &PinchSetup) -> serde_json::Value {
     })
 }
 
-fn print_stability(desc: &serde_json::Value, s: &Stability) {
-    if let Some(t) = desc.get("target") {
-        println!(
-            "{} nozzle pinch: F_n {} N per finger, fingertip {}, r {} m, t {} m, psi {:.1} deg, depth {} m",
-            t.as_str().unwrap_or("?"),
-            desc["force_n"],
-            desc["finger"],
-            desc["nozzle_radius_m"],
-            desc["wall_thickness_m"],
-            desc["psi_rad"].as_f64().unwrap_or(0.0).to_degrees(),
-            desc["depth_m"]
-        );
-    } else {
-        println!("grasp from {}", desc["contacts_file"]);
-    }
-    let eig: Vec<String> = s
-        .eigenvalues
-        .iter()
-        .map(|x| {
-            if x.is_finite() {
-                format!("{x:.4e}")
-            } else {
-                "rigid".into()
-            }
-        })
-        .collect();
+fn print_stability(header: &str, s: &Stability) {
+    println!("{header}");
+    let eig: Vec<String> =
+        s.eigenvalues.iter().map(|x| if x.is_finite() { format!("{x:.4e}") } else { "rigid".into() }).collect();
     println!("eigenvalues of M^-1 K_o (1/s^2): {}", eig.join("  "));
-    let hz = s
-        .softest_mode_hz
-        .map(|f| format!(", softest mode {f:.3} Hz"))
-        .unwrap_or_default();
-    println!(
-        "lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})",
-        s.lambda_min, s.class, hz, s.softest_mode_axis
-    );
+    let hz = s.softest_mode_hz.map(|f| format!(", softest mode {f:.3} Hz")).unwrap_or_default();
+    println!("lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})", s.lambda_min, s.class, hz, s.softest_mode_axis);
     if s.balanced {
         println!("equilibrium: balanced (asymmetry {:.1e})", s.asymmetry);
     } else {
@@ -279,10 +235,7 @@ fn print_stability(desc: &serde_json::Value, s: &Stability) {
         );
     }
     for (i, c) in s.contacts.iter().enumerate() {
-        let a = c
-            .contact_radius
-            .map(|a| format!(", a {:.3} mm", a * 1e3))
-            .unwrap_or_default();
+        let a = c.contact_radius.map(|a| format!(", a {:.3} mm", a * 1e3)).unwrap_or_default();
         println!(
             "contact {i}: k_n {:.3e} N/m, k_t {:.3e} N/m, k_theta {:.3e} N*m/rad{a} ({:?}, {})",
             c.k_n,
@@ -292,8 +245,7 @@ fn print_stability(desc: &serde_json::Value, s: &Stability) {
             match c.contact_model {
                 score::ContactModel::Hertzian { .. } => "Hertzian point".to_string(),
                 score::ContactModel::PlanarLimit { concave: true, .. } =>
-                    "planar line-contact limit; on a concave wall the real pad bears on its edges"
-                        .to_string(),
+                    "planar line-contact limit; on a concave wall the real pad bears on its edges".to_string(),
                 score::ContactModel::PlanarLimit { .. } => "planar line-contact limit".to_string(),
             }
         );
@@ -303,10 +255,7 @@ fn print_stability(desc: &serde_json::Value, s: &Stability) {
 fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
     let nominal = pinch_setup(&a.pinch)?;
     let opts = ScoreOptions::default();
-    let params: Vec<Parameter> = a
-        .parameter
-        .map(|p| vec![p])
-        .unwrap_or_else(|| Parameter::ALL.to_vec());
+    let params: Vec<Parameter> = a.parameter.map(|p| vec![p]).unwrap_or_else(|| Parameter::ALL.to_vec());
     let mut rows: Vec<SweepRow> = Vec::new();
     for p in &params {
         let values = a.values.clone().unwrap_or_else(|| p.default_values());
@@ -316,19 +265,12 @@ fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
         write_csv_file(path, &rows)?;
     }
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&rows).expect("serialisable")
-        );
+        println!("{}", serde_json::to_string_pretty(&rows).expect("serialisable"));
         return Ok(());
     }
     println!(
         "{}: one-at-a-time sweep around F_n {} N, r_f {}, r {} m, psi {} deg",
-        nominal.target.name,
-        a.pinch.force,
-        a.pinch.finger_radius,
-        a.pinch.nozzle_radius,
-        a.pinch.psi_deg
+        nominal.target.name, a.pinch.force, a.pinch.finger_radius, a.pinch.nozzle_radius, a.pinch.psi_deg
     );
     let mut last = None;
     for r in &rows {
@@ -351,17 +293,9 @@ fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
                 r.value,
                 l,
                 c.to_string(),
-                r.softest_mode_hz
-                    .map(|f| format!("{f:.3}"))
-                    .unwrap_or_else(|| "-".into())
+                r.softest_mode_hz.map(|f| format!("{f:.3}")).unwrap_or_else(|| "-".into())
             ),
-            _ => println!(
-                "{:>14} {:>12} {:>16} {}",
-                mark,
-                r.value,
-                "invalid",
-                r.note.as_deref().unwrap_or("")
-            ),
+            _ => println!("{:>14} {:>12} {:>16} {}", mark, r.value, "invalid", r.note.as_deref().unwrap_or("")),
         }
     }
     println!("\n* nominal");
@@ -369,8 +303,7 @@ fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
 }
 
 fn write_csv_file(path: &Path, rows: &[SweepRow]) -> Result<(), Failure> {
-    let mut f = std::fs::File::create(path)
-        .map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))?;
-    sweep::write_csv(rows, &mut f)
-        .map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))
+    let mut f =
+        std::fs::File::create(path).map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))?;
+    sweep::write_csv(rows, &mut f).map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))
 }

@@ -6,9 +6,7 @@ use serde::Serialize;
 
 use crate::error::ScoreError;
 use crate::models::Target;
-use crate::score::{
-    FingerShape, PinchParams, ScoreOptions, Stability, StabilityClass, evaluate_pinch,
-};
+use crate::score::{FingerShape, PinchParams, ScoreOptions, Stability, StabilityClass, evaluate_pinch};
 
 /// A nozzle pinch on a target: where on the wall, and with what.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,12 +27,7 @@ impl PinchSetup {
     /// Full stability analysis (pinch frame).
     pub fn evaluate(&self, opts: &ScoreOptions) -> Result<Stability, ScoreError> {
         let site = self.target.wall_site(self.depth, self.azimuth);
-        evaluate_pinch(
-            &self.target.mass.scaled(self.mass_scale),
-            &site,
-            &self.params,
-            opts,
-        )
+        evaluate_pinch(&self.target.mass.scaled(self.mass_scale), &site, &self.params, opts)
     }
 }
 
@@ -56,13 +49,7 @@ pub enum Parameter {
 
 impl Parameter {
     /// All parameters in the paper's order.
-    pub const ALL: [Parameter; 5] = [
-        Self::Force,
-        Self::FingerRadius,
-        Self::NozzleRadius,
-        Self::Psi,
-        Self::Mass,
-    ];
+    pub const ALL: [Parameter; 5] = [Self::Force, Self::FingerRadius, Self::NozzleRadius, Self::Psi, Self::Mass];
 
     /// Name as on the command line.
     pub fn name(&self) -> &'static str {
@@ -88,19 +75,12 @@ impl Parameter {
     /// The default values: the paper's Table 2 values and a wider range around them.
     pub fn default_values(&self) -> Vec<f64> {
         match self {
-            Self::Force => vec![
-                20.0, 50.0, 100.0, 140.0, 160.0, 180.0, 200.0, 220.0, 260.0, 300.0,
-            ],
-            Self::FingerRadius => vec![
-                0.002, 0.004, 0.006, 0.008, 0.010, 0.012, 0.016, 0.020, 0.025, 0.030, 0.035, 0.038,
-                0.039, 0.045,
-            ],
-            Self::NozzleRadius => vec![
-                0.011, 0.015, 0.02, 0.03, 0.035, 0.04, 0.045, 0.05, 0.07, 0.1, 0.15, 0.2,
-            ],
-            Self::Psi => vec![
-                -90.0, -60.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0, 60.0, 90.0,
-            ],
+            Self::Force => vec![20.0, 50.0, 100.0, 140.0, 160.0, 180.0, 200.0, 220.0, 260.0, 300.0],
+            Self::FingerRadius => {
+                vec![0.002, 0.004, 0.006, 0.008, 0.010, 0.012, 0.016, 0.020, 0.025, 0.030, 0.035, 0.038, 0.039, 0.045]
+            }
+            Self::NozzleRadius => vec![0.011, 0.015, 0.02, 0.03, 0.035, 0.04, 0.045, 0.05, 0.07, 0.1, 0.15, 0.2],
+            Self::Psi => vec![-90.0, -60.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0, 60.0, 90.0],
             Self::Mass => vec![1.0, 5.8, 10.0, 19.7, 50.0, 100.0, 131.0, 200.0],
         }
     }
@@ -155,12 +135,7 @@ pub struct SweepRow {
 }
 
 /// Sweeps `parameter` over `values` around `nominal` (in parallel; rows in the order of `values`).
-pub fn sweep(
-    nominal: &PinchSetup,
-    parameter: Parameter,
-    values: &[f64],
-    opts: &ScoreOptions,
-) -> Vec<SweepRow> {
+pub fn sweep(nominal: &PinchSetup, parameter: Parameter, values: &[f64], opts: &ScoreOptions) -> Vec<SweepRow> {
     let nominal_value = parameter.nominal(nominal);
     values
         .par_iter()
@@ -186,10 +161,7 @@ pub fn sweep(
 
 /// Writes rows as CSV (header `parameter,value,unit,nominal,lambda_min,class,softest_mode_hz,note`).
 pub fn write_csv(rows: &[SweepRow], out: &mut impl std::io::Write) -> std::io::Result<()> {
-    writeln!(
-        out,
-        "parameter,value,unit,nominal,lambda_min,class,softest_mode_hz,note"
-    )?;
+    writeln!(out, "parameter,value,unit,nominal,lambda_min,class,softest_mode_hz,note")?;
     for r in rows {
         let opt = |x: Option<f64>| x.map(|v| format!("{v:.9e}")).unwrap_or_default();
         let note = r.note.as_deref().unwrap_or("").replace('"', "'");

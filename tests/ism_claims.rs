@@ -1,12 +1,13 @@
 //! The claims of ism.md §6 and the paper, checked against this implementation's numbers.
 
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix6, SymmetricEigen, Vector2, Vector3};
 use nozzle_grasp::error::{ContactError, ScoreError};
 use nozzle_grasp::models;
 use nozzle_grasp::score::{
-    self, Contact, FingerShape, Fingertip, Grasp, MassProperties, Material, PinchParams,
-    PinchScorer, ScoreOptions, StabilityClass, StiffnessOverride, evaluate, evaluate_pinch,
-    pinch_grasp,
+    self, Contact, FingerShape, Fingertip, Grasp, MassProperties, Material, PinchParams, PinchScorer, ScoreOptions,
+    StabilityClass, StiffnessOverride, evaluate, evaluate_pinch, pinch_grasp,
 };
 
 const F: f64 = 180.0;
@@ -38,14 +39,7 @@ fn star24c() -> models::Target {
 
 fn lambda_min(p: &PinchParams) -> f64 {
     let t = star24c();
-    evaluate_pinch(
-        &t.mass,
-        &t.wall_site(0.01, 0.0),
-        p,
-        &ScoreOptions::default(),
-    )
-    .unwrap()
-    .lambda_min
+    evaluate_pinch(&t.mass, &t.wall_site(0.01, 0.0), p, &ScoreOptions::default()).unwrap().lambda_min
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -55,15 +49,9 @@ fn rel(a: f64, b: f64) -> f64 {
 /// Symmetric eigenvalues are computed to ~ε·max|λ| absolute (Weyl); with λ_max/λ_min ≈ 2e7 here that is ~1e-9
 /// of λ_min. Compare spectra against that scale.
 fn assert_same_spectrum(a: &[f64], b: &[f64], what: &str) {
-    let scale = b
-        .iter()
-        .filter(|x| x.is_finite())
-        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let scale = b.iter().filter(|x| x.is_finite()).fold(0.0f64, |m, x| m.max(x.abs()));
     for (x, y) in a.iter().zip(b) {
-        assert!(
-            (x - y).abs() <= 1e-12 * scale || x == y,
-            "{what}: {a:?} vs {b:?}"
-        );
+        assert!((x - y).abs() <= 1e-12 * scale || x == y, "{what}: {a:?} vs {b:?}");
     }
 }
 
@@ -94,10 +82,7 @@ fn closed_form_grasp(t: f64, kn: f64, kt: f64, kth: f64, f1: f64, f2: f64) -> Gr
         stiffness: StiffnessOverride::full(kn, kt, kth),
     };
     Grasp {
-        contacts: vec![
-            c(t / 2.0, 1.0, 1.0 / r1, f1),
-            c(-t / 2.0, -1.0, -1.0 / r2, f2),
-        ],
+        contacts: vec![c(t / 2.0, 1.0, 1.0 / r1, f1), c(-t / 2.0, -1.0, -1.0 / r2, f2)],
         body: body(),
         reference_point: Vector3::zeros(),
         gravity: Vector3::zeros(),
@@ -107,11 +92,7 @@ fn closed_form_grasp(t: f64, kn: f64, kt: f64, kth: f64, f1: f64, f2: f64) -> Gr
 #[test]
 fn closed_form_entries_at_zero_thickness() {
     let (kn, kt, kth) = (2.5e7, 2.0e7, 2.5);
-    let s = evaluate(
-        &closed_form_grasp(0.0, kn, kt, kth, F, F),
-        &ScoreOptions::default(),
-    )
-    .unwrap();
+    let s = evaluate(&closed_form_grasp(0.0, kn, kt, kth, F, F), &ScoreOptions::default()).unwrap();
     let k = s.stiffness_matrix;
     let (r1, r2) = (R, R);
     let kf = 1.0 / RF;
@@ -128,11 +109,7 @@ fn closed_form_entries_at_zero_thickness() {
         ((4, 0), F * (q1 - q2)),
     ];
     for ((i, j), v) in expect {
-        assert!(
-            (k[i][j] - v).abs() <= 1e-9 * v.abs().max(1.0),
-            "K[{i},{j}] = {} vs closed form {v}",
-            k[i][j]
-        );
+        assert!((k[i][j] - v).abs() <= 1e-9 * v.abs().max(1.0), "K[{i},{j}] = {} vs closed form {v}", k[i][j]);
     }
     // Every other entry is zero.
     for i in 0..6 {
@@ -148,47 +125,23 @@ fn closed_form_entries_at_zero_thickness() {
 fn wall_thickness_adds_kt_t_squared_over_two_to_rolling() {
     let (kn, kt, kth) = (2.5e7, 2.0e7, 2.5);
     let t = 0.002;
-    let k0 = evaluate(
-        &closed_form_grasp(0.0, kn, kt, kth, F, F),
-        &ScoreOptions::default(),
-    )
-    .unwrap()
-    .stiffness_matrix;
-    let k1 = evaluate(
-        &closed_form_grasp(t, kn, kt, kth, F, F),
-        &ScoreOptions::default(),
-    )
-    .unwrap()
-    .stiffness_matrix;
+    let k0 = evaluate(&closed_form_grasp(0.0, kn, kt, kth, F, F), &ScoreOptions::default()).unwrap().stiffness_matrix;
+    let k1 = evaluate(&closed_form_grasp(t, kn, kt, kth, F, F), &ScoreOptions::default()).unwrap().stiffness_matrix;
     for i in [3, 4] {
         let added = k1[i][i] - k0[i][i];
         // The lever-arm term dominates; the curvature terms move by O(F_n t) ≪ k_t t²/2 = 40 N·m/rad.
-        assert!(
-            rel(added, kt * t * t / 2.0) < 0.02,
-            "axis {i}: added {added}"
-        );
+        assert!(rel(added, kt * t * t / 2.0) < 0.02, "axis {i}: added {added}");
     }
 }
 
 #[test]
 fn per_contact_table_through_the_pinch_builder() {
     let t = star24c();
-    let s = evaluate_pinch(
-        &t.mass,
-        &t.wall_site(0.01, 0.0),
-        &params(RF, R, 0.002, F, 0.0),
-        &ScoreOptions::default(),
-    )
-    .unwrap();
+    let s = evaluate_pinch(&t.mass, &t.wall_site(0.01, 0.0), &params(RF, R, 0.002, F, 0.0), &ScoreOptions::default())
+        .unwrap();
     let (o, i) = (&s.contacts[0], &s.contacts[1]);
-    for (c, kn, kt, kth, a) in [
-        (o, 2.46e7, 1.98e7, 2.16, 0.314e-3),
-        (i, 2.68e7, 2.15e7, 2.80, 0.342e-3),
-    ] {
-        assert!(
-            rel(c.k_n, kn) < 0.01 && rel(c.k_t, kt) < 0.01 && rel(c.k_theta, kth) < 0.01,
-            "{c:?}"
-        );
+    for (c, kn, kt, kth, a) in [(o, 2.46e7, 1.98e7, 2.16, 0.314e-3), (i, 2.68e7, 2.15e7, 2.80, 0.342e-3)] {
+        assert!(rel(c.k_n, kn) < 0.01 && rel(c.k_t, kt) < 0.01 && rel(c.k_theta, kth) < 0.01, "{c:?}");
         assert!(rel(c.contact_radius.unwrap(), a) < 0.01);
     }
 }
@@ -197,10 +150,7 @@ fn per_contact_table_through_the_pinch_builder() {
 #[test]
 fn claim1_lambda_min_grows_about_linearly_with_force() {
     let forces = [50.0, 100.0, 180.0, 250.0, 360.0];
-    let l: Vec<f64> = forces
-        .iter()
-        .map(|&f| lambda_min(&params(RF, R, 0.002, f, 0.0)))
-        .collect();
+    let l: Vec<f64> = forces.iter().map(|&f| lambda_min(&params(RF, R, 0.002, f, 0.0))).collect();
     assert!(l.windows(2).all(|w| w[1] > w[0]), "{l:?}");
     let slope = (l[4] / l[0]).ln() / (forces[4] / forces[0]).ln();
     assert!((0.8..=1.2).contains(&slope), "log-log slope {slope}");
@@ -212,13 +162,9 @@ fn claim2_lambda_min_inverse_to_mass() {
     let t = star24c();
     let site = t.wall_site(0.01, 0.0);
     let p = params(RF, R, 0.002, F, 0.0);
-    let l1 = evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default())
-        .unwrap()
-        .lambda_min;
+    let l1 = evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default()).unwrap().lambda_min;
     for s in [0.25, 3.0, 131.0 / 19.7] {
-        let ls = evaluate_pinch(&t.mass.scaled(s), &site, &p, &ScoreOptions::default())
-            .unwrap()
-            .lambda_min;
+        let ls = evaluate_pinch(&t.mass.scaled(s), &site, &p, &ScoreOptions::default()).unwrap().lambda_min;
         assert!(rel(ls * s, l1) < 1e-8, "scale {s}: {ls} vs {l1}");
     }
     // Across the three STAR motors (own inertia each), heavier is less stable at the same pinch.
@@ -226,14 +172,7 @@ fn claim2_lambda_min_inverse_to_mass() {
         .iter()
         .map(|n| {
             let t = models::target(n).unwrap();
-            evaluate_pinch(
-                &t.mass,
-                &t.wall_site(0.01, 0.0),
-                &p,
-                &ScoreOptions::default(),
-            )
-            .unwrap()
-            .lambda_min
+            evaluate_pinch(&t.mass, &t.wall_site(0.01, 0.0), &p, &ScoreOptions::default()).unwrap().lambda_min
         })
         .collect();
     assert!(ls[0] > ls[1] && ls[1] > ls[2], "{ls:?}");
@@ -243,48 +182,19 @@ fn claim2_lambda_min_inverse_to_mass() {
 #[test]
 fn claim3_lambda_min_grows_as_finger_radius_approaches_nozzle_radius() {
     let rfs = [0.002, 0.005, 0.008, 0.01, 0.012, 0.02, 0.03, 0.035, 0.038];
-    let l: Vec<f64> = rfs
-        .iter()
-        .map(|&rf| lambda_min(&params(rf, R, 0.002, F, 0.0)))
-        .collect();
+    let l: Vec<f64> = rfs.iter().map(|&rf| lambda_min(&params(rf, R, 0.002, F, 0.0))).collect();
     assert!(l.windows(2).all(|w| w[1] > w[0]), "{l:?}");
     // Paper's Table 2 fingertips: 8 < 10 < 12 mm.
     let t = star24c();
     let site = t.wall_site(0.01, 0.0);
     let r2 = R - 0.001;
-    let e = evaluate_pinch(
-        &t.mass,
-        &site,
-        &params(0.045, R, 0.002, F, 0.0),
-        &ScoreOptions::default(),
-    )
-    .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            ScoreError::Contact(ContactError::NotSingleContact { index: 1, .. })
-        ),
-        "{e}"
-    );
-    let e = evaluate_pinch(
-        &t.mass,
-        &site,
-        &params(r2, R, 0.002, F, 0.0),
-        &ScoreOptions::default(),
-    )
-    .unwrap_err();
-    assert!(
-        matches!(
-            e,
-            ScoreError::Contact(ContactError::Singular { index: 1, .. })
-        ),
-        "{e}"
-    );
+    let e = evaluate_pinch(&t.mass, &site, &params(0.045, R, 0.002, F, 0.0), &ScoreOptions::default()).unwrap_err();
+    assert!(matches!(e, ScoreError::Contact(ContactError::NotSingleContact { index: 1, .. })), "{e}");
+    let e = evaluate_pinch(&t.mass, &site, &params(r2, R, 0.002, F, 0.0), &ScoreOptions::default()).unwrap_err();
+    assert!(matches!(e, ScoreError::Contact(ContactError::Singular { index: 1, .. })), "{e}");
     // Smaller nozzle radius (same fingertip) is stabler too.
-    let lr: Vec<f64> = [0.2, 0.1, 0.05, 0.04, 0.02, 0.015]
-        .iter()
-        .map(|&r| lambda_min(&params(RF, r, 0.002, F, 0.0)))
-        .collect();
+    let lr: Vec<f64> =
+        [0.2, 0.1, 0.05, 0.04, 0.02, 0.015].iter().map(|&r| lambda_min(&params(RF, r, 0.002, F, 0.0))).collect();
     assert!(lr.windows(2).all(|w| w[1] > w[0]), "{lr:?}");
 }
 
@@ -293,21 +203,11 @@ fn claim3_lambda_min_grows_as_finger_radius_approaches_nozzle_radius() {
 fn claim4_psi_has_no_effect_for_spherical_tips() {
     let t = star24c();
     let site = t.wall_site(0.01, 0.0);
-    let s0 = evaluate_pinch(
-        &t.mass,
-        &site,
-        &params(RF, R, 0.002, F, 0.0),
-        &ScoreOptions::default(),
-    )
-    .unwrap();
+    let s0 = evaluate_pinch(&t.mass, &site, &params(RF, R, 0.002, F, 0.0), &ScoreOptions::default()).unwrap();
     for psi_deg in [-90.0f64, -30.0, -7.0, 20.0, 45.0, 180.0] {
-        let s = evaluate_pinch(
-            &t.mass,
-            &site,
-            &params(RF, R, 0.002, F, psi_deg.to_radians()),
-            &ScoreOptions::default(),
-        )
-        .unwrap();
+        let s =
+            evaluate_pinch(&t.mass, &site, &params(RF, R, 0.002, F, psi_deg.to_radians()), &ScoreOptions::default())
+                .unwrap();
         assert_same_spectrum(&s.eigenvalues, &s0.eigenvalues, &format!("psi {psi_deg}"));
         assert!(rel(s.lambda_min, s0.lambda_min) < 1e-8);
         for i in 0..6 {
@@ -348,10 +248,7 @@ fn claim5_planar_tips_marginal_at_zero_thickness() {
     assert_eq!(s0.class, StabilityClass::Marginal, "{:?}", s0.eigenvalues);
     assert_eq!(s0.rigid_modes, 1);
     assert!(s0.eigenvalues[5].is_infinite());
-    assert!(matches!(
-        s0.contacts[1].contact_model,
-        score::ContactModel::PlanarLimit { concave: true, .. }
-    ));
+    assert!(matches!(s0.contacts[1].contact_model, score::ContactModel::PlanarLimit { concave: true, .. }));
     let thin = planar(0.0005);
     let thick = planar(0.002);
     assert_eq!(thick.class, StabilityClass::Stable);
@@ -360,10 +257,7 @@ fn claim5_planar_tips_marginal_at_zero_thickness() {
     let mut p = params(RF, R, 0.002, F, 0.0);
     p.finger.shape = FingerShape::Planar;
     let e = evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default()).unwrap_err();
-    assert!(
-        matches!(e, ScoreError::Contact(ContactError::NeedsStiffness { .. })),
-        "{e}"
-    );
+    assert!(matches!(e, ScoreError::Contact(ContactError::NeedsStiffness { .. })), "{e}");
 }
 
 /// Claim 6: elasticity moves the large eigenvalues far more than λ_min.
@@ -374,9 +268,7 @@ fn claim6_elasticity_moves_large_eigenvalues_more_than_lambda_min() {
     let with = |e: f64| {
         let mut p = params(RF, R, 0.002, F, 0.0);
         p.finger.material = Material::new("m", e, 0.33);
-        evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default())
-            .unwrap()
-            .eigenvalues
+        evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default()).unwrap().eigenvalues
     };
     let (stiff, soft) = (with(70e9), with(3.5e9));
     let d_max = rel(soft[5], stiff[5]);
@@ -392,18 +284,10 @@ fn skew(v: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
 /// Claim 7: K_o symmetric exactly at equilibrium; unequal forces give antisymmetric entries ±(F₁ − F₂).
 #[test]
 fn claim7_symmetric_at_equilibrium_only() {
-    let ok = evaluate(
-        &closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, F, F),
-        &ScoreOptions::default(),
-    )
-    .unwrap();
+    let ok = evaluate(&closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, F, F), &ScoreOptions::default()).unwrap();
     assert!(ok.balanced && ok.asymmetry < 1e-15, "{}", ok.asymmetry);
     let (f1, f2) = (180.0, 150.0);
-    let s = evaluate(
-        &closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, f1, f2),
-        &ScoreOptions::default(),
-    )
-    .unwrap();
+    let s = evaluate(&closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, f1, f2), &ScoreOptions::default()).unwrap();
     assert!(!s.balanced);
     let k = Matrix6::from_fn(|i, j| s.stiffness_matrix[i][j]);
     let w = s.net_wrench;
@@ -415,11 +299,7 @@ fn claim7_symmetric_at_equilibrium_only() {
     expect.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&f));
     expect.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&f));
     expect.fixed_view_mut::<3, 3>(3, 3).copy_from(&skew(&m));
-    assert!(
-        (k - k.transpose() - expect).norm() < 1e-9,
-        "{}",
-        k - k.transpose()
-    );
+    assert!((k - k.transpose() - expect).norm() < 1e-9, "{}", k - k.transpose());
     assert!(((k - k.transpose())[(0, 4)].abs() - (f1 - f2)).abs() < 1e-9);
 }
 
@@ -435,20 +315,13 @@ fn asymmetry_matches_net_wrench_with_gravity() {
     assert!(!s.balanced);
     let k = Matrix6::from_fn(|i, j| s.stiffness_matrix[i][j]);
     let w = s.net_wrench;
-    let (f, m) = (
-        Vector3::new(w[0], w[1], w[2]),
-        Vector3::new(w[3], w[4], w[5]),
-    );
+    let (f, m) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
     assert!((f - Vector3::new(0.0, -9.81 * 19.7, -10.0)).norm() < 1e-9);
     let mut expect = Matrix6::zeros();
     expect.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&f));
     expect.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&f));
     expect.fixed_view_mut::<3, 3>(3, 3).copy_from(&skew(&m));
-    assert!(
-        (k - k.transpose() - expect).norm() < 1e-9 * k.norm(),
-        "{}",
-        k - k.transpose() - expect
-    );
+    assert!((k - k.transpose() - expect).norm() < 1e-9 * k.norm(), "{}", k - k.transpose() - expect);
 }
 
 /// Claim 8: the generalised λ do not move with O_w; eig(K_o) does.
@@ -456,14 +329,9 @@ fn asymmetry_matches_net_wrench_with_gravity() {
 fn claim8_generalised_eigenvalues_invariant_to_reference_point() {
     let mut g = closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, F, F);
     let s0 = evaluate(&g, &ScoreOptions::default()).unwrap();
-    let plain0 =
-        SymmetricEigen::new(Matrix6::from_fn(|i, j| s0.stiffness_matrix[i][j])).eigenvalues;
+    let plain0 = SymmetricEigen::new(Matrix6::from_fn(|i, j| s0.stiffness_matrix[i][j])).eigenvalues;
     let scale = s0.eigenvalues[5];
-    for o in [
-        Vector3::new(0.3, -0.2, 1.0),
-        Vector3::new(0.0, -0.52, -0.19),
-        Vector3::new(-2.0, 5.0, 0.5),
-    ] {
+    for o in [Vector3::new(0.3, -0.2, 1.0), Vector3::new(0.0, -0.52, -0.19), Vector3::new(-2.0, 5.0, 0.5)] {
         g.reference_point = o;
         let s = evaluate(&g, &ScoreOptions::default()).unwrap();
         // The mathematics: K_o and M both about O_w, reduced directly (no COM shortcut). Doubles lose digits to
@@ -472,30 +340,18 @@ fn claim8_generalised_eigenvalues_invariant_to_reference_point() {
         let m = Matrix6::from_fn(|i, j| s.mass_matrix[i][j]);
         let direct = score::Metric::new(&m).unwrap().eigenvalues(&k);
         for (a, b) in direct.iter().zip(&s0.eigenvalues) {
-            assert!(
-                (a - b).abs() < 1e-9 * scale,
-                "O_w {o}: {direct:?} vs {:?}",
-                s0.eigenvalues
-            );
+            assert!((a - b).abs() < 1e-9 * scale, "O_w {o}: {direct:?} vs {:?}", s0.eigenvalues);
         }
         // The evaluation (solved about the COM) is independent of O_w to round-off of λ itself.
         for (a, b) in s.eigenvalues.iter().zip(&s0.eigenvalues) {
-            assert!(
-                rel(*a, *b) < 1e-9,
-                "O_w {o}: {:?} vs {:?}",
-                s.eigenvalues,
-                s0.eigenvalues
-            );
+            assert!(rel(*a, *b) < 1e-9, "O_w {o}: {:?} vs {:?}", s.eigenvalues, s0.eigenvalues);
         }
         let plain = SymmetricEigen::new(k).eigenvalues;
         let mut a: Vec<f64> = plain.iter().copied().collect();
         let mut b: Vec<f64> = plain0.iter().copied().collect();
         a.sort_by(f64::total_cmp);
         b.sort_by(f64::total_cmp);
-        assert!(
-            a.iter().zip(&b).any(|(x, y)| rel(*x, *y) > 1e-3),
-            "eig(K_o) should move with O_w"
-        );
+        assert!(a.iter().zip(&b).any(|(x, y)| rel(*x, *y) > 1e-3), "eig(K_o) should move with O_w");
     }
 }
 
@@ -504,11 +360,7 @@ fn pinch_fast_path_matches_full_evaluation() {
     for name in ["star13b", "star24c", "star48b"] {
         let t = models::target(name).unwrap();
         let scorer = PinchScorer::new(&t.mass).unwrap();
-        for (depth, az, psi, rf) in [
-            (0.0, 0.0, 0.0, 0.01),
-            (0.02, 1.0, 0.3, 0.008),
-            (0.05, -2.0, -0.5, 0.012),
-        ] {
+        for (depth, az, psi, rf) in [(0.0, 0.0, 0.0, 0.01), (0.02, 1.0, 0.3, 0.008), (0.05, -2.0, -0.5, 0.012)] {
             let site = t.wall_site(depth, az);
             let p = params(rf, site.hoop_radius, t.nozzle.wall_thickness, F, psi);
             let full = evaluate_pinch(&t.mass, &site, &p, &ScoreOptions::default()).unwrap();
@@ -520,10 +372,7 @@ fn pinch_fast_path_matches_full_evaluation() {
                 "{name}: {lmin} vs {}",
                 full.lambda_min
             );
-            assert_eq!(
-                scorer.is_stable(&site, &p).unwrap(),
-                full.class == StabilityClass::Stable
-            );
+            assert_eq!(scorer.is_stable(&site, &p).unwrap(), full.class == StabilityClass::Stable);
         }
     }
 }
@@ -531,12 +380,7 @@ fn pinch_fast_path_matches_full_evaluation() {
 #[test]
 fn pinch_grasp_is_in_equilibrium_in_the_pinch_frame() {
     let t = star24c();
-    let g = pinch_grasp(
-        &t.mass,
-        &t.wall_site(0.01, 0.3),
-        &params(RF, R, 0.002, F, 0.2),
-    )
-    .unwrap();
+    let g = pinch_grasp(&t.mass, &t.wall_site(0.01, 0.3), &params(RF, R, 0.002, F, 0.2)).unwrap();
     assert_eq!(g.contacts.len(), 2);
     assert!((g.contacts[0].position - Vector3::new(0.0, 0.0, 0.001)).norm() < 1e-15);
     let s = evaluate(&g, &ScoreOptions::default()).unwrap();

@@ -5,6 +5,7 @@ pub mod target;
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use serde::Deserialize;
 
@@ -37,14 +38,20 @@ fn normalise(name: &str) -> String {
     name.trim().to_ascii_lowercase().replace(['_', ' '], "-")
 }
 
+fn material_table() -> &'static BTreeMap<String, MaterialEntry> {
+    static TABLE: OnceLock<BTreeMap<String, MaterialEntry>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        toml::from_str(MATERIALS_TOML).expect("models/materials/materials.toml is valid (checked by tests)")
+    })
+}
+
 /// Looks up a shipped material by name or alias (case-insensitive).
 pub fn material(name: &str) -> Result<Material, InputError> {
-    let table: BTreeMap<String, MaterialEntry> = toml::from_str(MATERIALS_TOML)
-        .expect("models/materials/materials.toml is valid (checked by tests)");
+    let table = material_table();
     let want = normalise(name);
-    for (key, e) in &table {
+    for (key, e) in table {
         if normalise(key) == want || e.aliases.iter().any(|a| normalise(a) == want) {
-            return Ok(Material::new(key, e.youngs_modulus, e.poisson_ratio));
+            return Ok(Material::new(key.as_str(), e.youngs_modulus, e.poisson_ratio));
         }
     }
     Err(InputError::UnknownModel {
@@ -55,10 +62,8 @@ pub fn material(name: &str) -> Result<Material, InputError> {
 }
 
 /// Names of the shipped materials.
-pub fn material_names() -> Vec<String> {
-    let table: BTreeMap<String, MaterialEntry> =
-        toml::from_str(MATERIALS_TOML).expect("valid materials file");
-    table.into_keys().collect()
+pub fn material_names() -> Vec<&'static str> {
+    material_table().keys().map(String::as_str).collect()
 }
 
 /// Loads a target by shipped name (`star13b`, `star24c`, `star48b`, case-insensitive, dashes ignored) or from a
@@ -70,10 +75,7 @@ pub fn target(name_or_path: &str) -> Result<Target, InputError> {
     }
     let path = Path::new(name_or_path);
     if path.exists() || name_or_path.ends_with(".toml") {
-        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io {
-            path: path.into(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
         return Target::from_toml(&text, path);
     }
     Err(InputError::UnknownModel {
@@ -94,16 +96,8 @@ mod tests {
     fn materials_resolve_by_name_and_alias() {
         let al = material("Aluminum").unwrap();
         assert_eq!((al.youngs_modulus, al.poisson_ratio), (68.9e9, 0.33));
-        assert_eq!(
-            material("ti-6al-4v").unwrap().name.as_deref(),
-            Some("titanium")
-        );
-        assert!(
-            material("unobtainium")
-                .unwrap_err()
-                .to_string()
-                .contains("aluminium")
-        );
+        assert_eq!(material("ti-6al-4v").unwrap().name, Some("titanium"));
+        assert!(material("unobtainium").unwrap_err().to_string().contains("aluminium"));
         assert_eq!(material_names().len(), 4);
     }
 
@@ -114,9 +108,6 @@ mod tests {
             t.mass.validate().unwrap();
         }
         assert!(target("STAR-24C").is_ok());
-        assert!(matches!(
-            target("star99"),
-            Err(InputError::UnknownModel { .. })
-        ));
+        assert!(matches!(target("star99"), Err(InputError::UnknownModel { .. })));
     }
 }

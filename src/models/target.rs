@@ -181,11 +181,7 @@ impl Nozzle {
 
     fn validate(&self) -> Result<(), String> {
         let pos = |v: f64, f: &str| -> Result<(), String> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("nozzle.{f} must be positive (m), got {v}"))
-            }
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("nozzle.{f} must be positive (m), got {v}")) }
         };
         pos(self.exit_radius, "exit_radius")?;
         pos(self.throat_radius, "throat_radius")?;
@@ -246,10 +242,7 @@ fn rings_mass_properties(rings: &[(f64, f64, f64)]) -> MassProperties {
     let m: f64 = rings.iter().map(|r| r.2).sum();
     let zc = rings.iter().map(|r| r.0 * r.2).sum::<f64>() / m;
     let izz: f64 = rings.iter().map(|(_, r, dm)| dm * r * r).sum();
-    let ixx: f64 = rings
-        .iter()
-        .map(|(z, r, dm)| dm * (0.5 * r * r + (z - zc).powi(2)))
-        .sum();
+    let ixx: f64 = rings.iter().map(|(z, r, dm)| dm * (0.5 * r * r + (z - zc).powi(2))).sum();
     MassProperties {
         mass: m,
         com: Vector3::new(0.0, 0.0, zc),
@@ -260,23 +253,18 @@ fn rings_mass_properties(rings: &[(f64, f64, f64)]) -> MassProperties {
 impl Target {
     /// Parses a target TOML (`path` names it in errors).
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, InputError> {
-        let f: TargetFile =
-            toml::from_str(text).map_err(|e| InputError::invalid(path, e.to_string()))?;
+        let f: TargetFile = toml::from_str(text).map_err(|e| InputError::invalid(path, e.to_string()))?;
         let bad = |m: String| InputError::invalid(path, m);
         let exit_half_angle = match (f.nozzle.profile, f.nozzle.exit_half_angle_deg) {
-            (NozzleProfile::Cone, None) => {
-                ((f.nozzle.exit_radius - f.nozzle.throat_radius) / f.nozzle.length).atan()
-            }
+            (NozzleProfile::Cone, None) => ((f.nozzle.exit_radius - f.nozzle.throat_radius) / f.nozzle.length).atan(),
             (NozzleProfile::Cone, Some(_)) => {
-                return Err(bad(
-                    "nozzle.exit_half_angle_deg applies to a bell; a cone's follows from its radii"
-                        .into(),
-                ));
+                return Err(
+                    bad("nozzle.exit_half_angle_deg applies to a bell; a cone's follows from its radii".into()),
+                );
             }
             (NozzleProfile::Bell, a) => a.map(f64::to_radians).unwrap_or(DEFAULT_BELL_EXIT_ANGLE),
         };
-        let material = super::material(&f.nozzle.material)
-            .map_err(|e| bad(format!("nozzle.material: {e}")))?;
+        let material = super::material(&f.nozzle.material).map_err(|e| bad(format!("nozzle.material: {e}")))?;
         let nozzle = Nozzle {
             exit_radius: f.nozzle.exit_radius,
             throat_radius: f.nozzle.throat_radius,
@@ -290,78 +278,39 @@ impl Target {
         let (mass, mass_source) = match (&f.mass_model, &f.mass_properties, &f.case) {
             (_, Some(mp), _) => {
                 if f.mass_model.is_some() {
-                    return Err(bad(
-                        "give either [mass_model] or [mass_properties], not both".into(),
-                    ));
+                    return Err(bad("give either [mass_model] or [mass_properties], not both".into()));
                 }
                 let i = Matrix3::from_fn(|r, c| mp.inertia[r][c]);
-                (
-                    MassProperties {
-                        mass: mp.mass,
-                        com: Vector3::from(mp.com),
-                        inertia: i,
-                    },
-                    "given",
-                )
+                (MassProperties { mass: mp.mass, com: Vector3::from(mp.com), inertia: i }, "given")
             }
             (Some(mm), None, Some(case)) => {
-                if !(mm.dry_mass > 0.0
-                    && mm.nozzle_mass_fraction > 0.0
-                    && mm.nozzle_mass_fraction < 1.0)
-                {
-                    return Err(bad(
-                        "mass_model: dry_mass must be > 0 and nozzle_mass_fraction in (0, 1)"
-                            .into(),
-                    ));
+                if !(mm.dry_mass > 0.0 && mm.nozzle_mass_fraction > 0.0 && mm.nozzle_mass_fraction < 1.0) {
+                    return Err(bad("mass_model: dry_mass must be > 0 and nozzle_mass_fraction in (0, 1)".into()));
                 }
                 if !(case.diameter > 0.0 && case.overall_length > nozzle.length) {
-                    return Err(bad(
-                        "case: diameter must be > 0 and overall_length longer than nozzle.length"
-                            .into(),
-                    ));
+                    return Err(bad("case: diameter must be > 0 and overall_length longer than nozzle.length".into()));
                 }
-                (
-                    Self::shell_model(&nozzle, case, mm.dry_mass, mm.nozzle_mass_fraction),
-                    "shell mass model",
-                )
+                (Self::shell_model(&nozzle, case, mm.dry_mass, mm.nozzle_mass_fraction), "shell mass model")
             }
             (Some(_), None, None) => return Err(bad("[mass_model] needs a [case] section".into())),
             (None, None, _) => {
-                return Err(bad(
-                    "missing [mass_model] (with [case]) or [mass_properties]".into(),
-                ));
+                return Err(bad("missing [mass_model] (with [case]) or [mass_properties]".into()));
             }
         };
-        mass.validate()
-            .map_err(|e| bad(format!("mass_properties: {e}")))?;
-        Ok(Self {
-            name: f.name,
-            nozzle,
-            case: f.case,
-            mass,
-            mass_source,
-        })
+        mass.validate().map_err(|e| bad(format!("mass_properties: {e}")))?;
+        Ok(Self { name: f.name, nozzle, case: f.case, mass, mass_source })
     }
 
     /// The shell mass model: a thin capsule case shell from the nozzle's throat plane forward, holding
     /// (1 − fraction) of the dry mass, and a thin nozzle shell along the inner contour holding the rest.
-    pub fn shell_model(
-        nozzle: &Nozzle,
-        case: &Case,
-        dry_mass: f64,
-        nozzle_fraction: f64,
-    ) -> MassProperties {
+    pub fn shell_model(nozzle: &Nozzle, case: &Case, dry_mass: f64, nozzle_fraction: f64) -> MassProperties {
         let case_len = case.overall_length - nozzle.length;
         let mut rings = shell_rings(
             &capsule_profile(case.diameter / 2.0, case_len, -nozzle.length),
             dry_mass * (1.0 - nozzle_fraction),
             20,
         );
-        rings.extend(shell_rings(
-            &nozzle.contour(64),
-            dry_mass * nozzle_fraction,
-            8,
-        ));
+        rings.extend(shell_rings(&nozzle.contour(64), dry_mass * nozzle_fraction, 8));
         rings_mass_properties(&rings)
     }
 
@@ -396,28 +345,15 @@ mod tests {
     #[test]
     fn shell_model_reproduces_the_inertias_of_ism_section_7() {
         // (name, mass, I_xx, I_zz) from ism.md §7; the model there is the same shell model.
-        for (name, m, ixx, izz) in [
-            ("star13b", 5.8, 0.258, 0.097),
-            ("star24c", 19.7, 2.50, 1.03),
-            ("star48b", 131.0, 65.5, 28.1),
-        ] {
+        for (name, m, ixx, izz) in
+            [("star13b", 5.8, 0.258, 0.097), ("star24c", 19.7, 2.50, 1.03), ("star48b", 131.0, 65.5, 28.1)]
+        {
             let t = crate::models::target(name).unwrap();
             assert!((t.mass.mass - m).abs() < 1e-9 * m);
             let i = t.mass.inertia;
-            assert!(
-                (i[(0, 0)] / ixx - 1.0).abs() < 0.02,
-                "{name} I_xx {}",
-                i[(0, 0)]
-            );
-            assert!(
-                (i[(2, 2)] / izz - 1.0).abs() < 0.02,
-                "{name} I_zz {}",
-                i[(2, 2)]
-            );
-            assert!(
-                t.mass.com.z < -t.nozzle.length,
-                "{name}: the COM lies inside the case"
-            );
+            assert!((i[(0, 0)] / ixx - 1.0).abs() < 0.02, "{name} I_xx {}", i[(0, 0)]);
+            assert!((i[(2, 2)] / izz - 1.0).abs() < 0.02, "{name} I_zz {}", i[(2, 2)]);
+            assert!(t.mass.com.z < -t.nozzle.length, "{name}: the COM lies inside the case");
         }
     }
 
@@ -439,10 +375,7 @@ mod tests {
             let r = Matrix3::from_columns(&[s.circumferential, s.generator, s.normal]);
             assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
             assert!((r.determinant() - 1.0).abs() < 1e-12);
-            assert!(
-                s.normal.dot(&s.point.xy().push(0.0)) > 0.0,
-                "normal points away from the axis"
-            );
+            assert!(s.normal.dot(&s.point.xy().push(0.0)) > 0.0, "normal points away from the axis");
             assert!(s.hoop_radius > s.inner_radius);
         }
     }
@@ -461,13 +394,8 @@ mod tests {
     #[test]
     fn malformed_target_files_name_the_problem() {
         let p = Path::new("t.toml");
-        let e = Target::from_toml("name = 'x'\n[nozzle]\nexit_radius = 0.1\n", p)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("t.toml") && e.contains("throat_radius"),
-            "{e}"
-        );
+        let e = Target::from_toml("name = 'x'\n[nozzle]\nexit_radius = 0.1\n", p).unwrap_err().to_string();
+        assert!(e.starts_with("t.toml") && e.contains("throat_radius"), "{e}");
         let e = Target::from_toml(
             "name='x'\n[nozzle]\nexit_radius=0.1\nthroat_radius=0.2\nlength=0.1\nwall_thickness=0.002\n[mass_properties]\nmass=1\ncom=[0,0,0]\ninertia=[[1,0,0],[0,1,0],[0,0,1]]\n",
             p,

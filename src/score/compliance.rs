@@ -2,12 +2,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// An isotropic linear-elastic material.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// An isotropic linear-elastic material (`Copy`: the scoring hot path passes it by value).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Material {
     /// Name as listed in `models/materials/materials.toml`, when it came from there.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub name: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<&'static str>,
     /// Young's modulus E (Pa).
     pub youngs_modulus: f64,
     /// Poisson's ratio ν (dimensionless, in (−1, 0.5)).
@@ -16,12 +16,8 @@ pub struct Material {
 
 impl Material {
     /// A named material with Young's modulus `e` (Pa) and Poisson's ratio `nu`.
-    pub fn new(name: &str, e: f64, nu: f64) -> Self {
-        Self {
-            name: Some(name.to_string()),
-            youngs_modulus: e,
-            poisson_ratio: nu,
-        }
+    pub fn new(name: &'static str, e: f64, nu: f64) -> Self {
+        Self { name: Some(name), youngs_modulus: e, poisson_ratio: nu }
     }
 
     /// Shear modulus G = E / (2(1+ν)) (Pa).
@@ -32,16 +28,10 @@ impl Material {
     /// Checks that E > 0 and −1 < ν < 0.5; returns a reason otherwise.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.youngs_modulus.is_finite() && self.youngs_modulus > 0.0) {
-            return Err(format!(
-                "youngs_modulus must be a positive number of pascals, got {}",
-                self.youngs_modulus
-            ));
+            return Err(format!("youngs_modulus must be a positive number of pascals, got {}", self.youngs_modulus));
         }
         if !(self.poisson_ratio > -1.0 && self.poisson_ratio < 0.5) {
-            return Err(format!(
-                "poisson_ratio must lie in (-1, 0.5), got {}",
-                self.poisson_ratio
-            ));
+            return Err(format!("poisson_ratio must lie in (-1, 0.5), got {}", self.poisson_ratio));
         }
         Ok(())
     }
@@ -65,11 +55,7 @@ pub struct StiffnessOverride {
 impl StiffnessOverride {
     /// All three given.
     pub fn full(k_n: f64, k_t: f64, k_theta: f64) -> Self {
-        Self {
-            normal: Some(k_n),
-            tangential: Some(k_t),
-            torsional: Some(k_theta),
-        }
+        Self { normal: Some(k_n), tangential: Some(k_t), torsional: Some(k_theta) }
     }
 
     /// `true` when all three values are given, so no material model is needed.
@@ -109,14 +95,12 @@ pub struct Compliance {
 
 /// Effective modulus E* with 1/E* = (1−ν₁²)/E₁ + (1−ν₂²)/E₂ (Pa).
 pub fn effective_modulus(a: &Material, b: &Material) -> f64 {
-    1.0 / ((1.0 - a.poisson_ratio.powi(2)) / a.youngs_modulus
-        + (1.0 - b.poisson_ratio.powi(2)) / b.youngs_modulus)
+    1.0 / ((1.0 - a.poisson_ratio.powi(2)) / a.youngs_modulus + (1.0 - b.poisson_ratio.powi(2)) / b.youngs_modulus)
 }
 
 /// Effective shear modulus G* with 1/G* = (2−ν₁)/G₁ + (2−ν₂)/G₂ (Pa).
 pub fn effective_shear_modulus(a: &Material, b: &Material) -> f64 {
-    1.0 / ((2.0 - a.poisson_ratio) / a.shear_modulus()
-        + (2.0 - b.poisson_ratio) / b.shear_modulus())
+    1.0 / ((2.0 - a.poisson_ratio) / a.shear_modulus() + (2.0 - b.poisson_ratio) / b.shear_modulus())
 }
 
 /// Hertz/Mindlin/Lubkin compliances for relative curvatures κ₁, κ₂ > 0 (1/m) under normal force `f_n` (N):
@@ -129,8 +113,7 @@ pub fn hertz(kappa: [f64; 2], f_n: f64, finger: &Material, object: &Material) ->
     Compliance {
         k_n: 2.0 * e_star * a,
         k_t: 8.0 * g_star * a,
-        k_theta: (16.0 / 3.0) * a.powi(3)
-            / (1.0 / finger.shear_modulus() + 1.0 / object.shear_modulus()),
+        k_theta: (16.0 / 3.0) * a.powi(3) / (1.0 / finger.shear_modulus() + 1.0 / object.shear_modulus()),
         contact_radius: Some(a),
         effective_radius: Some(r_e),
         source: ComplianceSource::Hertz,
@@ -182,10 +165,9 @@ mod tests {
         let al = Material::new("al", 70e9, 0.33);
         let outer = hertz([100.0, 1.0 / 0.041 + 100.0], 180.0, &al, &al);
         let inner = hertz([100.0 - 1.0 / 0.039, 100.0], 180.0, &al, &al);
-        for (c, re, a, kn, kt, kth) in [
-            (outer, 8.97e-3, 0.314e-3, 2.46e7, 1.98e7, 2.16),
-            (inner, 11.60e-3, 0.342e-3, 2.68e7, 2.15e7, 2.80),
-        ] {
+        for (c, re, a, kn, kt, kth) in
+            [(outer, 8.97e-3, 0.314e-3, 2.46e7, 1.98e7, 2.16), (inner, 11.60e-3, 0.342e-3, 2.68e7, 2.15e7, 2.80)]
+        {
             assert!(rel(c.effective_radius.unwrap(), re) < 0.01, "R_e {c:?}");
             assert!(rel(c.contact_radius.unwrap(), a) < 0.01, "a {c:?}");
             assert!(rel(c.k_n, kn) < 0.01, "k_n {c:?}");
@@ -209,20 +191,11 @@ mod tests {
     fn overrides_replace_only_given_values() {
         let al = Material::new("al", 70e9, 0.33);
         let c = hertz([100.0, 100.0], 180.0, &al, &al);
-        let o = StiffnessOverride {
-            normal: Some(1.0),
-            ..Default::default()
-        };
+        let o = StiffnessOverride { normal: Some(1.0), ..Default::default() };
         let m = with_overrides(Some(c), &o).unwrap();
-        assert_eq!(
-            (m.k_n, m.k_t, m.source),
-            (1.0, c.k_t, ComplianceSource::Mixed)
-        );
+        assert_eq!((m.k_n, m.k_t, m.source), (1.0, c.k_t, ComplianceSource::Mixed));
         assert!(with_overrides(None, &o).is_none());
         let g = with_overrides(None, &StiffnessOverride::full(1.0, 2.0, 3.0)).unwrap();
-        assert_eq!(
-            (g.k_n, g.k_t, g.k_theta, g.source),
-            (1.0, 2.0, 3.0, ComplianceSource::Given)
-        );
+        assert_eq!((g.k_n, g.k_t, g.k_theta, g.source), (1.0, 2.0, 3.0, ComplianceSource::Given));
     }
 }

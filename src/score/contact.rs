@@ -149,30 +149,15 @@ impl Contact {
         let l_b = object_curvature_matrix(self.object_curvatures, self.psi);
         let sum = l_a + l_b;
         let (mu, _) = sym2_eigen(&(-sum));
-        let scale = self
-            .finger_curvatures
-            .iter()
-            .chain(&self.object_curvatures)
-            .fold(0.0f64, |m, k| m.max(k.abs()));
+        let scale = self.finger_curvatures.iter().chain(&self.object_curvatures).fold(0.0f64, |m, k| m.max(k.abs()));
         let tol = CURVATURE_ZERO_TOL * scale;
         let planar_finger = self.finger_curvatures == [0.0, 0.0];
         let f_n = self.normal_force;
 
         // The four products K_c is built from: L_A S L_B, L_A S, S L_B and S (S = (L_A + L_B)⁻¹).
         let (la_s_lb, la_s, s_lb, s, model, rigid_local, hertz) = if mu[0] > tol {
-            let s = sum.try_inverse().ok_or(ContactError::Singular {
-                index,
-                reason: singular_reason(self),
-            })?;
-            (
-                l_a * s * l_b,
-                l_a * s,
-                s * l_b,
-                s,
-                ContactModel::Hertzian { kappa: mu },
-                vec![],
-                Some(mu),
-            )
+            let s = sum.try_inverse().ok_or_else(|| ContactError::Singular { index, reason: singular_reason(self) })?;
+            (l_a * s * l_b, l_a * s, s * l_b, s, ContactModel::Hertzian { kappa: mu }, vec![], Some(mu))
         } else if planar_finger {
             // Limit κ_A = ε → 0 with L_B = Σ μ_j e_j e_jᵀ: L_A S L_B → 0, L_A S → P_null, S L_B → P_range,
             // S → L_B⁺ − P_null/ε. The divergent part is rolling about Λe (e a null direction): rigid.
@@ -203,21 +188,12 @@ impl Contact {
                 });
             }
             let p_range = Matrix2::identity() - p_null;
-            let model = ContactModel::PlanarLimit {
-                flat_directions: flat,
-                concave,
-            };
+            let model = ContactModel::PlanarLimit { flat_directions: flat, concave };
             (Matrix2::zeros(), p_null, p_range, pinv, model, rigid, None)
         } else if mu[0] < -tol {
-            return Err(ContactError::NotSingleContact {
-                index,
-                reason: indefinite_reason(self),
-            });
+            return Err(ContactError::NotSingleContact { index, reason: indefinite_reason(self) });
         } else {
-            return Err(ContactError::Singular {
-                index,
-                reason: singular_reason(self),
-            });
+            return Err(ContactError::Singular { index, reason: singular_reason(self) });
         };
 
         // Compliance.
@@ -245,12 +221,7 @@ impl Contact {
         let m_o = self.torsional_moment;
         let f_t = self.tangential_force;
         let mut k = Matrix6::zeros();
-        place2(
-            &mut k,
-            0,
-            0,
-            &(la_s_lb * f_n + Matrix2::identity() * comp.k_t),
-        );
+        place2(&mut k, 0, 0, &(la_s_lb * f_n + Matrix2::identity() * comp.k_t));
         place2(&mut k, 0, 3, &(-(la_s * lam) * f_n));
         place2(&mut k, 3, 0, &(la_s_lb * m_o - lam * s_lb * f_n));
         place2(&mut k, 3, 3, &(lam * s * lam * f_n - la_s * lam * m_o));
@@ -270,10 +241,8 @@ impl Contact {
         let frame = self.finger_frame();
         let force = frame * Vector3::new(f_t.x, f_t.y, f_n);
         let moment = frame.column(2) * m_o;
-        let rigid_rotations = rigid_local
-            .iter()
-            .map(|e| (frame.column(0) * e.x + frame.column(1) * e.y).normalize())
-            .collect();
+        let rigid_rotations =
+            rigid_local.iter().map(|e| (frame.column(0) * e.x + frame.column(1) * e.y).normalize()).collect();
         Ok(ContactStiffness {
             k_c: k,
             frame,
@@ -282,7 +251,7 @@ impl Contact {
             model,
             rigid_rotations,
             force,
-            moment: moment.into(),
+            moment,
         })
     }
 }
@@ -331,10 +300,7 @@ mod tests {
     #[test]
     fn finger_frame_is_right_handed_and_pushes_into_the_object() {
         for psi in [-1.0, 0.0, 0.3, 2.0] {
-            let c = Contact {
-                psi,
-                ..base_contact()
-            };
+            let c = Contact { psi, ..base_contact() };
             let r = c.finger_frame();
             assert!((r.determinant() - 1.0).abs() < 1e-12);
             assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
@@ -351,29 +317,20 @@ mod tests {
     #[test]
     fn sanity_values_for_isotropic_contacts() {
         // Convex sphere on sphere: translational −F_n κAκB/(κA+κB), rolling F_n/(κA+κB).
-        let c = Contact {
-            object_curvatures: [40.0, 40.0],
-            ..base_contact()
-        };
+        let c = Contact { object_curvatures: [40.0, 40.0], ..base_contact() };
         let k = c.stiffness(0).unwrap().k_c;
         let (ka, kb, f) = (100.0, 40.0, 180.0);
         assert!((k[(0, 0)] - (1e7 - f * ka * kb / (ka + kb))).abs() < 1e-6);
         assert!((k[(3, 3)] - f / (ka + kb)).abs() < 1e-12);
         // Concave: stabilising +F_n/(R − ρ_A).
-        let c = Contact {
-            object_curvatures: [-1.0 / 0.04, -1.0 / 0.04],
-            ..base_contact()
-        };
+        let c = Contact { object_curvatures: [-1.0 / 0.04, -1.0 / 0.04], ..base_contact() };
         let k = c.stiffness(0).unwrap().k_c;
         assert!((k[(0, 0)] - 1e7 - f / (0.04 - 0.01)).abs() < 1e-6);
     }
 
     #[test]
     fn antisymmetric_part_is_the_normal_force_cross_matrix() {
-        let c = Contact {
-            psi: 0.4,
-            ..base_contact()
-        };
+        let c = Contact { psi: 0.4, ..base_contact() };
         let k = c.stiffness(0).unwrap().k_c;
         let skew = k - k.transpose();
         // [[0, [f×]], [[f×], 0]] with f = F_n z: [f×] = F_n [[0,−1,0],[1,0,0],[0,0,0]].
@@ -387,22 +344,10 @@ mod tests {
 
     #[test]
     fn invalid_contacts_are_typed_errors() {
-        let conforming = Contact {
-            object_curvatures: [-100.0, 0.0],
-            ..base_contact()
-        };
-        assert!(matches!(
-            conforming.stiffness(3),
-            Err(ContactError::Singular { index: 3, .. })
-        ));
-        let two_point = Contact {
-            object_curvatures: [-120.0, 0.0],
-            ..base_contact()
-        };
-        assert!(matches!(
-            two_point.stiffness(1),
-            Err(ContactError::NotSingleContact { index: 1, .. })
-        ));
+        let conforming = Contact { object_curvatures: [-100.0, 0.0], ..base_contact() };
+        assert!(matches!(conforming.stiffness(3), Err(ContactError::Singular { index: 3, .. })));
+        let two_point = Contact { object_curvatures: [-120.0, 0.0], ..base_contact() };
+        assert!(matches!(two_point.stiffness(1), Err(ContactError::NotSingleContact { index: 1, .. })));
         let planar_no_stiffness = Contact {
             finger_curvatures: [0.0, 0.0],
             stiffness: StiffnessOverride::default(),
@@ -410,46 +355,25 @@ mod tests {
             object_material: Some(Material::new("al", 70e9, 0.33)),
             ..base_contact()
         };
-        assert!(matches!(
-            planar_no_stiffness.stiffness(0),
-            Err(ContactError::NeedsStiffness { .. })
-        ));
+        assert!(matches!(planar_no_stiffness.stiffness(0), Err(ContactError::NeedsStiffness { .. })));
     }
 
     #[test]
     fn planar_pad_on_a_cylinder_is_the_large_sphere_limit() {
-        let planar = Contact {
-            finger_curvatures: [0.0, 0.0],
-            psi: 0.3,
-            ..base_contact()
-        };
+        let planar = Contact { finger_curvatures: [0.0, 0.0], psi: 0.3, ..base_contact() };
         let st = planar.stiffness(0).unwrap();
-        assert_eq!(
-            st.model,
-            ContactModel::PlanarLimit {
-                flat_directions: 1,
-                concave: false
-            }
-        );
+        assert_eq!(st.model, ContactModel::PlanarLimit { flat_directions: 1, concave: false });
         assert_eq!(st.rigid_rotations.len(), 1);
         // Compare the finite entries with a very large sphere (the rigid rolling entry diverges like F_n/κ_A).
         let eps = 1e-7;
-        let big = Contact {
-            finger_curvatures: [eps, eps],
-            ..planar.clone()
-        };
+        let big = Contact { finger_curvatures: [eps, eps], ..planar.clone() };
         let kb = big.stiffness(0).unwrap().k_c;
         let kp = st.k_c;
         // Project out the rigid rolling direction (finger-frame rotation components).
         let e = st.frame.transpose() * st.rigid_rotations[0];
         let q = Vector2::new(-e.y, e.x); // the free rolling direction in the finger frame
         for (i, j) in [(0, 0), (0, 1), (1, 1), (2, 2), (5, 5)] {
-            assert!(
-                (kb[(i, j)] - kp[(i, j)]).abs() < 1e-3,
-                "({i},{j}) {} vs {}",
-                kb[(i, j)],
-                kp[(i, j)]
-            );
+            assert!((kb[(i, j)] - kp[(i, j)]).abs() < 1e-3, "({i},{j}) {} vs {}", kb[(i, j)], kp[(i, j)]);
         }
         let rr_b = Matrix2::new(kb[(3, 3)], kb[(3, 4)], kb[(4, 3)], kb[(4, 4)]);
         let rr_p = Matrix2::new(kp[(3, 3)], kp[(3, 4)], kp[(4, 3)], kp[(4, 4)]);

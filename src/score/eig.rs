@@ -4,6 +4,9 @@
 //! eigenvalues only. It is a few hundred flops on stack arrays, several times faster than a general dynamic solver.
 //! [`crate::score::ism`] checks it against nalgebra's `SymmetricEigen` in tests.
 
+// Index loops mirror the textbook algorithms (and their triangular bounds) far more readably than iterators.
+#![allow(clippy::needless_range_loop)]
+
 /// A 6×6 matrix as row arrays (row-major), the layout the fast path works in.
 pub type Mat6 = [[f64; 6]; 6];
 
@@ -145,9 +148,7 @@ pub fn sym6_eigenvalues(a: &Mat6) -> [f64; N] {
 /// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read).
 pub fn sym6_min_eigenvalue(a: &Mat6) -> f64 {
     let (d, e) = tridiagonalize(a);
-    tridiagonal_eigenvalues(d, e)
-        .into_iter()
-        .fold(f64::INFINITY, f64::min)
+    tridiagonal_eigenvalues(d, e).into_iter().fold(f64::INFINITY, f64::min)
 }
 
 /// In-place Cholesky factorisation of a symmetric 6×6 matrix (lower triangle read, lower factor written).
@@ -194,21 +195,11 @@ mod tests {
 
     fn check(a: &Mat6) {
         let ours = sym6_eigenvalues(a);
-        let mut reference: Vec<f64> = SymmetricEigen::new(to_na(a))
-            .eigenvalues
-            .iter()
-            .copied()
-            .collect();
+        let mut reference: Vec<f64> = SymmetricEigen::new(to_na(a)).eigenvalues.iter().copied().collect();
         reference.sort_by(f64::total_cmp);
-        let scale = reference
-            .iter()
-            .fold(0.0f64, |m, x| m.max(x.abs()))
-            .max(1e-300);
+        let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
         for (x, y) in ours.iter().zip(&reference) {
-            assert!(
-                (x - y).abs() <= 1e-12 * scale,
-                "ours {ours:?} vs nalgebra {reference:?}"
-            );
+            assert!((x - y).abs() <= 1e-12 * scale, "ours {ours:?} vs nalgebra {reference:?}");
         }
         assert!((sym6_min_eigenvalue(a) - reference[0]).abs() <= 1e-12 * scale);
         if reference[0] > 1e-9 * scale {
@@ -255,11 +246,8 @@ mod tests {
     fn widely_spread_spectrum_keeps_small_eigenvalue_accuracy() {
         // Stiffness-like spectrum: 1e7 translations, O(1) rotation; rotated by a random orthogonal matrix.
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let q = nalgebra::Matrix6::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0))
-            .qr()
-            .q();
-        let diag =
-            Matrix6::from_diagonal(&nalgebra::Vector6::new(2.0e7, 4.9e7, 2.1e7, 3.1, 0.7, 5.6));
+        let q = nalgebra::Matrix6::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+        let diag = Matrix6::from_diagonal(&nalgebra::Vector6::new(2.0e7, 4.9e7, 2.1e7, 3.1, 0.7, 5.6));
         let m = q * diag * q.transpose();
         let a: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
         let w = sym6_eigenvalues(&a);

@@ -34,12 +34,7 @@ fn blocks(m: &Matrix6<f64>) -> [Matrix3<f64>; 4] {
     ]
 }
 
-fn from_blocks(
-    a: &Matrix3<f64>,
-    b: &Matrix3<f64>,
-    c: &Matrix3<f64>,
-    d: &Matrix3<f64>,
-) -> Matrix6<f64> {
+fn from_blocks(a: &Matrix3<f64>, b: &Matrix3<f64>, c: &Matrix3<f64>, d: &Matrix3<f64>) -> Matrix6<f64> {
     let mut m = Matrix6::zeros();
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(a);
     m.fixed_view_mut::<3, 3>(0, 3).copy_from(b);
@@ -73,14 +68,10 @@ impl MassProperties {
             std::mem::swap(&mut a, &mut b);
         }
         if a <= 0.0 {
-            return Err(format!(
-                "inertia must be positive definite, principal moments {a}, {b}, {c} kg·m²"
-            ));
+            return Err(format!("inertia must be positive definite, principal moments {a}, {b}, {c} kg·m²"));
         }
         if a + b < c * (1.0 - 1e-9) {
-            return Err(format!(
-                "inertia violates the triangle inequality (principal moments {a}, {b}, {c} kg·m²)"
-            ));
+            return Err(format!("inertia violates the triangle inequality (principal moments {a}, {b}, {c} kg·m²)"));
         }
         Ok(())
     }
@@ -90,21 +81,12 @@ impl MassProperties {
     pub fn spatial_matrix(&self, reference: &Vector3<f64>) -> Matrix6<f64> {
         let c = skew(&(self.com - reference));
         let m = self.mass;
-        from_blocks(
-            &(Matrix3::identity() * m),
-            &(-c * m),
-            &(c * m),
-            &(self.inertia - c * c * m),
-        )
+        from_blocks(&(Matrix3::identity() * m), &(-c * m), &(c * m), &(self.inertia - c * c * m))
     }
 
     /// Mass and inertia scaled by `factor` (same shape, same COM).
     pub fn scaled(&self, factor: f64) -> Self {
-        Self {
-            mass: self.mass * factor,
-            com: self.com,
-            inertia: self.inertia * factor,
-        }
+        Self { mass: self.mass * factor, com: self.com, inertia: self.inertia * factor }
     }
 
     /// The same body seen in another frame: `rotation` maps this frame's coordinates to the new one's, then
@@ -134,11 +116,7 @@ pub fn add_contact(k_o: &mut Matrix6<f64>, s: &ContactStiffness, reference: &Vec
 }
 
 /// The gravity term of Eq. 5: force f_g = m g at the COM adds [[0, 0], [[f_g×], −[f_g×][c×]]], c = COM − reference.
-pub fn gravity_stiffness(
-    body: &MassProperties,
-    gravity: &Vector3<f64>,
-    reference: &Vector3<f64>,
-) -> Matrix6<f64> {
+pub fn gravity_stiffness(body: &MassProperties, gravity: &Vector3<f64>, reference: &Vector3<f64>) -> Matrix6<f64> {
     let fg = skew(&(gravity * body.mass));
     let c = skew(&(body.com - reference));
     let z = Matrix3::zeros();
@@ -193,19 +171,13 @@ pub struct ScoreOptions {
 
 impl Default for ScoreOptions {
     fn default() -> Self {
-        Self {
-            marginal_tolerance: 1e-9,
-            balance_tolerance: 1e-9,
-        }
+        Self { marginal_tolerance: 1e-9, balance_tolerance: 1e-9 }
     }
 }
 
 /// Classifies ascending eigenvalues (non-finite entries are rigid modes and only count as positive).
 pub fn classify(eigenvalues: &[f64], tol: f64) -> StabilityClass {
-    let scale = eigenvalues
-        .iter()
-        .filter(|x| x.is_finite())
-        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let scale = eigenvalues.iter().filter(|x| x.is_finite()).fold(0.0f64, |m, x| m.max(x.abs()));
     let min = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
     if min < -tol * scale {
         StabilityClass::Unstable
@@ -274,55 +246,31 @@ fn rows(m: &Matrix6<f64>) -> [[f64; 6]; 6] {
 const AXES: [&str; 6] = ["tx", "ty", "tz", "rx", "ry", "rz"];
 
 fn validate_contact(i: usize, c: &Contact) -> Result<(), ContactError> {
-    let bad = |field: &'static str, reason: String| ContactError::Invalid {
-        index: i,
-        field,
-        reason,
-    };
+    let bad = |field: &'static str, reason: String| ContactError::Invalid { index: i, field, reason };
     let finite3 = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
     if !finite3(&c.position) {
         return Err(bad("position", "must be finite".into()));
     }
     let n = c.object_normal.norm();
     if !finite3(&c.object_normal) || (n - 1.0).abs() > 1e-6 {
-        return Err(bad(
-            "object_normal",
-            format!("must be a unit vector, has length {n}"),
-        ));
+        return Err(bad("object_normal", format!("must be a unit vector, has length {n}")));
     }
     let d = c.object_direction.norm();
     if !finite3(&c.object_direction) || (d - 1.0).abs() > 1e-6 {
-        return Err(bad(
-            "object_direction",
-            format!("must be a unit vector, has length {d}"),
-        ));
+        return Err(bad("object_direction", format!("must be a unit vector, has length {d}")));
     }
     let dot = c.object_normal.dot(&c.object_direction);
     if dot.abs() > 1e-6 {
-        return Err(bad(
-            "object_direction",
-            format!("must be perpendicular to object_normal (dot product {dot})"),
-        ));
+        return Err(bad("object_direction", format!("must be perpendicular to object_normal (dot product {dot})")));
     }
-    if !c
-        .object_curvatures
-        .iter()
-        .chain(&c.finger_curvatures)
-        .all(|k| k.is_finite())
-    {
+    if !c.object_curvatures.iter().chain(&c.finger_curvatures).all(|k| k.is_finite()) {
         return Err(bad("curvatures", "must be finite".into()));
     }
     if c.finger_curvatures.iter().any(|k| *k < 0.0) {
-        return Err(bad(
-            "finger_curvatures",
-            "a fingertip must be convex or flat (curvatures ≥ 0)".into(),
-        ));
+        return Err(bad("finger_curvatures", "a fingertip must be convex or flat (curvatures ≥ 0)".into()));
     }
     if !(c.normal_force.is_finite() && c.normal_force > 0.0) {
-        return Err(bad(
-            "normal_force",
-            format!("must be positive (N), got {}", c.normal_force),
-        ));
+        return Err(bad("normal_force", format!("must be positive (N), got {}", c.normal_force)));
     }
     if !c.psi.is_finite() {
         return Err(bad("psi", "must be finite".into()));
@@ -330,10 +278,7 @@ fn validate_contact(i: usize, c: &Contact) -> Result<(), ContactError> {
     if !(c.tangential_force.iter().all(|x| x.is_finite()) && c.torsional_moment.is_finite()) {
         return Err(bad("tangential_force", "preloads must be finite".into()));
     }
-    for (field, m) in [
-        ("finger_material", &c.finger_material),
-        ("object_material", &c.object_material),
-    ] {
+    for (field, m) in [("finger_material", &c.finger_material), ("object_material", &c.object_material)] {
         if let Some(m) = m {
             m.validate().map_err(|r| bad(field, r))?;
         }
@@ -352,10 +297,19 @@ fn validate_contact(i: usize, c: &Contact) -> Result<(), ContactError> {
     Ok(())
 }
 
+/// K_o of a grasp with its parts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assembly {
+    /// K_o about the reference point (with gravity), not symmetrised.
+    pub k_o: Matrix6<f64>,
+    /// Every contact's K_c and frame.
+    pub contacts: Vec<ContactStiffness>,
+    /// Net wrench on the object (force; moment about the reference point).
+    pub net_wrench: Vector6<f64>,
+}
+
 /// Builds every contact's K_c (validating inputs), K_o about the reference point (with gravity) and the net wrench.
-pub fn assemble(
-    grasp: &Grasp,
-) -> Result<(Matrix6<f64>, Vec<ContactStiffness>, Vector6<f64>), ScoreError> {
+pub fn assemble(grasp: &Grasp) -> Result<Assembly, ScoreError> {
     if grasp.contacts.is_empty() {
         return Err(ScoreError::NoContacts);
     }
@@ -369,9 +323,7 @@ pub fn assemble(
         let s = c.stiffness(i)?;
         add_contact(&mut k_o, &s, &o);
         let moment = (s.position - o).cross(&s.force) + s.moment;
-        wrench += Vector6::new(
-            s.force.x, s.force.y, s.force.z, moment.x, moment.y, moment.z,
-        );
+        wrench += Vector6::new(s.force.x, s.force.y, s.force.z, moment.x, moment.y, moment.z);
         stiff.push(s);
     }
     if grasp.gravity != Vector3::zeros() {
@@ -380,7 +332,7 @@ pub fn assemble(
         let mg = (grasp.body.com - o).cross(&fg);
         wrench += Vector6::new(fg.x, fg.y, fg.z, mg.x, mg.y, mg.z);
     }
-    Ok((k_o, stiff, wrench))
+    Ok(Assembly { k_o, contacts: stiff, net_wrench: wrench })
 }
 
 /// Scores a grasp: all generalised eigenvalues, λ_min, class, softest mode, net wrench and asymmetry.
@@ -390,16 +342,12 @@ pub fn assemble(
 /// way they are also numerically independent of it (a far reference point would otherwise cost digits through
 /// the cancellation of large lever-arm terms).
 pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreError> {
-    let (k_o, stiff, wrench) = assemble(grasp)?;
+    let Assembly { k_o, contacts: stiff, net_wrench: wrench } = assemble(grasp)?;
     let o = grasp.reference_point;
     let com = grasp.body.com;
     let m = grasp.body.spatial_matrix(&o);
     let knorm = k_o.norm();
-    let asymmetry = if knorm > 0.0 {
-        (k_o - k_o.transpose()).norm() / knorm
-    } else {
-        0.0
-    };
+    let asymmetry = if knorm > 0.0 { (k_o - k_o.transpose()).norm() / knorm } else { 0.0 };
 
     let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
     for s in &stiff {
@@ -412,22 +360,13 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     // constraint reads the same about any point.
     let rigid: Vec<Vector6<f64>> = stiff
         .iter()
-        .flat_map(|s| {
-            s.rigid_rotations
-                .iter()
-                .map(|d| Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z))
-        })
+        .flat_map(|s| s.rigid_rotations.iter().map(|d| Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z)))
         .collect();
     let (q, n_rigid) = constraint_complement(&rigid);
     let kq = q.transpose() * DMatrix::from_column_slice(6, 6, k_s.as_slice()) * &q;
     let mq = q.transpose() * DMatrix::from_column_slice(6, 6, m_com.as_slice()) * &q;
-    let chol = mq
-        .cholesky()
-        .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?;
-    let l_inv = chol
-        .l()
-        .try_inverse()
-        .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
+    let chol = mq.cholesky().ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?;
+    let l_inv = chol.l().try_inverse().ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
     let a = &l_inv * &kq * l_inv.transpose();
     let a = (&a + a.transpose()) * 0.5;
     let se = SymmetricEigen::new(a);
@@ -440,31 +379,21 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     // Mode as a twist about the COM, x = Q L⁻ᵀ y, then moved to the reference point: v_o = v_c + ω × (o − c).
     let y = se.eigenvectors.column(order[0]).into_owned();
     let x = &q * (l_inv.transpose() * y);
-    let (v_c, w) = (
-        Vector3::new(x[0], x[1], x[2]),
-        Vector3::new(x[3], x[4], x[5]),
-    );
+    let (v_c, w) = (Vector3::new(x[0], x[1], x[2]), Vector3::new(x[3], x[4], x[5]));
     let v_o = v_c + w.cross(&(o - com));
     let x6 = Vector6::new(v_o.x, v_o.y, v_o.z, w.x, w.y, w.z);
     let mx = m * x6;
-    let axis = (0..6)
-        .max_by(|&i, &j| (x6[i] * mx[i]).abs().total_cmp(&(x6[j] * mx[j]).abs()))
-        .unwrap_or(0);
+    let axis = (0..6).max_by(|&i, &j| (x6[i] * mx[i]).abs().total_cmp(&(x6[j] * mx[j]).abs())).unwrap_or(0);
 
     // Equilibrium from the net wrench itself, scaled by the contact forces and lever arms.
-    let f_scale: f64 =
-        stiff.iter().map(|s| s.force.norm()).sum::<f64>() + grasp.body.mass * grasp.gravity.norm();
-    let l_scale = stiff
-        .iter()
-        .map(|s| (s.position - o).norm())
-        .fold(1e-3, f64::max);
+    let f_scale: f64 = stiff.iter().map(|s| s.force.norm()).sum::<f64>() + grasp.body.mass * grasp.gravity.norm();
+    let l_scale = stiff.iter().map(|s| (s.position - o).norm()).fold(1e-3, f64::max);
     let tol = opts.balance_tolerance * f_scale;
     let balanced = Vector3::new(wrench[0], wrench[1], wrench[2]).norm() <= tol
         && Vector3::new(wrench[3], wrench[4], wrench[5]).norm() <= tol * l_scale;
 
     Ok(Stability {
-        softest_mode_hz: (class == StabilityClass::Stable)
-            .then(|| lambda_min.sqrt() / (2.0 * std::f64::consts::PI)),
+        softest_mode_hz: (class == StabilityClass::Stable).then(|| lambda_min.sqrt() / (2.0 * std::f64::consts::PI)),
         eigenvalues,
         lambda_min,
         class,
@@ -497,23 +426,13 @@ fn constraint_complement(dirs: &[Vector6<f64>]) -> (DMatrix<f64>, usize) {
         return (DMatrix::identity(6, 6), 0);
     }
     let d = DMatrix::from_columns(
-        &dirs
-            .iter()
-            .map(|v| nalgebra::DVector::from_column_slice(v.as_slice()))
-            .collect::<Vec<_>>(),
+        &dirs.iter().map(|v| nalgebra::DVector::from_column_slice(v.as_slice())).collect::<Vec<_>>(),
     );
     // Eigen-decompose the projector-like D Dᵀ: eigenvectors with ~0 eigenvalue span the complement.
     let se = SymmetricEigen::new(&d * d.transpose());
     let top = se.eigenvalues.iter().fold(0.0f64, |m, x| m.max(*x));
-    let free: Vec<usize> = (0..6)
-        .filter(|&i| se.eigenvalues[i] <= 1e-9 * top)
-        .collect();
-    let q = DMatrix::from_columns(
-        &free
-            .iter()
-            .map(|&i| se.eigenvectors.column(i).into_owned())
-            .collect::<Vec<_>>(),
-    );
+    let free: Vec<usize> = (0..6).filter(|&i| se.eigenvalues[i] <= 1e-9 * top).collect();
+    let q = DMatrix::from_columns(&free.iter().map(|&i| se.eigenvectors.column(i).into_owned()).collect::<Vec<_>>());
     (q, 6 - free.len())
 }
 
@@ -529,10 +448,7 @@ impl Metric {
     /// From a symmetric positive-definite mass matrix M; `None` when M is not positive definite.
     pub fn new(m: &Matrix6<f64>) -> Option<Self> {
         let l_inv = m.cholesky()?.l().try_inverse()?;
-        Some(Self {
-            l_inv,
-            l_inv_t: l_inv.transpose(),
-        })
+        Some(Self { l_inv, l_inv_t: l_inv.transpose() })
     }
 
     /// L⁻¹ sym(K) L⁻ᵀ, whose ordinary eigenvalues are the generalised λ.

@@ -23,6 +23,15 @@ pub enum FingerShape {
     Planar,
 }
 
+impl std::fmt::Display for FingerShape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sphere { radius } => write!(f, "sphere r_f {radius} m"),
+            Self::Planar => f.write_str("planar pad"),
+        }
+    }
+}
+
 impl FingerShape {
     /// (k_a1, k_a2) (1/m).
     pub fn curvatures(&self) -> [f64; 2] {
@@ -108,8 +117,8 @@ pub fn pinch_contacts(
         normal_force: p.force,
         tangential_force: Vector2::zeros(),
         torsional_moment: 0.0,
-        finger_material: Some(p.finger.material.clone()),
-        object_material: Some(p.wall_material.clone()),
+        finger_material: Some(p.finger.material),
+        object_material: Some(p.wall_material),
         stiffness: p.finger.stiffness,
     };
     Ok([make(1.0, 1.0 / r1, p.psi), make(-1.0, -1.0 / r2, -p.psi)])
@@ -117,24 +126,12 @@ pub fn pinch_contacts(
 
 /// The pinch as a grasp in the *pinch frame* of ism.md §6: origin at the mid-wall point, x circumferential,
 /// y along the generator toward the exit, z radially outward; the body is `body` (target frame) moved there.
-pub fn pinch_grasp(
-    body: &MassProperties,
-    site: &WallSite,
-    p: &PinchParams,
-) -> Result<Grasp, ScoreError> {
-    let r = Matrix3::from_rows(&[
-        site.circumferential.transpose(),
-        site.generator.transpose(),
-        site.normal.transpose(),
-    ]);
+pub fn pinch_grasp(body: &MassProperties, site: &WallSite, p: &PinchParams) -> Result<Grasp, ScoreError> {
+    let r =
+        Matrix3::from_rows(&[site.circumferential.transpose(), site.generator.transpose(), site.normal.transpose()]);
     let body = body.transformed(&r, &(-(r * site.point)));
     let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?;
-    Ok(Grasp {
-        contacts: contacts.to_vec(),
-        body,
-        reference_point: Vector3::zeros(),
-        gravity: Vector3::zeros(),
-    })
+    Ok(Grasp { contacts: contacts.to_vec(), body, reference_point: Vector3::zeros(), gravity: Vector3::zeros() })
 }
 
 /// Full stability analysis of a pinch (in the pinch frame).
@@ -162,10 +159,7 @@ impl PinchScorer {
         body.validate().map_err(ScoreError::Mass)?;
         let metric = Metric::new(&body.spatial_matrix(&body.com))
             .ok_or_else(|| ScoreError::Mass("mass matrix not positive definite".into()))?;
-        Ok(Self {
-            body: *body,
-            metric,
-        })
+        Ok(Self { body: *body, metric })
     }
 
     /// K_o about the COM (target axes) for the pinch at `site`. Planar pads are not handled here (their rigid
@@ -176,11 +170,9 @@ impl PinchScorer {
         for (i, c) in contacts.iter().enumerate() {
             let s = c.stiffness(i)?;
             if !s.rigid_rotations.is_empty() {
-                return Err(ContactError::Singular {
-                    index: i,
-                    reason: "planar pad: use the full evaluation".into(),
-                }
-                .into());
+                return Err(
+                    ContactError::Singular { index: i, reason: "planar pad: use the full evaluation".into() }.into()
+                );
             }
             ism::add_contact(&mut k, &s, &self.body.com);
         }
