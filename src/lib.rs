@@ -10,6 +10,7 @@
 
 pub mod contacts_file;
 pub mod error;
+pub mod kinematics;
 pub mod models;
 pub mod score;
 pub mod sweep;
