@@ -54,7 +54,7 @@ impl PoseSpec {
         let [x, y, z, w] = self.quaternion_xyzw;
         let q = Quaternion::new(w, x, y, z);
         let n = q.norm();
-        if !(n.is_finite() && n > 1e-9) || !self.translation.iter().all(|v| v.is_finite()) {
+        if !(n.is_finite() && n > 1e-9 && self.translation.iter().all(|v| v.is_finite())) {
             return Err("quaternion_xyzw must be a non-zero finite quaternion and translation finite".into());
         }
         Ok(Isometry3::from_parts(
@@ -128,10 +128,14 @@ pub enum Unreachable {
 }
 
 const SING_TOL: f64 = 1e-9;
+/// (sin α, cos α) for α = π/2, 0, −π/2.
+const UP: (f64, f64) = (1.0, 0.0);
+const FLAT: (f64, f64) = (0.0, 1.0);
+const DOWN: (f64, f64) = (-1.0, 0.0);
 
-fn dh(theta: f64, d: f64, a: f64, alpha: f64) -> Matrix4<f64> {
+/// Standard DH transform Rz(θ) Tz(d) Tx(a) Rx(α), with α given by its exact sine and cosine.
+fn dh(theta: f64, d: f64, a: f64, (sa, ca): (f64, f64)) -> Matrix4<f64> {
     let (st, ct) = theta.sin_cos();
-    let (sa, ca) = alpha.sin_cos();
     Matrix4::new(ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, d, 0.0, 0.0, 0.0, 1.0)
 }
 
@@ -205,14 +209,15 @@ impl Robot {
         })
     }
 
-    fn dh_params(&self) -> [(f64, f64, f64); 6] {
+    /// (d, a, (sin α, cos α)) per joint; α ∈ {π/2, 0, −π/2} exactly.
+    fn dh_params(&self) -> [(f64, f64, (f64, f64)); 6] {
         [
-            (self.d1, 0.0, FRAC_PI_2),
-            (0.0, self.a2, 0.0),
-            (0.0, self.a3, 0.0),
-            (self.d4, 0.0, FRAC_PI_2),
-            (self.d5, 0.0, -FRAC_PI_2),
-            (self.d6, 0.0, 0.0),
+            (self.d1, 0.0, UP),
+            (0.0, self.a2, FLAT),
+            (0.0, self.a3, FLAT),
+            (self.d4, 0.0, UP),
+            (self.d5, 0.0, DOWN),
+            (self.d6, 0.0, FLAT),
         ]
     }
 
@@ -268,8 +273,20 @@ impl Robot {
     }
 
     /// Every closed-form solution for the flange pose `t` (base frame), up to 8, wrapped into the joint limits
-    /// as close to `hint` as possible (pass zeros for none). Solutions outside the limits are dropped.
+    /// as close to `hint` as possible (pass zeros for none), each checked by FK (residual) and with its
+    /// manipulability. Solutions outside the limits are dropped.
     pub fn ik(&self, t: &Matrix4<f64>, hint: &[f64; 6]) -> Result<Vec<IkSolution>, Unreachable> {
+        let mut sols = self.ik_joints(t, hint)?;
+        for s in &mut sols {
+            s.residual = pose_residual(&self.fk(&s.joints), t);
+            s.manipulability = self.manipulability(&s.joints);
+        }
+        Ok(sols)
+    }
+
+    /// As [`Robot::ik`] without the FK check and manipulability (`residual` and `manipulability` are NaN):
+    /// the bare closed-form solve.
+    pub fn ik_joints(&self, t: &Matrix4<f64>, hint: &[f64; 6]) -> Result<Vec<IkSolution>, Unreachable> {
         let (d1, a2, a3, d4, d5, d6) = (self.d1, self.a2, self.a3, self.d4, self.d5, self.d6);
         let r = |i: usize, j: usize| t[(i, j)];
         let (px, py) = (r(0, 3), r(1, 3));
@@ -312,9 +329,9 @@ impl Robot {
                     ((-r(0, 1) * s1 + r(1, 1) * c1) / s5).atan2((r(0, 0) * s1 - r(1, 0) * c1) / s5)
                 };
                 // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4.
-                let t01 = dh(q1, d1, 0.0, FRAC_PI_2);
-                let t45 = dh(q5, d5, 0.0, -FRAC_PI_2);
-                let t56 = dh(q6, d6, 0.0, 0.0);
+                let t01 = dh(q1, d1, 0.0, UP);
+                let t45 = dh(q5, d5, 0.0, DOWN);
+                let t56 = dh(q6, d6, 0.0, FLAT);
                 let t14 = inv_rigid(&t01) * t * inv_rigid(&(t45 * t56));
                 // P13: origin of frame 3 in frame 1 (frame 4's origin minus d4 along its y axis).
                 let p13x = t14[(0, 3)] - d4 * t14[(0, 1)];
@@ -335,7 +352,7 @@ impl Robot {
                     let q3 = if el == 0 { q3a } else { -q3a };
                     let l = l2.sqrt();
                     let q2 = -p13y.atan2(-p13x) + (a3 * q3.sin() / l).clamp(-1.0, 1.0).asin();
-                    let t13 = dh(q2, 0.0, a2, 0.0) * dh(q3, 0.0, a3, 0.0);
+                    let t13 = dh(q2, 0.0, a2, FLAT) * dh(q3, 0.0, a3, FLAT);
                     let t34 = inv_rigid(&t13) * t14;
                     let q4 = t34[(1, 0)].atan2(t34[(0, 0)]);
                     let raw = [q1, q2, q3, q4, q5, q6];
@@ -352,8 +369,8 @@ impl Robot {
                     out.push(IkSolution {
                         joints,
                         branch: sh | (wr << 1) | (el << 2),
-                        residual: pose_residual(&self.fk(&joints), t),
-                        manipulability: self.manipulability(&joints),
+                        residual: f64::NAN,
+                        manipulability: f64::NAN,
                         singularity,
                     });
                 }

@@ -12,5 +12,6 @@ pub mod contacts_file;
 pub mod error;
 pub mod kinematics;
 pub mod models;
+pub mod reachability;
 pub mod score;
 pub mod sweep;

@@ -6,12 +6,16 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 use nozzle_grasp::contacts_file::{ContactsFile, describe_score_error};
 use nozzle_grasp::error::InputError;
+use nozzle_grasp::kinematics::{PoseSpec, Robot};
 use nozzle_grasp::models;
+use nozzle_grasp::reachability::Setup;
 use nozzle_grasp::score::{self, FingerShape, Fingertip, PinchParams, ScoreOptions, Stability, StiffnessOverride};
 use nozzle_grasp::sweep::{self, Parameter, PinchSetup, SweepRow};
 
 /// Exit code for bad input (unreadable or malformed file, invalid contact, unknown model).
 const EXIT_INPUT: u8 = 2;
+/// Exit code for an unreachable pose.
+const EXIT_UNREACHABLE: u8 = 3;
 
 #[derive(Parser)]
 #[command(
@@ -30,6 +34,36 @@ enum Command {
     Score(ScoreArgs),
     /// One-at-a-time sensitivity analysis of the nozzle pinch around the nominal (paper §2.4, Table 2).
     Sweep(SweepArgs),
+    /// Inverse kinematics of a UR arm: every closed-form solution of a pose.
+    Ik(IkArgs),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Frame {
+    Base,
+    Camera,
+}
+
+#[derive(Args)]
+struct IkArgs {
+    /// Robot: ur5, ur10 or a robot .toml file (with --setup: the setup's robot unless given).
+    #[arg(long)]
+    robot: Option<String>,
+    /// Position (m).
+    #[arg(long, num_args = 3, value_names = ["X", "Y", "Z"], allow_hyphen_values = true, required = true)]
+    position: Vec<f64>,
+    /// Orientation quaternion, order x y z w.
+    #[arg(long, num_args = 4, value_names = ["X", "Y", "Z", "W"], allow_hyphen_values = true, required = true)]
+    quaternion: Vec<f64>,
+    /// Frame of the pose: base, or camera (optical frame; needs --setup for the extrinsics).
+    #[arg(long, value_enum, default_value = "base")]
+    frame: Frame,
+    /// A setup (name or .toml): then the pose is the TCP's and the setup's tool, limits and extrinsics apply.
+    #[arg(long)]
+    setup: Option<String>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Clone)]
@@ -101,6 +135,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),
+        Command::Ik(a) => run_ik(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -306,4 +341,63 @@ fn write_csv_file(path: &Path, rows: &[SweepRow]) -> Result<(), Failure> {
     let mut f =
         std::fs::File::create(path).map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))?;
     sweep::write_csv(rows, &mut f).map_err(|e| input_failure(format!("{}: cannot write: {e}", path.display())))
+}
+
+fn run_ik(a: IkArgs) -> Result<(), Failure> {
+    let setup = a.setup.as_deref().map(Setup::load).transpose()?;
+    let mut robot = match (&a.robot, &setup) {
+        (Some(r), _) => Robot::load(r)?,
+        (None, Some(s)) => s.robot.clone(),
+        (None, None) => Robot::load("ur5")?,
+    };
+    if let (Some(_), Some(s)) = (&a.robot, &setup) {
+        robot.tool = s.robot.tool;
+        robot.joint_limits = s.robot.joint_limits;
+    }
+    let spec = PoseSpec {
+        translation: [a.position[0], a.position[1], a.position[2]],
+        quaternion_xyzw: [a.quaternion[0], a.quaternion[1], a.quaternion[2], a.quaternion[3]],
+    };
+    let pose = spec.to_isometry().map_err(|e| input_failure(format!("--quaternion/--position: {e}")))?;
+    let in_base = match (a.frame, &setup) {
+        (Frame::Base, _) => pose,
+        (Frame::Camera, Some(s)) => s.camera_to_base * pose,
+        (Frame::Camera, None) => {
+            return Err(input_failure("--frame camera needs --setup for the camera-to-base extrinsics".into()));
+        }
+    };
+    // Without a setup the pose is the flange's; with one it is the TCP's.
+    let flange = if setup.is_some() { in_base * robot.tool.inverse() } else { in_base };
+    match robot.ik(&flange.to_homogeneous(), &[0.0; 6]) {
+        Ok(sols) => {
+            if a.json {
+                let v = serde_json::json!({
+                    "robot": robot.name,
+                    "frame": if setup.is_some() { "tcp in base" } else { "flange (tool0) in base" },
+                    "solutions": sols,
+                });
+                println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+            } else {
+                println!(
+                    "{}: {} solution(s) for the {} pose",
+                    robot.name,
+                    sols.len(),
+                    if setup.is_some() { "TCP" } else { "flange (tool0)" }
+                );
+                for s in &sols {
+                    let j: Vec<String> = s.joints.iter().map(|x| format!("{x:9.5}")).collect();
+                    let sing = s.singularity.map(|x| format!("  singular: {x:?}")).unwrap_or_default();
+                    println!(
+                        "  branch {}: joints (rad) [{}]  residual {:.1e}  manipulability {:.4}{sing}",
+                        s.branch,
+                        j.join(","),
+                        s.residual,
+                        s.manipulability
+                    );
+                }
+            }
+            Ok(())
+        }
+        Err(e) => Err(Failure { message: format!("{}: pose unreachable: {e}", robot.name), code: EXIT_UNREACHABLE }),
+    }
 }

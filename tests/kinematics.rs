@@ -124,3 +124,64 @@ fn joint_limits_filter_and_wrap_solutions() {
     assert!(!sols.is_empty() && sols.len() < 8);
     assert!(sols.iter().all(|s| s.joints[1] <= 1e-12 && robot.joint_limit_margin(&s.joints) >= -1e-12));
 }
+
+#[test]
+fn ik_command_answers_for_both_robots_and_exits_3_when_unreachable() {
+    let bin = env!("CARGO_BIN_EXE_nozzle-grasp");
+    for robot in ["ur5", "ur10"] {
+        let o = std::process::Command::new(bin)
+            .args([
+                "ik",
+                "--robot",
+                robot,
+                "--position",
+                "0.4",
+                "0.2",
+                "0.3",
+                "--quaternion",
+                "1",
+                "0",
+                "0",
+                "0",
+                "--json",
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let sols = v["solutions"].as_array().unwrap();
+        assert_eq!(sols.len(), 8);
+        for s in sols {
+            assert_eq!(s["joints"].as_array().unwrap().len(), 6);
+            assert!(s["residual"].as_f64().unwrap() < 1e-9);
+            assert!(s["manipulability"].as_f64().unwrap() > 0.0);
+        }
+    }
+    let o = std::process::Command::new(bin)
+        .args(["ik", "--robot", "ur5", "--position", "3", "0", "0", "--quaternion", "0", "0", "0", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unreachable"));
+    // Camera frame through the testbed setup's extrinsics.
+    let o = std::process::Command::new(bin)
+        .args([
+            "ik",
+            "--setup",
+            "testbed",
+            "--frame",
+            "camera",
+            "--position",
+            "0",
+            "0",
+            "0.05",
+            "--quaternion",
+            "0",
+            "0",
+            "0",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
