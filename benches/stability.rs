@@ -31,16 +31,19 @@ fn bench(c: &mut Criterion) {
     let target = models::target("star24c").unwrap();
     let scorer = PinchScorer::new(&target.mass).unwrap();
     let site = target.wall_site(0.01, 0.0);
+    let at = scorer.at(&site).unwrap();
     let p = nominal();
 
     let mut g = c.benchmark_group("pinch_single");
     g.throughput(Throughput::Elements(1));
-    g.bench_function("all_six_eigenvalues", |b| {
+    g.bench_function("all_six_eigenvalues", |b| b.iter(|| at.eigenvalues(black_box(&p)).unwrap()));
+    g.bench_function("lambda_min", |b| b.iter(|| at.lambda_min(black_box(&p)).unwrap()));
+    g.bench_function("is_stable", |b| b.iter(|| at.is_stable(black_box(&p)).unwrap()));
+    g.bench_function("stiffness_only", |b| b.iter(|| at.stiffness(black_box(&p)).unwrap()));
+    g.bench_function("site_factorisation", |b| b.iter(|| scorer.at(black_box(&site)).unwrap()));
+    g.bench_function("all_six_eigenvalues_new_site_each_call", |b| {
         b.iter(|| scorer.eigenvalues(black_box(&site), black_box(&p)).unwrap())
     });
-    g.bench_function("lambda_min", |b| b.iter(|| scorer.lambda_min(black_box(&site), black_box(&p)).unwrap()));
-    g.bench_function("is_stable", |b| b.iter(|| scorer.is_stable(black_box(&site), black_box(&p)).unwrap()));
-    g.bench_function("stiffness_only", |b| b.iter(|| scorer.stiffness(black_box(&site), black_box(&p)).unwrap()));
     g.bench_function("full_report", |b| {
         b.iter(|| evaluate_pinch(&target.mass, black_box(&site), black_box(&p), &ScoreOptions::default()).unwrap())
     });
@@ -59,7 +62,10 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             sites
                 .par_iter()
-                .map(|s| params.iter().map(|p| scorer.eigenvalues(s, p).unwrap()[0]).fold(f64::INFINITY, f64::min))
+                .map(|s| {
+                    let at = scorer.at(s).unwrap();
+                    params.iter().map(|p| at.eigenvalues(p).unwrap()[0]).fold(f64::INFINITY, f64::min)
+                })
                 .reduce(|| f64::INFINITY, f64::min)
         })
     });
@@ -67,13 +73,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             sites
                 .par_iter()
-                .map(|s| params.iter().map(|p| scorer.lambda_min(s, p).unwrap()).fold(f64::INFINITY, f64::min))
+                .map(|s| {
+                    let at = scorer.at(s).unwrap();
+                    params.iter().map(|p| at.lambda_min(p).unwrap()).fold(f64::INFINITY, f64::min)
+                })
                 .reduce(|| f64::INFINITY, f64::min)
         })
     });
     g.bench_function("is_stable_rayon", |b| {
         b.iter(|| {
-            sites.par_iter().map(|s| params.iter().filter(|p| scorer.is_stable(s, p).unwrap()).count()).sum::<usize>()
+            sites
+                .par_iter()
+                .map(|s| {
+                    let at = scorer.at(s).unwrap();
+                    params.iter().filter(|p| at.is_stable(p).unwrap()).count()
+                })
+                .sum::<usize>()
         })
     });
     g.finish();

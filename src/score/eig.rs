@@ -118,8 +118,9 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
                     underflow = true;
                     break;
                 }
-                s = f / r;
-                c = g / r;
+                let inv_r = 1.0 / r;
+                s = f * inv_r;
+                c = g * inv_r;
                 g = d[i + 1] - p;
                 r = (d[i] - g) * s + 2.0 * c * b;
                 p = s * r;
@@ -137,17 +138,32 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
     d
 }
 
+/// The matrix with rows and columns in reverse order (same eigenvalues). Stiffness pencils put the large
+/// translational entries first; QL converges fastest, and most accurately, on matrices graded the other way.
+fn reversed(a: &Mat6) -> Mat6 {
+    std::array::from_fn(|i| std::array::from_fn(|j| a[N - 1 - i][N - 1 - j]))
+}
+
 /// All six eigenvalues of a symmetric 6×6 matrix (lower triangle read), ascending.
 pub fn sym6_eigenvalues(a: &Mat6) -> [f64; N] {
-    let (d, e) = tridiagonalize(a);
+    let (d, e) = tridiagonalize(&reversed(a));
     let mut w = tridiagonal_eigenvalues(d, e);
-    w.sort_unstable_by(f64::total_cmp);
+    // Insertion sort: six values, no call overhead.
+    for i in 1..N {
+        let x = w[i];
+        let mut j = i;
+        while j > 0 && w[j - 1] > x {
+            w[j] = w[j - 1];
+            j -= 1;
+        }
+        w[j] = x;
+    }
     w
 }
 
 /// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read).
 pub fn sym6_min_eigenvalue(a: &Mat6) -> f64 {
-    let (d, e) = tridiagonalize(a);
+    let (d, e) = tridiagonalize(&reversed(a));
     tridiagonal_eigenvalues(d, e).into_iter().fold(f64::INFINITY, f64::min)
 }
 

@@ -441,20 +441,43 @@ fn constraint_complement(dirs: &[Vector6<f64>]) -> (DMatrix<f64>, usize) {
 #[derive(Debug, Clone, Copy)]
 pub struct Metric {
     l_inv: Matrix6<f64>,
-    l_inv_t: Matrix6<f64>,
 }
 
 impl Metric {
     /// From a symmetric positive-definite mass matrix M; `None` when M is not positive definite.
     pub fn new(m: &Matrix6<f64>) -> Option<Self> {
         let l_inv = m.cholesky()?.l().try_inverse()?;
-        Some(Self { l_inv, l_inv_t: l_inv.transpose() })
+        Some(Self { l_inv })
     }
 
-    /// L⁻¹ sym(K) L⁻ᵀ, whose ordinary eigenvalues are the generalised λ.
+    /// L⁻¹ sym(K) L⁻ᵀ, whose ordinary eigenvalues are the generalised λ (lower triangle filled; L⁻¹ is lower
+    /// triangular, which the products exploit).
     pub fn reduce(&self, k: &Matrix6<f64>) -> Matrix6<f64> {
-        let ks = (k + k.transpose()) * 0.5;
-        self.l_inv * ks * self.l_inv_t
+        let l = &self.l_inv;
+        // B = L⁻¹ sym(K): row i of L⁻¹ has entries 0..=i.
+        let mut b = Matrix6::zeros();
+        for j in 0..6 {
+            for i in 0..6 {
+                let mut s = 0.0;
+                for m in 0..=i {
+                    s += l[(i, m)] * 0.5 * (k[(m, j)] + k[(j, m)]);
+                }
+                b[(i, j)] = s;
+            }
+        }
+        // A = B L⁻ᵀ, lower triangle: A_ij = Σ_{m ≤ j} B_im L_jm.
+        let mut a = Matrix6::zeros();
+        for i in 0..6 {
+            for j in 0..=i {
+                let mut s = 0.0;
+                for m in 0..=j {
+                    s += b[(i, m)] * l[(j, m)];
+                }
+                a[(i, j)] = s;
+                a[(j, i)] = s;
+            }
+        }
+        a
     }
 
     /// All six λ, ascending.

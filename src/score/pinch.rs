@@ -4,8 +4,8 @@
 use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
 use serde::Serialize;
 
-use super::compliance::{Material, StiffnessOverride};
-use super::contact::Contact;
+use super::compliance::{self, Material, StiffnessOverride};
+use super::contact::{CURVATURE_ZERO_TOL, Contact};
 use super::ism::{self, Grasp, MassProperties, Metric, ScoreOptions, Stability};
 use crate::error::{ContactError, ScoreError};
 use crate::models::WallSite;
@@ -127,8 +127,7 @@ pub fn pinch_contacts(
 /// The pinch as a grasp in the *pinch frame* of ism.md §6: origin at the mid-wall point, x circumferential,
 /// y along the generator toward the exit, z radially outward; the body is `body` (target frame) moved there.
 pub fn pinch_grasp(body: &MassProperties, site: &WallSite, p: &PinchParams) -> Result<Grasp, ScoreError> {
-    let r =
-        Matrix3::from_rows(&[site.circumferential.transpose(), site.generator.transpose(), site.normal.transpose()]);
+    let r = pinch_rotation(site);
     let body = body.transformed(&r, &(-(r * site.point)));
     let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?;
     Ok(Grasp { contacts: contacts.to_vec(), body, reference_point: Vector3::zeros(), gravity: Vector3::zeros() })
@@ -144,12 +143,18 @@ pub fn evaluate_pinch(
     ism::evaluate(&pinch_grasp(body, site, p)?, opts)
 }
 
-/// Scores many pinches on one target fast: the mass matrix about the COM is factored once, contacts are built in
-/// the target frame, and the fixed-size eigen-solver gives the λ. Same λ as [`evaluate_pinch`] (the λ do not depend
-/// on the reference point).
+/// Scores many pinches on one target fast. [`PinchScorer::at`] factors the mass matrix once per wall site (in the
+/// pinch frame about the mid-wall point); [`SiteScorer`] then builds K_o for each parameter set — in closed form for
+/// spherical tips, whose K_o does not depend on ψ (ism.md §6, claim 4) — and the fixed-size eigen-solver gives the λ.
+/// Same λ as [`evaluate_pinch`].
 #[derive(Debug, Clone, Copy)]
 pub struct PinchScorer {
     body: MassProperties,
+}
+
+/// A [`PinchScorer`] bound to one wall site: the hot path.
+#[derive(Debug, Clone, Copy)]
+pub struct SiteScorer {
     metric: Metric,
 }
 
@@ -157,15 +162,50 @@ impl PinchScorer {
     /// For a body given in the target frame.
     pub fn new(body: &MassProperties) -> Result<Self, ScoreError> {
         body.validate().map_err(ScoreError::Mass)?;
-        let metric = Metric::new(&body.spatial_matrix(&body.com))
-            .ok_or_else(|| ScoreError::Mass("mass matrix not positive definite".into()))?;
-        Ok(Self { body: *body, metric })
+        Ok(Self { body: *body })
     }
 
-    /// K_o about the COM (target axes) for the pinch at `site`. Planar pads are not handled here (their rigid
-    /// modes need the constrained problem): use [`evaluate_pinch`].
-    pub fn stiffness(&self, site: &WallSite, p: &PinchParams) -> Result<Matrix6<f64>, ScoreError> {
-        let contacts = pinch_contacts(&site.point, &site.circumferential, &site.normal, p)?;
+    /// The scorer for pinches at `site`: the body's mass matrix about the mid-wall point in pinch axes, factored.
+    pub fn at(&self, site: &WallSite) -> Result<SiteScorer, ScoreError> {
+        let r = pinch_rotation(site);
+        let body = self.body.transformed(&r, &(-(r * site.point)));
+        let metric = Metric::new(&body.spatial_matrix(&Vector3::zeros()))
+            .ok_or_else(|| ScoreError::Mass("mass matrix not positive definite".into()))?;
+        Ok(SiteScorer { metric })
+    }
+
+    /// All six λ (s⁻²), ascending, for one pinch (factors the site's mass matrix each call: prefer [`Self::at`]).
+    pub fn eigenvalues(&self, site: &WallSite, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
+        self.at(site)?.eigenvalues(p)
+    }
+
+    /// λ_min only (s⁻²).
+    pub fn lambda_min(&self, site: &WallSite, p: &PinchParams) -> Result<f64, ScoreError> {
+        self.at(site)?.lambda_min(p)
+    }
+
+    /// Positive definiteness only (every λ > 0).
+    pub fn is_stable(&self, site: &WallSite, p: &PinchParams) -> Result<bool, ScoreError> {
+        SiteScorer::is_stable(&self.at(site)?, p)
+    }
+}
+
+/// Rows: the pinch axes (circumferential, generator, normal) in target coordinates.
+fn pinch_rotation(site: &WallSite) -> Matrix3<f64> {
+    Matrix3::from_rows(&[site.circumferential.transpose(), site.generator.transpose(), site.normal.transpose()])
+}
+
+impl SiteScorer {
+    /// K_o of the pinch in the pinch frame about the mid-wall point. Spherical tips use the closed form below;
+    /// other tips go through the general contact model (planar pads are refused here: their rigid modes need the
+    /// constrained problem of [`evaluate_pinch`]).
+    pub fn stiffness(&self, p: &PinchParams) -> Result<Matrix6<f64>, ScoreError> {
+        if let FingerShape::Sphere { radius } = p.finger.shape
+            && let Some(k) = sphere_pinch_stiffness(radius, p)
+        {
+            return Ok(k);
+        }
+        let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?;
         let mut k = Matrix6::zeros();
         for (i, c) in contacts.iter().enumerate() {
             let s = c.stiffness(i)?;
@@ -174,23 +214,136 @@ impl PinchScorer {
                     ContactError::Singular { index: i, reason: "planar pad: use the full evaluation".into() }.into()
                 );
             }
-            ism::add_contact(&mut k, &s, &self.body.com);
+            ism::add_contact(&mut k, &s, &Vector3::zeros());
         }
         Ok(k)
     }
 
     /// All six λ (s⁻²), ascending.
-    pub fn eigenvalues(&self, site: &WallSite, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
-        Ok(self.metric.eigenvalues(&self.stiffness(site, p)?))
+    pub fn eigenvalues(&self, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
+        Ok(self.metric.eigenvalues(&self.stiffness(p)?))
     }
 
     /// λ_min only (s⁻²).
-    pub fn lambda_min(&self, site: &WallSite, p: &PinchParams) -> Result<f64, ScoreError> {
-        Ok(self.metric.lambda_min(&self.stiffness(site, p)?))
+    pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
+        Ok(self.metric.lambda_min(&self.stiffness(p)?))
     }
 
-    /// Positive definiteness only (every λ > 0).
-    pub fn is_stable(&self, site: &WallSite, p: &PinchParams) -> Result<bool, ScoreError> {
-        Ok(Metric::is_stable(&self.stiffness(site, p)?))
+    /// Positive definiteness only (every λ > 0): one 6×6 Cholesky of K_o.
+    pub fn is_stable(&self, p: &PinchParams) -> Result<bool, ScoreError> {
+        Ok(Metric::is_stable(&self.stiffness(p)?))
+    }
+}
+
+/// The pinch's K_o for spherical tips of radius `r_f`, in the pinch frame about the mid-wall point, in closed form.
+/// At ψ = 0 every 2×2 block of Eq. 4 is diagonal: with q_a = k_f/(k_f + k_b), g = −k_f k_b/(k_f + k_b),
+/// q_b = k_b/(k_f + k_b): K_tt = diag(F g + k_t, k_t), K_tr = [[0, −F q_a], [F, 0]], K_rt = [[0, 0], [F q_b, 0]],
+/// K_rr = diag(F r_f, F/(k_f + k_b)), K_nn = k_n, K_ss = k_θ. An isotropic tip makes K_o independent of ψ.
+/// Returns `None` when the parameters are out of the valid domain (the general path then reports why).
+fn sphere_pinch_stiffness(r_f: f64, p: &PinchParams) -> Option<Matrix6<f64>> {
+    let (r, t, f) = (p.hoop_radius, p.wall_thickness, p.force);
+    let (r1, r2) = (r + 0.5 * t, r - 0.5 * t);
+    let k_f = 1.0 / r_f;
+    if !(r_f > 0.0 && r2 > 0.0 && t >= 0.0 && f > 0.0 && k_f - 1.0 / r2 > CURVATURE_ZERO_TOL * k_f) {
+        return None;
+    }
+    let (fm, om) = (&p.finger.material, &p.wall_material);
+    let e_star = compliance::effective_modulus(fm, om);
+    let g_star = compliance::effective_shear_modulus(fm, om);
+    let g_sum = 1.0 / fm.shear_modulus() + 1.0 / om.shear_modulus();
+    let o = &p.finger.stiffness;
+    let mut k = Matrix6::zeros();
+    // (k_b, position along z, finger-frame sign flips to the pinch frame (x, y, z)).
+    for (k_b, h, d) in [(1.0 / r1, 0.5 * t, [1.0, -1.0, -1.0]), (-1.0 / r2, -0.5 * t, [1.0, 1.0, 1.0])] {
+        // Hertz with κ₁κ₂ = k_f (k_f + k_b); k_θ = (16/3) a³ / Σ1/G = 4 F R_e / (E* Σ1/G).
+        let r_e = 1.0 / (k_f * (k_f + k_b)).sqrt();
+        let a = (0.75 * f * r_e / e_star).cbrt();
+        let k_n = o.normal.unwrap_or(2.0 * e_star * a);
+        let k_t = o.tangential.unwrap_or(8.0 * g_star * a);
+        let k_th = o.torsional.unwrap_or(4.0 * f * r_e / (e_star * g_sum));
+        let den = 1.0 / (k_f + k_b);
+        let (qa, qb, g) = (k_f * den, k_b * den, -k_f * k_b * den);
+        let mut c = Matrix6::zeros();
+        c[(0, 0)] = f * g + k_t;
+        c[(1, 1)] = k_t;
+        c[(2, 2)] = k_n;
+        c[(0, 4)] = -f * qa;
+        c[(1, 3)] = f;
+        c[(4, 0)] = f * qb;
+        c[(3, 3)] = f * r_f;
+        c[(4, 4)] = f * den;
+        c[(5, 5)] = k_th;
+        // Into pinch axes: R = diag(d) on both halves.
+        let s6 = [d[0], d[1], d[2], d[0], d[1], d[2]];
+        for i in 0..6 {
+            for j in 0..6 {
+                c[(i, j)] *= s6[i] * s6[j];
+            }
+        }
+        // About the mid-wall point (contact at z = h): Wᵀ c W with W = I + h e₀e₄ᵀ − h e₁e₃ᵀ (u_x += h θ_y,
+        // u_y −= h θ_x), done as column then row operations.
+        for i in 0..6 {
+            c[(i, 4)] += h * c[(i, 0)];
+            c[(i, 3)] -= h * c[(i, 1)];
+        }
+        for j in 0..6 {
+            c[(4, j)] += h * c[(0, j)];
+            c[(3, j)] -= h * c[(1, j)];
+        }
+        k += c;
+    }
+    Some(k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models;
+
+    fn params(rf: f64, r: f64, t: f64, f: f64, psi: f64, fm: Material) -> PinchParams {
+        let al = models::material("aluminium").unwrap();
+        PinchParams {
+            hoop_radius: r,
+            wall_thickness: t,
+            force: f,
+            psi,
+            finger: Fingertip {
+                shape: FingerShape::Sphere { radius: rf },
+                material: fm,
+                stiffness: StiffnessOverride::default(),
+            },
+            wall_material: al,
+        }
+    }
+
+    #[test]
+    fn closed_form_sphere_stiffness_equals_the_general_contact_model() {
+        let al = models::material("aluminium").unwrap();
+        let pla = models::material("pla").unwrap();
+        for (rf, r, t, f, psi, fm) in [
+            (0.01, 0.04, 0.002, 180.0, 0.0, al),
+            (0.008, 0.1, 0.005, 50.0, 0.4, pla),
+            (0.03, 0.035, 0.0, 220.0, -1.0, al),
+        ] {
+            let p = params(rf, r, t, f, psi, fm);
+            let closed = sphere_pinch_stiffness(rf, &p).unwrap();
+            let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), &p).unwrap();
+            let mut general = Matrix6::zeros();
+            for (i, c) in contacts.iter().enumerate() {
+                ism::add_contact(&mut general, &c.stiffness(i).unwrap(), &Vector3::zeros());
+            }
+            let err = (closed - general).norm() / general.norm();
+            assert!(err < 1e-12, "r_f {rf} r {r} t {t} psi {psi}: relative difference {err}\n{closed}\n{general}");
+        }
+    }
+
+    #[test]
+    fn closed_form_declines_invalid_contacts() {
+        let al = models::material("aluminium").unwrap();
+        let p = params(0.039, 0.04, 0.002, 180.0, 0.0, al);
+        assert!(sphere_pinch_stiffness(0.039, &p).is_none());
+        let t = models::target("star24c").unwrap();
+        let s = PinchScorer::new(&t.mass).unwrap().at(&t.wall_site(0.01, 0.0)).unwrap();
+        assert!(matches!(s.eigenvalues(&p), Err(ScoreError::Contact(ContactError::Singular { index: 1, .. }))));
     }
 }
