@@ -8,8 +8,10 @@
 
 #![warn(missing_docs)]
 
+pub mod cloud;
 pub mod contacts_file;
 pub mod error;
+pub mod geometry;
 pub mod kinematics;
 pub mod models;
 pub mod reachability;

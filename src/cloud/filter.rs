@@ -1,0 +1,141 @@
+//! Preprocessing filters. Each returns how many points it removed; every filter but NaN removal of an organized
+//! cloud makes it unorganized.
+
+use std::collections::HashMap;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+
+use super::{PointCloud, is_finite};
+
+/// Removes points with a NaN or infinite coordinate.
+pub fn remove_invalid(cloud: &mut PointCloud) -> usize {
+    let keep: Vec<bool> = cloud.positions.iter().map(is_finite).collect();
+    cloud.retain_mask(&keep)
+}
+
+/// Keeps points whose z lies in [min, max] (m).
+pub fn depth_range(cloud: &mut PointCloud, min: f32, max: f32) -> usize {
+    let keep: Vec<bool> = cloud.positions.iter().map(|p| p[2] >= min && p[2] <= max).collect();
+    cloud.retain_mask(&keep)
+}
+
+/// Keeps points inside the axis-aligned box [lo, hi] (m, camera frame).
+pub fn crop_box(cloud: &mut PointCloud, lo: [f32; 3], hi: [f32; 3]) -> usize {
+    let keep: Vec<bool> = cloud.positions.iter().map(|p| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k])).collect();
+    cloud.retain_mask(&keep)
+}
+
+/// Running sums of one voxel.
+#[derive(Default, Clone, Copy)]
+struct VoxelSum {
+    position: [f64; 3],
+    normal: [f64; 3],
+    color: [u32; 3],
+    count: u32,
+}
+
+/// Replaces the points of each `size`-metre voxel by their centroid (normals averaged and renormalised, colours
+/// averaged). Output order follows the first point of each voxel, so the result is deterministic. A size that is
+/// not positive leaves the cloud as it is.
+pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
+    let before = cloud.len();
+    if size.is_nan() || size <= 0.0 {
+        return 0;
+    }
+    let inv = 1.0 / size;
+    let mut index: HashMap<(i32, i32, i32), usize> = HashMap::new();
+    let mut sums: Vec<VoxelSum> = Vec::new();
+    for (i, p) in cloud.positions.iter().enumerate() {
+        if !is_finite(p) {
+            continue;
+        }
+        let key = ((p[0] * inv).floor() as i32, (p[1] * inv).floor() as i32, (p[2] * inv).floor() as i32);
+        let slot = *index.entry(key).or_insert_with(|| {
+            sums.push(VoxelSum::default());
+            sums.len() - 1
+        });
+        let s = &mut sums[slot];
+        s.position.iter_mut().zip(p).for_each(|(a, b)| *a += *b as f64);
+        if let Some(n) = &cloud.normals {
+            s.normal.iter_mut().zip(&n[i]).for_each(|(a, b)| *a += *b as f64);
+        }
+        if let Some(c) = &cloud.colors {
+            s.color.iter_mut().zip(&c[i]).for_each(|(a, b)| *a += *b as u32);
+        }
+        s.count += 1;
+    }
+    let positions = sums.iter().map(|s| s.position.map(|x| (x / s.count as f64) as f32)).collect();
+    let normals = cloud.normals.as_ref().map(|_| {
+        sums.iter()
+            .map(|s| {
+                let l = s.normal.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-30);
+                s.normal.map(|x| (x / l) as f32)
+            })
+            .collect()
+    });
+    let colors = cloud.colors.as_ref().map(|_| sums.iter().map(|s| s.color.map(|x| (x / s.count) as u8)).collect());
+    cloud.positions = positions;
+    cloud.normals = normals;
+    cloud.colors = colors;
+    cloud.organized = None;
+    before - cloud.len()
+}
+
+/// Statistical outlier removal (as PCL's): for each point the mean distance to its `k` nearest neighbours; points
+/// whose mean is above the global mean + `std_ratio` standard deviations are removed. Invalid points are removed.
+pub fn statistical_outliers(cloud: &mut PointCloud, k: usize, std_ratio: f32) -> usize {
+    remove_invalid(cloud);
+    let n = cloud.len();
+    if n <= k || k == 0 {
+        return 0;
+    }
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&cloud.positions);
+    let kk = std::num::NonZero::new(k + 1).expect("k + 1 > 0");
+    let means: Vec<f32> = cloud
+        .positions
+        .par_iter()
+        .map(|p| {
+            let nn = tree.nearest_n::<SquaredEuclidean>(p, kk);
+            let s: f32 = nn.iter().skip(1).map(|x| x.distance.sqrt()).sum();
+            s / k as f32
+        })
+        .collect();
+    let mean = means.iter().map(|&x| x as f64).sum::<f64>() / n as f64;
+    let var = means.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n as f64;
+    let limit = (mean + std_ratio as f64 * var.sqrt()) as f32;
+    let keep: Vec<bool> = means.iter().map(|&m| m <= limit).collect();
+    cloud.retain_mask(&keep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn filters_count_what_they_remove() {
+        let mut c =
+            PointCloud::from_positions(vec![[0.0, 0.0, 0.5], [f32::NAN, 0.0, 1.0], [0.0, 0.0, 2.0], [0.001, 0.0, 0.5]]);
+        assert_eq!(remove_invalid(&mut c), 1);
+        assert_eq!(depth_range(&mut c, 0.1, 1.0), 1);
+        assert_eq!(crop_box(&mut c, [-1.0; 3], [0.0005, 1.0, 1.0]), 1);
+        assert_eq!(c.len(), 1);
+    }
+
+    #[test]
+    fn voxel_grid_averages_per_voxel() {
+        let mut c = PointCloud::from_positions(vec![[0.001, 0.001, 0.001], [0.003, 0.003, 0.003], [0.5, 0.5, 0.5]]);
+        assert_eq!(voxel_grid(&mut c, 0.01), 1);
+        assert!((c.positions[0][0] - 0.002).abs() < 1e-7);
+    }
+
+    #[test]
+    fn statistical_outlier_removal_drops_isolated_points() {
+        let mut pts: Vec<[f32; 3]> =
+            (0..400).map(|i| [(i % 20) as f32 * 0.001, (i / 20) as f32 * 0.001, 0.5]).collect();
+        pts.push([0.3, 0.3, 0.9]);
+        let mut c = PointCloud::from_positions(pts);
+        assert_eq!(statistical_outliers(&mut c, 8, 2.0), 1);
+        assert!(c.positions.iter().all(|p| p[2] == 0.5));
+    }
+}
