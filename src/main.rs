@@ -442,7 +442,7 @@ fn run_features(a: FeaturesArgs) -> Result<(), Failure> {
     }
     let mut removed_voxel = 0;
     if let Some(v) = a.voxel {
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return Err(input_failure("--voxel must be positive (m)".into()));
         }
         filter::remove_invalid(&mut cloud);
