@@ -148,7 +148,7 @@ fn depth_png_with_intrinsics_back_projects_to_an_organized_cloud() {
     let c = io::read(&png, None).unwrap();
     assert_eq!(c.organized, Some((w, h)));
     assert!(c.positions[5][0].is_nan());
-    let p = c.positions[7 * 1 + 0 + w]; // (u=7, v=1)
+    let p = c.positions[w + 7]; // (u = 7, v = 1)
     let z = (500 + 7 + w) as f32 * 0.001;
     assert!(
         (p[2] - z).abs() < 1e-6
