@@ -73,10 +73,58 @@ struct Estimate {
 const NONE: Estimate =
     Estimate { n: [f32::NAN; 3], k1: f32::NAN, k2: f32::NAN, d1: [f32::NAN; 3], quality: 0.0, count: 0 };
 
-/// Fits a normal and a quadric at `p` from `nbrs` (including or excluding p), normal oriented toward `view`.
-fn fit(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -> Estimate {
+/// A quadric height field h = a x² + b xy + c y² + d x + e y + f fitted in the tangent frame (u, v, n) at `origin`.
+#[derive(Debug, Clone, Copy)]
+struct Quadric {
+    origin: Vector3<f64>,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    n: Vector3<f64>,
+    coef: [f64; 6],
+    quality: f32,
+    count: u32,
+}
+
+impl Quadric {
+    /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`.
+    fn at(&self, q: &[f32; 3]) -> Estimate {
+        let d = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) - self.origin;
+        let (x, y) = (d.dot(&self.u), d.dot(&self.v));
+        let [a, b, c, dx0, dy0, _] = self.coef;
+        let (hx, hy) = (2.0 * a * x + b * y + dx0, b * x + 2.0 * c * y + dy0);
+        let g = (1.0 + hx * hx + hy * hy).sqrt();
+        let first = nalgebra::Matrix2::new(1.0 + hx * hx, hx * hy, hx * hy, 1.0 + hy * hy);
+        let second = nalgebra::Matrix2::new(2.0 * a, b, b, 2.0 * c) / g;
+        let Some(first_inv) = first.try_inverse() else { return Estimate { count: self.count, ..NONE } };
+        let w = first_inv * second;
+        // Eigenvalues of the shape operator (similar to a symmetric matrix, so real).
+        let (tr, det) = (w.trace(), w.determinant());
+        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+        let (e_hi, e_lo) = (0.5 * tr + disc, 0.5 * tr - disc);
+        // k = −eig: the surface bending away from n (h decreasing) is convex, positive.
+        let (k1, k2) = (-e_lo, -e_hi);
+        let (w00, w01, w10, w11) = (w[(0, 0)], w[(0, 1)], w[(1, 0)], w[(1, 1)]);
+        let c1 = nalgebra::Vector2::new(w01, e_lo - w00);
+        let c2 = nalgebra::Vector2::new(e_lo - w11, w10);
+        let dir = if c1.norm() >= c2.norm() { c1 } else { c2 };
+        let dir = if dir.norm() > 1e-12 { dir.normalize() } else { nalgebra::Vector2::new(1.0, 0.0) };
+        let d3 = (self.u * dir.x + self.v * dir.y + self.n * (hx * dir.x + hy * dir.y)).normalize();
+        let nf = (self.n - self.u * hx - self.v * hy) / g;
+        Estimate {
+            n: [nf.x as f32, nf.y as f32, nf.z as f32],
+            k1: k1 as f32,
+            k2: k2 as f32,
+            d1: [d3.x as f32, d3.y as f32, d3.z as f32],
+            quality: self.quality,
+            count: self.count,
+        }
+    }
+}
+
+/// Fits a normal (PCA) and a quadric at `p` from `nbrs`, the normal oriented toward `view`.
+fn fit_quadric(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -> Option<Quadric> {
     if nbrs.len() < min_n.max(6) {
-        return Estimate { count: nbrs.len() as u32, ..NONE };
+        return None;
     }
     let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
     // PCA about the centroid.
@@ -97,70 +145,43 @@ fn fit(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -> Estima
     if n.dot(&to_view) < 0.0 {
         n = -n;
     }
-    // Tangent frame (u, v, n) at p; fit h = a x² + b xy + c y² + d x + e y + f.
     let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let u = (u - n * n.dot(&u)).normalize();
     let v = n.cross(&u);
+    // Normal equations of the least-squares fit, with Σh² for the residual (one pass).
     let mut ata = Matrix6::zeros();
     let mut atb = Vector6::zeros();
+    let mut hh = 0.0;
     let mut rmax2: f64 = 0.0;
     for q in nbrs {
         let d = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) - p64;
         let (x, y, h) = (d.dot(&u), d.dot(&v), d.dot(&n));
         rmax2 = rmax2.max(x * x + y * y);
         let row = Vector6::new(x * x, x * y, y * y, x, y, 1.0);
-        ata += row * row.transpose();
+        ata.syger(1.0, &row, &row, 1.0);
         atb += row * h;
+        hh += h * h;
     }
-    // Scale columns for conditioning: x ~ r.
+    ata.fill_upper_triangle_with_lower_triangle();
+    // Scale columns for conditioning (x ~ r).
     let r = rmax2.sqrt().max(1e-9);
     let s = Vector6::new(1.0 / (r * r), 1.0 / (r * r), 1.0 / (r * r), 1.0 / r, 1.0 / r, 1.0);
     let scaled = Matrix6::from_fn(|i, j| ata[(i, j)] * s[i] * s[j]);
-    let Some(chol) = scaled.cholesky() else { return Estimate { count: nbrs.len() as u32, ..NONE } };
+    let chol = scaled.cholesky()?;
     let sol = chol.solve(&atb.component_mul(&s)).component_mul(&s);
-    let (a, b, cc, dx, dy, f0) = (sol[0], sol[1], sol[2], sol[3], sol[4], sol[5]);
-    // Fundamental forms of the graph h(x, y) at the origin.
-    let g = (1.0 + dx * dx + dy * dy).sqrt();
-    let first = nalgebra::Matrix2::new(1.0 + dx * dx, dx * dy, dx * dy, 1.0 + dy * dy);
-    let second = nalgebra::Matrix2::new(2.0 * a, b, b, 2.0 * cc) / g;
-    let Some(first_inv) = first.try_inverse() else { return Estimate { count: nbrs.len() as u32, ..NONE } };
-    let w = first_inv * second;
-    // Eigenvalues of the (non-symmetric, but similar to symmetric) shape operator.
-    let tr = w.trace();
-    let det = w.determinant();
-    let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
-    let (e_hi, e_lo) = (0.5 * tr + disc, 0.5 * tr - disc);
-    // k = −eig: the surface bending away from n (h decreasing) is convex, positive.
-    let (k1, k2) = (-e_lo, -e_hi);
-    // Direction of k1: eigenvector of w for eigenvalue e_lo, in (x, y), then to 3-D on the tangent plane.
-    let dir2 = {
-        let (w00, w01, w10, w11) = (w[(0, 0)], w[(0, 1)], w[(1, 0)], w[(1, 1)]);
-        let cand1 = nalgebra::Vector2::new(w01, e_lo - w00);
-        let cand2 = nalgebra::Vector2::new(e_lo - w11, w10);
-        let c = if cand1.norm() >= cand2.norm() { cand1 } else { cand2 };
-        if c.norm() > 1e-12 { c.normalize() } else { nalgebra::Vector2::new(1.0, 0.0) }
-    };
-    let d3 = (u * dir2.x + v * dir2.y + n * (dx * dir2.x + dy * dir2.y)).normalize();
-    // Residual RMS of the fit.
-    let mut ss = 0.0;
-    for q in nbrs {
-        let d = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) - p64;
-        let (x, y, h) = (d.dot(&u), d.dot(&v), d.dot(&n));
-        let m = a * x * x + b * x * y + cc * y * y + dx * x + dy * y + f0;
-        ss += (h - m).powi(2);
-    }
-    let rms = (ss / nbrs.len() as f64).sqrt();
+    // RSS = Σh² − 2 solᵀ Aᵀb + solᵀ AᵀA sol.
+    let rss = (hh - 2.0 * sol.dot(&atb) + sol.dot(&(ata * sol))).max(0.0);
+    let rms = (rss / nbrs.len() as f64).sqrt();
     let quality = ((1.0 - rms / r).clamp(0.0, 1.0) * (nbrs.len() as f64 / 30.0).min(1.0)) as f32;
-    // Normal of the fitted surface at p (tilted by the fit's gradient).
-    let nf = (n - u * dx - v * dy).normalize();
-    Estimate {
-        n: [nf.x as f32, nf.y as f32, nf.z as f32],
-        k1: k1 as f32,
-        k2: k2 as f32,
-        d1: [d3.x as f32, d3.y as f32, d3.z as f32],
+    Some(Quadric {
+        origin: p64,
+        u,
+        v,
+        n,
+        coef: [sol[0], sol[1], sol[2], sol[3], sol[4], sol[5]],
         quality,
         count: nbrs.len() as u32,
-    }
+    })
 }
 
 fn collect(est: Vec<Estimate>) -> LocalGeometry {
@@ -174,18 +195,27 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
     }
 }
 
+/// Seeds are spaced this fraction of the patch radius apart: the quadric fitted at a seed is evaluated at every
+/// point within that spacing, so one fit serves (0.35 r / pitch)² points. On the analytic tests this moves the
+/// median curvature error by < 0.3 % (of κ) against fitting at every point.
+pub const SEED_SPACING: f32 = 0.35;
+
 /// Local geometry of every point of `cloud` (kd-tree search; any cloud). Invalid points get NaN.
+///
+/// In radius mode the quadric is fitted at seed points (voxel centroids [`SEED_SPACING`] × r apart) and each point
+/// takes the fitted surface's normal and curvatures at its own position from the nearest seed; k-NN mode fits at
+/// every point.
 pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     // The support: valid points, voxel-thinned in radius mode so a patch holds about max_support points.
     let mut support = cloud.clone();
     support.normals = None;
     support.colors = None;
     filter::remove_invalid(&mut support);
+    let pitch = median_spacing(&support.positions);
     if let Neighbourhood::Radius(r) = params.neighbourhood {
         // A disc of radius r holds ~π r² / s² points on a voxel grid of pitch s.
         let s = r * (std::f32::consts::PI / params.max_support.max(8) as f32).sqrt();
-        let density_pitch = median_spacing(&support.positions);
-        if s > 1.5 * density_pitch {
+        if s > 1.5 * pitch {
             filter::voxel_grid(&mut support, s);
         }
     }
@@ -194,36 +224,76 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     }
     let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support.positions);
     let view = cloud.viewpoint;
+    let gather = |p: &[f32; 3], buf: &mut Vec<[f32; 3]>| {
+        buf.clear();
+        match params.neighbourhood {
+            Neighbourhood::Radius(r) => buf.extend(
+                tree.within_unsorted::<SquaredEuclidean>(p, r * r).iter().map(|nb| support.positions[nb.item as usize]),
+            ),
+            Neighbourhood::Knn(k) => {
+                let k = std::num::NonZero::new(k.max(1)).expect("k ≥ 1");
+                buf.extend(
+                    tree.nearest_n::<SquaredEuclidean>(p, k).iter().map(|nb| support.positions[nb.item as usize]),
+                )
+            }
+        }
+    };
+    let direct = |p: &[f32; 3], buf: &mut Vec<[f32; 3]>| {
+        gather(p, buf);
+        fit_quadric(p, buf, &view, params.min_neighbours)
+            .map(|q| q.at(p))
+            .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
+    };
+    let Neighbourhood::Radius(r) = params.neighbourhood else {
+        let est = cloud
+            .positions
+            .par_iter()
+            .map_init(Vec::new, |buf, p| if is_finite(p) { direct(p, buf) } else { NONE })
+            .collect();
+        return collect(est);
+    };
+    // Seeds: voxel centroids of the valid points.
+    let spacing = SEED_SPACING * r;
+    let mut seeds = support.clone();
+    if spacing > 1.5 * pitch.max(1e-9) {
+        filter::voxel_grid(&mut seeds, spacing);
+    }
+    let fits: Vec<Option<Quadric>> = seeds
+        .positions
+        .par_iter()
+        .map_init(Vec::new, |buf, p| {
+            gather(p, buf);
+            fit_quadric(p, buf, &view, params.min_neighbours)
+        })
+        .collect();
+    let good: Vec<usize> = (0..fits.len()).filter(|&i| fits[i].is_some()).collect();
+    if good.is_empty() {
+        return collect(vec![NONE; cloud.len()]);
+    }
+    let seed_pos: Vec<[f32; 3]> = good.iter().map(|&i| seeds.positions[i]).collect();
+    let seed_tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&seed_pos);
     let est = cloud
         .positions
         .par_iter()
-        .map_init(Vec::new, |buf: &mut Vec<[f32; 3]>, p| {
+        .map_init(Vec::new, |buf, p| {
             if !is_finite(p) {
                 return NONE;
             }
-            buf.clear();
-            match params.neighbourhood {
-                Neighbourhood::Radius(r) => {
-                    for nb in tree.within_unsorted::<SquaredEuclidean>(p, r * r) {
-                        buf.push(support.positions[nb.item as usize]);
-                    }
-                }
-                Neighbourhood::Knn(k) => {
-                    let k = std::num::NonZero::new(k.max(1)).expect("k ≥ 1");
-                    for nb in tree.nearest_n::<SquaredEuclidean>(p, k) {
-                        buf.push(support.positions[nb.item as usize]);
-                    }
-                }
+            let nn = seed_tree.nearest_one::<SquaredEuclidean>(p);
+            if nn.distance <= spacing * spacing {
+                fits[good[nn.item as usize]].as_ref().map(|q| q.at(p)).unwrap_or(NONE)
+            } else {
+                direct(p, buf)
             }
-            fit(p, buf, &view, params.min_neighbours)
         })
         .collect();
     collect(est)
 }
 
 /// The organized fast path: neighbours from an image window around each pixel (no tree), sampled on a grid of
-/// at most `max_support` pixels spread over the window that a `radius` patch covers at that depth. Needs intrinsics
-/// (or falls back to [`estimate`] when the cloud is not organized or has no intrinsics).
+/// at most `max_support` pixels spread over the window that a `radius` patch covers at that depth. Quadrics are
+/// fitted on a pixel grid of seeds about [`SEED_SPACING`] × r apart and evaluated at every pixel of their cell.
+/// Needs intrinsics; otherwise (or in k-NN mode) it is [`estimate`].
 pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let (Some((w, h)), Some(intr), Neighbourhood::Radius(r)) =
         (cloud.organized, cloud.intrinsics, params.neighbourhood)
@@ -233,41 +303,67 @@ pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalG
     let side = (params.max_support as f64).sqrt().floor().max(3.0) as i64;
     let view = cloud.viewpoint;
     let pos = &cloud.positions;
+    let window_fit = |idx: usize, buf: &mut Vec<[f32; 3]>| -> Option<Quadric> {
+        let p = &pos[idx];
+        if !is_finite(p) || p[2] <= 0.0 {
+            return None;
+        }
+        let (u0, v0) = ((idx % w) as i64, (idx / w) as i64);
+        let rad_px = (r as f64 * intr.fx / p[2] as f64).max(1.0);
+        let step = ((2.0 * rad_px / side as f64).floor() as i64).max(1);
+        let half = (rad_px as i64 / step) * step;
+        buf.clear();
+        let r2 = r * r;
+        for dv in (-half..=half).step_by(step as usize) {
+            let v = v0 + dv;
+            if v < 0 || v >= h as i64 {
+                continue;
+            }
+            for du in (-half..=half).step_by(step as usize) {
+                let u = u0 + du;
+                if u < 0 || u >= w as i64 {
+                    continue;
+                }
+                let q = pos[v as usize * w + u as usize];
+                if is_finite(&q) && (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2) <= r2 {
+                    buf.push(q);
+                }
+            }
+        }
+        fit_quadric(p, buf, &view, params.min_neighbours)
+    };
+    // Seed grid stride (px) from the median depth: seeds ~SEED_SPACING·r apart on the surface.
+    let mut zs: Vec<f32> = pos.iter().step_by(97).filter(|p| is_finite(p)).map(|p| p[2]).collect();
+    if zs.is_empty() {
+        return collect(vec![NONE; cloud.len()]);
+    }
+    zs.sort_by(f32::total_cmp);
+    let z_med = zs[zs.len() / 2] as f64;
+    let stride = ((SEED_SPACING as f64 * r as f64 * intr.fx / z_med).floor() as usize).max(1);
+    let (gw, gh) = (w.div_ceil(stride), h.div_ceil(stride));
+    // The seed of a cell is its centre pixel.
+    let seed_idx =
+        |gx: usize, gy: usize| ((gy * stride + stride / 2).min(h - 1)) * w + (gx * stride + stride / 2).min(w - 1);
+    let fits: Vec<Option<Quadric>> =
+        (0..gw * gh).into_par_iter().map_init(Vec::new, |buf, g| window_fit(seed_idx(g % gw, g / gw), buf)).collect();
+    let spacing2 = (SEED_SPACING * r).powi(2) * 4.0;
     let est = (0..w * h)
         .into_par_iter()
-        .map_init(Vec::new, |buf: &mut Vec<[f32; 3]>, idx| {
+        .map_init(Vec::new, |buf, idx| {
             let p = &pos[idx];
-            if !is_finite(p) || p[2] <= 0.0 {
+            if !is_finite(p) {
                 return NONE;
             }
-            let (u0, v0) = ((idx % w) as i64, (idx / w) as i64);
-            let rad_px = (r as f64 * intr.fx / p[2] as f64).max(1.0);
-            let step = ((2.0 * rad_px / side as f64).floor() as i64).max(1);
-            let half = (rad_px as i64 / step) * step;
-            buf.clear();
-            let r2 = r * r;
-            let mut dv = -half;
-            while dv <= half {
-                let v = v0 + dv;
-                if v >= 0 && v < h as i64 {
-                    let mut du = -half;
-                    while du <= half {
-                        let u = u0 + du;
-                        if u >= 0 && u < w as i64 {
-                            let q = pos[v as usize * w + u as usize];
-                            if is_finite(&q) {
-                                let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
-                                if d2 <= r2 {
-                                    buf.push(q);
-                                }
-                            }
-                        }
-                        du += step;
-                    }
+            let (gx, gy) = ((idx % w) / stride, (idx / w) / stride);
+            if let Some(q) = &fits[gy * gw + gx] {
+                let o = q.origin;
+                let d2 = (p[0] as f64 - o.x).powi(2) + (p[1] as f64 - o.y).powi(2) + (p[2] as f64 - o.z).powi(2);
+                // Across a depth edge the cell's seed lies on another surface: fit this pixel on its own.
+                if d2 <= spacing2 as f64 {
+                    return q.at(p);
                 }
-                dv += step;
             }
-            fit(p, buf, &view, params.min_neighbours)
+            window_fit(idx, buf).map(|q| q.at(p)).unwrap_or(NONE)
         })
         .collect();
     collect(est)

@@ -1,0 +1,67 @@
+//! Point-cloud stages on an 848×480 D435-like frame (~300k valid points): reading a binary PLY, and normals +
+//! principal curvatures at r = 20 mm through the kd-tree path and the organized (image-window) path.
+//! Targets (issue 3): read ≤ 20 ms; unorganized geometry ≤ 0.5 s; organized ≤ 30 ms (2 cores).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nozzle_grasp::cloud::{Intrinsics, PointCloud, io};
+use nozzle_grasp::geometry::{self, GeometryParams};
+
+/// A wall at 1.2 m with a 0.3 m sphere and a cylinder in front of it; pixels past 2 m are left empty so about
+/// 300k of the 407k pixels hold points.
+fn frame() -> PointCloud {
+    let (w, h, f) = (848usize, 480usize, 424.0f64);
+    let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+    let mut pos = Vec::with_capacity(w * h);
+    for v in 0..h {
+        for u in 0..w {
+            let d = [(u as f64 - cx) / f, (v as f64 - cy) / f, 1.0];
+            let l = (d[0] * d[0] + d[1] * d[1] + 1.0).sqrt();
+            let d = [d[0] / l, d[1] / l, d[2] / l];
+            // Sphere centre (0.1, 0, 0.8), r 0.15.
+            let (c, r) = ([0.1, 0.0, 0.8], 0.15);
+            let b = d[0] * c[0] + d[1] * c[1] + d[2] * c[2];
+            let disc = b * b - (c[0] * c[0] + c[1] * c[1] + c[2] * c[2] - r * r);
+            let mut t = if disc > 0.0 { b - disc.sqrt() } else { f64::INFINITY };
+            // Wall tilted about y: z = 1.2 + 0.8 x.
+            let tw = 1.2 / (d[2] - 0.8 * d[0]);
+            if tw > 0.0 && tw < t {
+                t = tw;
+            }
+            if t * d[2] > 2.0 || !t.is_finite() {
+                pos.push([f32::NAN; 3]);
+            } else {
+                pos.push([(t * d[0]) as f32, (t * d[1]) as f32, (t * d[2]) as f32]);
+            }
+        }
+    }
+    PointCloud {
+        positions: pos,
+        organized: Some((w, h)),
+        intrinsics: Some(Intrinsics { fx: f, fy: f, cx, cy, depth_scale: 0.001, width: w, height: h }),
+        ..Default::default()
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let organized = frame();
+    let mut unorganized = organized.clone();
+    nozzle_grasp::cloud::filter::remove_invalid(&mut unorganized);
+    eprintln!("frame: {} pixels, {} valid points", organized.len(), unorganized.len());
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("frame.ply");
+    io::write_ply(&ply, &unorganized, &[]).unwrap();
+    let mut g = c.benchmark_group("cloud_848x480");
+    g.sample_size(10);
+    g.bench_function("read_binary_ply", |b| b.iter(|| io::read(&ply, None).unwrap().len()));
+    let params = GeometryParams::default();
+    g.bench_function("normals_curvatures_kdtree_r20mm", |b| {
+        b.iter(|| geometry::estimate(&unorganized, &params).k1.len())
+    });
+    g.bench_function("normals_curvatures_organized_r20mm", |b| {
+        b.iter(|| geometry::estimate_organized(&organized, &params).k1.len())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
