@@ -200,6 +200,10 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
 /// median curvature error by < 0.3 % (of κ) against fitting at every point.
 pub const SEED_SPACING: f32 = 0.35;
 
+/// Seed spacing of the organized path, as a fraction of the patch radius: wider than [`SEED_SPACING`] because
+/// the live camera needs the frame rate; each pixel evaluates its cell's quadric at its own position.
+pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
+
 /// Local geometry of every point of `cloud` (kd-tree search; any cloud). Invalid points get NaN.
 ///
 /// In radius mode the quadric is fitted at seed points (voxel centroids [`SEED_SPACING`] × r apart) and each point
@@ -339,14 +343,14 @@ pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalG
     }
     zs.sort_by(f32::total_cmp);
     let z_med = zs[zs.len() / 2] as f64;
-    let stride = ((SEED_SPACING as f64 * r as f64 * intr.fx / z_med).floor() as usize).max(1);
+    let stride = ((ORGANIZED_SEED_SPACING as f64 * r as f64 * intr.fx / z_med).floor() as usize).max(1);
     let (gw, gh) = (w.div_ceil(stride), h.div_ceil(stride));
     // The seed of a cell is its centre pixel.
     let seed_idx =
         |gx: usize, gy: usize| ((gy * stride + stride / 2).min(h - 1)) * w + (gx * stride + stride / 2).min(w - 1);
     let fits: Vec<Option<Quadric>> =
         (0..gw * gh).into_par_iter().map_init(Vec::new, |buf, g| window_fit(seed_idx(g % gw, g / gw), buf)).collect();
-    let spacing2 = (SEED_SPACING * r).powi(2) * 4.0;
+    let spacing2 = (ORGANIZED_SEED_SPACING * r).powi(2) * 4.0;
     let est = (0..w * h)
         .into_par_iter()
         .map_init(Vec::new, |buf, idx| {

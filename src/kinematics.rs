@@ -336,6 +336,7 @@ impl Robot {
                 // P13: origin of frame 3 in frame 1 (frame 4's origin minus d4 along its y axis).
                 let p13x = t14[(0, 3)] - d4 * t14[(0, 1)];
                 let p13y = t14[(1, 3)] - d4 * t14[(1, 1)];
+                let q234 = t14[(1, 0)].atan2(t14[(0, 0)]);
                 let l2 = p13x * p13x + p13y * p13y;
                 let c3 = (l2 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
                 if c3.abs() > 1.0 + SING_TOL {
@@ -352,9 +353,8 @@ impl Robot {
                     let q3 = if el == 0 { q3a } else { -q3a };
                     let l = l2.sqrt();
                     let q2 = -p13y.atan2(-p13x) + (a3 * q3.sin() / l).clamp(-1.0, 1.0).asin();
-                    let t13 = dh(q2, 0.0, a2, FLAT) * dh(q3, 0.0, a3, FLAT);
-                    let t34 = inv_rigid(&t13) * t14;
-                    let q4 = t34[(1, 0)].atan2(t34[(0, 0)]);
+                    // Joints 2–4 are parallel: R14 = Rz(θ2 + θ3 + θ4) in frame 1.
+                    let q4 = q234 - q2 - q3;
                     let raw = [q1, q2, q3, q4, q5, q6];
                     let Some(joints) = self.wrap_into_limits(&raw, hint) else { continue };
                     let singularity = if wrist_singular {
@@ -393,12 +393,19 @@ impl Robot {
         let mut out = [0.0; 6];
         for i in 0..6 {
             let [lo, hi] = self.joint_limits[i];
+            let inside = |c: f64| c >= lo - 1e-12 && c <= hi + 1e-12;
             let x = wrap_near(q[i], hint[i]);
-            let cands = [x, x - TAU, x + TAU];
-            out[i] = cands
-                .into_iter()
-                .filter(|c| *c >= lo - 1e-12 && *c <= hi + 1e-12)
-                .min_by(|a, b| (a - hint[i]).abs().total_cmp(&(b - hint[i]).abs()))?;
+            // x is within π of the hint; the next candidates are one turn either side, nearer side first.
+            let (a, b) = if x >= hint[i] { (x - TAU, x + TAU) } else { (x + TAU, x - TAU) };
+            out[i] = if inside(x) {
+                x
+            } else if inside(a) {
+                a
+            } else if inside(b) {
+                b
+            } else {
+                return None;
+            };
         }
         Some(out)
     }

@@ -17,3 +17,4 @@ pub mod models;
 pub mod reachability;
 pub mod score;
 pub mod sweep;
+pub mod synth;

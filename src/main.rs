@@ -38,6 +38,55 @@ enum Command {
     Ik(IkArgs),
     /// Normals and signed principal curvatures (1/m) of a point cloud, written as a PLY for CloudCompare.
     Features(FeaturesArgs),
+    /// A synthetic D435 depth frame of a nozzle, with ground truth.
+    Synth(SynthArgs),
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Target: star13b, star24c, star48b or a target .toml file.
+    #[arg(long, default_value = "star24c")]
+    target: String,
+    /// Nozzle contour; default: the target model's.
+    #[arg(long, value_enum)]
+    profile: Option<ProfileArg>,
+    /// Camera distance to the rim centre (or to the rim point with --closeup) (m); default: seeded, 2.5–5 exit
+    /// radii (0.3–0.5 m close-up).
+    #[arg(long)]
+    distance: Option<f64>,
+    /// Nozzle axis tilt from the optical axis (degrees); default: seeded, 5–55.
+    #[arg(long)]
+    tilt_deg: Option<f64>,
+    /// A wrist-camera close-up of one rim point (only an arc visible).
+    #[arg(long)]
+    closeup: bool,
+    /// Background.
+    #[arg(long, value_enum, default_value = "none")]
+    background: nozzle_grasp::synth::Background,
+    /// Resolution: 848x480 or 1280x720.
+    #[arg(long, default_value = "848x480")]
+    resolution: String,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Render the clean ray cast (quantised) without noise or artefacts.
+    #[arg(long)]
+    clean: bool,
+    /// Also write the organized PREFIX.pcd.
+    #[arg(long)]
+    pcd: bool,
+    /// Also write PREFIX-depth.png and PREFIX-intrinsics.json.
+    #[arg(long)]
+    png: bool,
+    /// Output prefix: PREFIX.ply and PREFIX.truth.json are always written.
+    #[arg(short = 'o', long = "output")]
+    output: PathBuf,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ProfileArg {
+    Bell,
+    Cone,
 }
 
 #[derive(Args)]
@@ -163,6 +212,7 @@ fn main() -> ExitCode {
         Command::Sweep(a) => run_sweep(a),
         Command::Ik(a) => run_ik(a),
         Command::Features(a) => run_features(a),
+        Command::Synth(a) => run_synth(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -513,5 +563,77 @@ fn run_features(a: FeaturesArgs) -> Result<(), Failure> {
             println!("  histogram{line}");
         }
     }
+    Ok(())
+}
+
+fn run_synth(a: SynthArgs) -> Result<(), Failure> {
+    use nozzle_grasp::cloud;
+    use nozzle_grasp::models::NozzleProfile;
+    use nozzle_grasp::synth::{self, SensorModel, SynthParams};
+    use rand::{Rng, SeedableRng};
+    let mut target = models::target(&a.target)?;
+    if let Some(p) = a.profile {
+        let profile = match p {
+            ProfileArg::Bell => NozzleProfile::Bell,
+            ProfileArg::Cone => NozzleProfile::Cone,
+        };
+        target = target.with_profile(profile).map_err(|e| input_failure(format!("--profile: {e}")))?;
+    }
+    let resolution = match a.resolution.as_str() {
+        "848x480" => (848, 480),
+        "1280x720" => (1280, 720),
+        other => return Err(input_failure(format!("--resolution: expected 848x480 or 1280x720, got '{other}'"))),
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ 0x5eed);
+    let re = target.nozzle.exit_radius;
+    let distance = a
+        .distance
+        .unwrap_or_else(|| if a.closeup { rng.random_range(0.3..0.5) } else { re * rng.random_range(2.5..5.0) });
+    let tilt = a.tilt_deg.unwrap_or_else(|| rng.random_range(5.0..55.0));
+    if !(distance > 0.0 && distance.is_finite() && (0.0..=85.0).contains(&tilt)) {
+        return Err(input_failure("--distance must be positive and --tilt-deg within [0, 85]".into()));
+    }
+    let params = SynthParams {
+        target,
+        distance,
+        tilt: tilt.to_radians(),
+        tilt_azimuth: rng.random_range(0.0..std::f64::consts::TAU),
+        closeup: a.closeup,
+        background: a.background,
+        resolution,
+        seed: a.seed,
+        sensor: SensorModel { artefacts: !a.clean, ..Default::default() },
+    };
+    let scene = synth::render(&params);
+    let prefix = a.output.to_string_lossy().to_string();
+    let mut cloud = scene.cloud();
+    let organized = cloud.clone();
+    cloud::filter::remove_invalid(&mut cloud);
+    let ply = PathBuf::from(format!("{prefix}.ply"));
+    cloud::io::write_ply(&ply, &cloud, &[])?;
+    if a.pcd {
+        cloud::io::write_pcd(Path::new(&format!("{prefix}.pcd")), &organized)?;
+    }
+    if a.png {
+        let (w, h) = resolution;
+        cloud::io::write_depth_png(Path::new(&format!("{prefix}-depth.png")), &scene.depth, w, h)?;
+        let intr = serde_json::to_string_pretty(&scene.intrinsics).expect("serialisable");
+        let path = format!("{prefix}-intrinsics.json");
+        std::fs::write(&path, intr).map_err(|e| input_failure(format!("{path}: cannot write: {e}")))?;
+    }
+    let truth_path = format!("{prefix}.truth.json");
+    std::fs::write(&truth_path, serde_json::to_string_pretty(&scene.truth).expect("serialisable"))
+        .map_err(|e| input_failure(format!("{truth_path}: cannot write: {e}")))?;
+    println!(
+        "{}: {} at {:.3} m, tilt {:.1} deg{}: {} points {:?}; wrote {}",
+        prefix,
+        scene.truth.target,
+        distance,
+        tilt,
+        if a.closeup { ", close-up" } else { "" },
+        cloud.len(),
+        scene.truth.counts,
+        ply.display()
+    );
     Ok(())
 }

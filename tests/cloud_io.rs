@@ -244,3 +244,29 @@ fn features_reports_bad_inputs_with_exit_code_2() {
         assert!(err.contains(needle) && err.contains(input.file_name().unwrap().to_str().unwrap()), "{err}");
     }
 }
+
+/// Inputs the fuzzers found (or that probe the same class of bug): each must be an error, never a panic or a
+/// huge allocation.
+#[test]
+fn fuzz_regressions_are_errors() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-regressions");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let bytes = std::fs::read(&path).unwrap();
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        let r = if name.starts_with("ply") {
+            parse_ply(&bytes).map(|_| ())
+        } else if name.starts_with("pcd") {
+            parse_pcd(&bytes).map(|_| ())
+        } else {
+            let split = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+            parse_intrinsics(&bytes[..split])
+                .and_then(|i| io::parse_depth_png(bytes.get(split + 1..).unwrap_or(&[]), &i))
+                .map(|_| ())
+        };
+        assert!(r.is_err(), "{name} parsed");
+        n += 1;
+    }
+    assert!(n >= 2);
+}

@@ -308,7 +308,7 @@ pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
         .map(|(((name, size), kind), count)| PcdField { name, size, kind, count })
         .collect();
     for f in &fields {
-        if pcd_value(&vec![0u8; f.size], f.kind, f.size).is_none() {
+        if !matches!(f.size, 1 | 2 | 4 | 8) || pcd_value(&[0u8; 8][..f.size], f.kind, f.size).is_none() {
             return Err(format!("PCD field '{}': type {} of size {} is not supported", f.name, f.kind as char, f.size));
         }
         if f.count == 0 || f.count > 1024 {

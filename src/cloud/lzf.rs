@@ -3,7 +3,8 @@
 
 /// Decompresses `input` into exactly `expected_len` bytes.
 pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, String> {
-    let mut out = Vec::with_capacity(expected_len);
+    // LZF expands at most ~88× (a 3-byte back reference yields 264 bytes): never trust a header's size more than that.
+    let mut out = Vec::with_capacity(expected_len.min(input.len().saturating_mul(90).saturating_add(64)));
     let mut ip = 0;
     while ip < input.len() {
         let ctrl = input[ip] as usize;

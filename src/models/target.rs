@@ -314,6 +314,21 @@ impl Target {
         rings_mass_properties(&rings)
     }
 
+    /// The same target with another nozzle contour (a bell gets the default exit angle).
+    pub fn with_profile(&self, profile: NozzleProfile) -> Result<Self, String> {
+        let mut t = self.clone();
+        if t.nozzle.profile == profile {
+            return Ok(t);
+        }
+        t.nozzle.profile = profile;
+        t.nozzle.exit_half_angle = match profile {
+            NozzleProfile::Cone => ((t.nozzle.exit_radius - t.nozzle.throat_radius) / t.nozzle.length).atan(),
+            NozzleProfile::Bell => DEFAULT_BELL_EXIT_ANGLE,
+        };
+        t.nozzle.validate()?;
+        Ok(t)
+    }
+
     /// The wall's mid-surface site at `depth` below the exit plane (m) and `azimuth` about the axis (rad, from +x).
     pub fn wall_site(&self, depth: f64, azimuth: f64) -> WallSite {
         let n = &self.nozzle;

@@ -1,0 +1,521 @@
+//! Synthetic D435 depth frames of a nozzle with ground truth: ray casting of the target model (inner and outer
+//! nozzle wall, rim annulus, motor case, optional lab background) through a pinhole with D435 depth intrinsics,
+//! then the D435's artefacts: depth noise σ(z) = z²·s/(f·B), 1 mm quantisation, the invalid band left of near
+//! objects, drop-outs at grazing incidence and at random, flying pixels at depth edges, and the minimum depth.
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::cloud::{Intrinsics, PointCloud};
+use crate::models::Target;
+
+/// What is behind the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Background {
+    /// Nothing: empty pixels.
+    None,
+    /// A wall 1 m behind the rim, facing the camera.
+    Wall,
+    /// The wall and a floor 0.6 m below the camera.
+    Lab,
+}
+
+/// Surface labels of the rendered pixels.
+pub mod label {
+    /// No surface.
+    pub const NONE: u8 = 0;
+    /// The nozzle's inner (concave) wall.
+    pub const INNER: u8 = 1;
+    /// The nozzle's outer (convex) wall.
+    pub const OUTER: u8 = 2;
+    /// The rim annulus at the exit plane.
+    pub const RIM: u8 = 3;
+    /// The motor case.
+    pub const CASE: u8 = 4;
+    /// Wall or floor.
+    pub const BACKGROUND: u8 = 5;
+    /// Names by label value.
+    pub const NAMES: [&str; 6] = ["none", "inner_wall", "outer_wall", "rim", "case", "background"];
+}
+
+/// D435 sensor constants and artefact switches.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SensorModel {
+    /// Stereo baseline B (m).
+    pub baseline: f64,
+    /// Subpixel disparity accuracy s (px); σ(z) = z² s / (f B).
+    pub subpixel: f64,
+    /// Depth unit (m).
+    pub depth_unit: f64,
+    /// Maximum disparity searched (px): the minimum depth is f B / this.
+    pub max_disparity: f64,
+    /// Incidence (between the ray and the normal) beyond which pixels drop out (rad).
+    pub grazing_limit: f64,
+    /// Random drop-out rate on the metal nozzle (speckle) and on everything else.
+    pub dropout_metal: f64,
+    /// Random drop-out rate on non-metal surfaces.
+    pub dropout_other: f64,
+    /// Apply noise and artefacts (false: the clean ray-cast depth, still quantised).
+    pub artefacts: bool,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        Self {
+            baseline: 0.05,
+            subpixel: 0.08,
+            depth_unit: 0.001,
+            max_disparity: 126.0,
+            grazing_limit: 80f64.to_radians(),
+            dropout_metal: 0.02,
+            dropout_other: 0.005,
+            artefacts: true,
+        }
+    }
+}
+
+/// What to render.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SynthParams {
+    /// The target (its nozzle profile as wanted).
+    pub target: Target,
+    /// Distance from the camera to the rim centre (full view) or to the chosen rim point (close-up) (m).
+    pub distance: f64,
+    /// Angle between the nozzle axis and the direction back toward the camera (rad).
+    pub tilt: f64,
+    /// Direction of the tilt about the optical axis (rad).
+    pub tilt_azimuth: f64,
+    /// A wrist-camera close-up of one rim point instead of the whole exit.
+    pub closeup: bool,
+    /// Background.
+    pub background: Background,
+    /// Image size (px).
+    pub resolution: (usize, usize),
+    /// Random seed (noise, drop-outs).
+    pub seed: u64,
+    /// Sensor model.
+    pub sensor: SensorModel,
+}
+
+/// D435 depth intrinsics for a resolution: a ≈ 90° horizontal field of view, principal point at the centre.
+pub fn d435_intrinsics(width: usize, height: usize) -> Intrinsics {
+    let f = width as f64 / 2.0; // tan(45°) = 1
+    Intrinsics {
+        fx: f,
+        fy: f,
+        cx: width as f64 / 2.0 - 0.5,
+        cy: height as f64 / 2.0 - 0.5,
+        depth_scale: 0.001,
+        width,
+        height,
+    }
+}
+
+/// Ground truth of a scene (camera optical frame, metres; axis out of the exit).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Truth {
+    /// Target name.
+    pub target: String,
+    /// The rim.
+    pub rim: RimTruth,
+    /// Nozzle (target) frame to camera: x_cam = R x_nozzle + t.
+    pub nozzle_to_camera: PoseTruth,
+    /// Intrinsics used.
+    pub intrinsics: Intrinsics,
+    /// Valid pixels per surface after artefacts.
+    pub counts: std::collections::BTreeMap<String, usize>,
+    /// Render parameters.
+    pub params: ParamsTruth,
+}
+
+/// The rim's truth.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RimTruth {
+    /// Exit-plane centre (m, camera frame).
+    pub center: [f64; 3],
+    /// Unit axis out of the exit (camera frame).
+    pub axis: [f64; 3],
+    /// Inner radius at the exit (m).
+    pub inner_radius: f64,
+    /// Outer radius at the exit (m).
+    pub outer_radius: f64,
+    /// Wall thickness (m).
+    pub wall_thickness: f64,
+    /// Inner wall's angle to the axis at the exit (degrees).
+    pub exit_half_angle_deg: f64,
+}
+
+/// A pose as rotation matrix, translation and quaternion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PoseTruth {
+    /// Rotation (rows).
+    pub rotation: [[f64; 3]; 3],
+    /// Translation (m).
+    pub translation: [f64; 3],
+    /// Quaternion x y z w.
+    pub quaternion_xyzw: [f64; 4],
+}
+
+/// The render parameters, for the truth file.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParamsTruth {
+    /// Profile of the nozzle.
+    pub profile: crate::models::NozzleProfile,
+    /// Distance (m).
+    pub distance: f64,
+    /// Tilt (degrees).
+    pub tilt_deg: f64,
+    /// Close-up.
+    pub closeup: bool,
+    /// Background.
+    pub background: Background,
+    /// Seed.
+    pub seed: u64,
+    /// Sensor model.
+    pub sensor: SensorModel,
+}
+
+/// A rendered frame.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Depth image in depth units (0 = no depth), row-major.
+    pub depth: Vec<u16>,
+    /// Surface label per pixel (of the clean ray cast).
+    pub labels: Vec<u8>,
+    /// Clean ray-cast points (m, camera frame; NaN where nothing was hit), before noise and quantisation.
+    pub clean: Vec<[f64; 3]>,
+    /// Intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Ground truth.
+    pub truth: Truth,
+    /// Nozzle → camera rotation and translation.
+    pub rotation: Matrix3<f64>,
+    /// Nozzle → camera translation.
+    pub translation: Vector3<f64>,
+}
+
+impl Scene {
+    /// The organized point cloud of the (noisy) depth image.
+    pub fn cloud(&self) -> PointCloud {
+        let i = &self.intrinsics;
+        crate::cloud::io::depth_to_cloud(&self.depth, i.width, i.height, i)
+    }
+}
+
+/// Nozzle-frame geometry for ray casting.
+struct Geometry<'a> {
+    t: &'a Target,
+    r_out_exit: f64,
+    r_max: f64,
+    case_radius: f64,
+    case_z: [f64; 2],
+}
+
+impl Geometry<'_> {
+    fn r_in(&self, z: f64) -> f64 {
+        self.t.nozzle.inner_radius(-z)
+    }
+    fn r_out(&self, z: f64) -> f64 {
+        self.r_in(z) + self.t.nozzle.wall_thickness / self.t.nozzle.half_angle(-z).cos()
+    }
+    /// A lower bound on the distance from p (nozzle frame) to the wall solid; 0 inside it.
+    fn wall_distance(&self, p: &Vector3<f64>) -> f64 {
+        let rho = p.xy().norm();
+        let l = self.t.nozzle.length;
+        let z = p.z.clamp(-l, 0.0);
+        let (ri, ro) = (self.r_in(z), self.r_out(z));
+        let d_rho = if rho < ri {
+            ri - rho
+        } else if rho > ro {
+            rho - ro
+        } else {
+            0.0
+        };
+        // cos of the steepest contour angle bounds the normal distance from the radial one.
+        let d_side = d_rho * 0.5;
+        let dz = if p.z > 0.0 {
+            p.z
+        } else if p.z < -l {
+            -l - p.z
+        } else {
+            0.0
+        };
+        (d_side * d_side + dz * dz).sqrt()
+    }
+    fn in_wall(&self, p: &Vector3<f64>) -> bool {
+        let l = self.t.nozzle.length;
+        if p.z > 0.0 || p.z < -l {
+            return false;
+        }
+        let rho = p.xy().norm();
+        rho >= self.r_in(p.z) && rho <= self.r_out(p.z)
+    }
+    /// Signed distance to the capsule case (aft pole at z = case_z[0], forward pole at case_z[1]).
+    fn case_sdf(&self, p: &Vector3<f64>) -> f64 {
+        let r = self.case_radius;
+        let (a, b) = (self.case_z[0] - r, self.case_z[1] + r);
+        let zc = p.z.clamp(b.min(a), a.max(b));
+        (Vector3::new(p.x, p.y, p.z - zc)).norm() - r
+    }
+    /// The wall surface at a boundary point p: label and outward normal (nozzle frame).
+    fn classify(&self, p: &Vector3<f64>) -> (u8, Vector3<f64>) {
+        let rho = p.xy().norm().max(1e-12);
+        let z = p.z.clamp(-self.t.nozzle.length, 0.0);
+        let (ri, ro) = (self.r_in(z), self.r_out(z));
+        let a = self.t.nozzle.half_angle(-z);
+        let e_r = Vector3::new(p.x / rho, p.y / rho, 0.0);
+        let radial_out = e_r * a.cos() - Vector3::z() * a.sin();
+        let candidates = [
+            ((rho - ri).abs() * a.cos(), label::INNER, -radial_out),
+            ((rho - ro).abs() * a.cos(), label::OUTER, radial_out),
+            (p.z.abs(), label::RIM, Vector3::z()),
+        ];
+        let best = candidates.iter().min_by(|x, y| x.0.total_cmp(&y.0)).expect("three candidates");
+        (best.1, best.2)
+    }
+}
+
+/// Renders a scene.
+pub fn render(p: &SynthParams) -> Scene {
+    let t = &p.target;
+    let (w, h) = p.resolution;
+    let intr = d435_intrinsics(w, h);
+    let case = t.case.unwrap_or(crate::models::target::Case {
+        diameter: 2.2 * t.nozzle.exit_radius,
+        overall_length: t.nozzle.length + 3.0 * t.nozzle.exit_radius,
+    });
+    let case_len = (case.overall_length - t.nozzle.length).max(case.diameter);
+    let g = Geometry {
+        t,
+        r_out_exit: t.nozzle.exit_radius + t.nozzle.wall_thickness / t.nozzle.exit_half_angle.cos(),
+        r_max: t.nozzle.exit_radius * 1.5 + t.nozzle.wall_thickness * 4.0,
+        case_radius: case.diameter / 2.0,
+        case_z: [-t.nozzle.length, -t.nozzle.length - case_len],
+    };
+    // Pose: the axis points back toward the camera, tilted by `tilt` about a direction at `tilt_azimuth`.
+    let back = -Vector3::z();
+    let tilt_axis = Vector3::new(p.tilt_azimuth.cos(), p.tilt_azimuth.sin(), 0.0);
+    let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * back;
+    let x_ref = if axis_cam.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let x_n = (x_ref - axis_cam * axis_cam.dot(&x_ref)).normalize();
+    let y_n = axis_cam.cross(&x_n);
+    let rot = Matrix3::from_columns(&[x_n, y_n, axis_cam]);
+    let translation = if p.closeup {
+        // One rim point (on the side of +x_n, mid-wall) on the optical axis at `distance`.
+        let rim_point_n = Vector3::new(0.5 * (t.nozzle.exit_radius + g.r_out_exit), 0.0, 0.0);
+        Vector3::new(0.0, 0.0, p.distance) - rot * rim_point_n
+    } else {
+        Vector3::new(0.0, 0.0, p.distance)
+    };
+    let rot_t = rot.transpose();
+    let origin_n = rot_t * (-translation);
+    let wall_z = translation.z + 1.0;
+    let floor_y = 0.6;
+
+    let mut depth_m = vec![f64::NAN; w * h];
+    let mut labels = vec![label::NONE; w * h];
+    let mut normals = vec![Vector3::zeros(); w * h];
+    let mut clean = vec![[f64::NAN; 3]; w * h];
+    for v in 0..h {
+        for u in 0..w {
+            let d_cam = Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0).normalize();
+            let d_n = rot_t * d_cam;
+            let mut best = (f64::INFINITY, label::NONE, Vector3::zeros());
+            // Background planes (camera frame).
+            if p.background != Background::None && d_cam.z > 0.0 {
+                let tw = wall_z / d_cam.z;
+                best = (tw, label::BACKGROUND, -Vector3::z());
+            }
+            if p.background == Background::Lab && d_cam.y > 0.0 {
+                let tf = floor_y / d_cam.y;
+                if tf < best.0 {
+                    best = (tf, label::BACKGROUND, -Vector3::y());
+                }
+            }
+            // Bounding test: does the ray pass near the target at all?
+            if let Some(hit) = cast_target(&g, &origin_n, &d_n, best.0) {
+                best = (hit.0, hit.1, rot * hit.2);
+            }
+            if best.0.is_finite() {
+                let i = v * w + u;
+                let pt = d_cam * best.0;
+                depth_m[i] = pt.z;
+                labels[i] = best.1;
+                normals[i] = best.2;
+                clean[i] = [pt.x, pt.y, pt.z];
+            }
+        }
+    }
+    let depth = apply_sensor(&depth_m, &labels, &normals, &intr, &p.sensor, p.seed, w, h);
+    let mut counts = std::collections::BTreeMap::new();
+    for (i, d) in depth.iter().enumerate() {
+        if *d != 0 {
+            *counts.entry(label::NAMES[labels[i] as usize].to_string()).or_insert(0) += 1;
+        }
+    }
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+    let truth = Truth {
+        target: t.name.clone(),
+        rim: RimTruth {
+            center: translation.into(),
+            axis: axis_cam.into(),
+            inner_radius: t.nozzle.exit_radius,
+            outer_radius: g.r_out_exit,
+            wall_thickness: t.nozzle.wall_thickness,
+            exit_half_angle_deg: t.nozzle.exit_half_angle.to_degrees(),
+        },
+        nozzle_to_camera: PoseTruth {
+            rotation: std::array::from_fn(|r| std::array::from_fn(|c| rot[(r, c)])),
+            translation: translation.into(),
+            quaternion_xyzw: [q.i, q.j, q.k, q.w],
+        },
+        intrinsics: intr,
+        counts,
+        params: ParamsTruth {
+            profile: t.nozzle.profile,
+            distance: p.distance,
+            tilt_deg: p.tilt.to_degrees(),
+            closeup: p.closeup,
+            background: p.background,
+            seed: p.seed,
+            sensor: p.sensor,
+        },
+    };
+    Scene { depth, labels, clean, intrinsics: intr, truth, rotation: rot, translation }
+}
+
+/// First hit of the ray (nozzle frame) on the nozzle wall or the case before `t_max`: (t, label, normal).
+fn cast_target(g: &Geometry, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<(f64, u8, Vector3<f64>)> {
+    // Bounding cylinder of the whole target about the axis, radius max(case, nozzle).
+    let big = g.r_max.max(g.case_radius) * 1.05;
+    let (a, b, c) = (d.x * d.x + d.y * d.y, 2.0 * (o.x * d.x + o.y * d.y), o.x * o.x + o.y * o.y - big * big);
+    let (t0, t1) = if a < 1e-15 {
+        if c > 0.0 { return None } else { (0.0, t_max.min(1e3)) }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            return None;
+        }
+        let s = disc.sqrt();
+        ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
+    };
+    let (mut t, t_end) = (t0.max(0.0), t1.min(t_max));
+    if t >= t_end {
+        return None;
+    }
+    let min_step = 0.25 * g.t.nozzle.wall_thickness.min(0.002);
+    let mut t_prev = t;
+    for _ in 0..20_000 {
+        if t > t_end {
+            return None;
+        }
+        let p = o + d * t;
+        let dc = g.case_sdf(&p);
+        if dc <= 1e-7 {
+            let n = {
+                let r = g.case_radius;
+                let (za, zb) = (g.case_z[0] - r, g.case_z[1] + r);
+                let zc = p.z.clamp(zb.min(za), za.max(zb));
+                Vector3::new(p.x, p.y, p.z - zc).normalize()
+            };
+            return Some((t, label::CASE, n));
+        }
+        if g.in_wall(&p) {
+            // Bisection between the previous outside point and this one.
+            let (mut lo, mut hi) = (t_prev, t);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if g.in_wall(&(o + d * mid)) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            let hit = o + d * hi;
+            let (lab, n) = g.classify(&hit);
+            return Some((hi, lab, n));
+        }
+        let step = g.wall_distance(&p).min(dc).max(min_step);
+        t_prev = t;
+        t += step;
+    }
+    None
+}
+
+#[allow(clippy::too_many_arguments)]
+fn apply_sensor(
+    depth: &[f64],
+    labels: &[u8],
+    normals: &[Vector3<f64>],
+    intr: &Intrinsics,
+    s: &SensorModel,
+    seed: u64,
+    w: usize,
+    h: usize,
+) -> Vec<u16> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let f = intr.fx;
+    let z_min = f * s.baseline / s.max_disparity;
+    let mut z = depth.to_vec();
+    if s.artefacts {
+        // Grazing incidence and random drop-outs; noise along the ray (as a depth perturbation).
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                if !z[i].is_finite() {
+                    continue;
+                }
+                let ray = Vector3::new((u as f64 - intr.cx) / f, (v as f64 - intr.cy) / intr.fy, 1.0).normalize();
+                let cos_inc = (-ray).dot(&normals[i]).abs();
+                let metal = matches!(labels[i], label::INNER | label::OUTER | label::RIM | label::CASE);
+                let rate = if metal { s.dropout_metal } else { s.dropout_other };
+                if cos_inc < s.grazing_limit.cos() || rng.random_range(0.0..1.0) < rate {
+                    z[i] = f64::NAN;
+                    continue;
+                }
+                let sigma = z[i] * z[i] * s.subpixel / (f * s.baseline);
+                z[i] += sigma * gaussian(&mut rng);
+            }
+        }
+        // Flying pixels at depth edges, and the invalid band left of near objects.
+        let clean = z.clone();
+        for v in 0..h {
+            for u in 1..w {
+                let (a, b) = (clean[v * w + u - 1], clean[v * w + u]);
+                if !(a.is_finite() && b.is_finite()) {
+                    continue;
+                }
+                let (near, far) = (a.min(b), a.max(b));
+                if far - near > 0.05 * near {
+                    // Flying pixel: the pixel on the far side takes a depth between the two, half the time.
+                    let i = if a > b { v * w + u - 1 } else { v * w + u };
+                    if rng.random_range(0.0..1.0) < 0.5 {
+                        let mix = rng.random_range(0.2..0.8);
+                        z[i] = near + mix * (far - near);
+                    }
+                    if a > b {
+                        // Far on the left, near object starting here: the left camera cannot see the band.
+                        let band = (s.baseline * f * (1.0 / near - 1.0 / far)).round() as usize;
+                        for k in 1..=band.min(u) {
+                            z[v * w + u - k] = f64::NAN;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    z.iter()
+        .map(|&d| {
+            if !d.is_finite() || d < z_min { 0 } else { (d / s.depth_unit).round().clamp(0.0, u16::MAX as f64) as u16 }
+        })
+        .collect()
+}
+
+fn gaussian(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.random_range(1e-12..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
