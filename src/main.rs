@@ -206,6 +206,12 @@ struct SweepArgs {
 }
 
 fn main() -> ExitCode {
+    // Piping into `head` closes stdout early: exit quietly as Unix tools do rather than panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Score(a) => run_score(a),
