@@ -148,6 +148,18 @@ fn inv_rigid(t: &Matrix4<f64>) -> Matrix4<f64> {
     m
 }
 
+/// Joint limits in radians from `[min, max]` degrees, checking −360 ≤ min < max ≤ 360.
+pub fn joint_limits_from_deg(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], String> {
+    let mut out = [[0.0; 2]; 6];
+    for (i, l) in deg.iter().enumerate() {
+        if !(l[0] < l[1] && l[0] >= -360.0 && l[1] <= 360.0) {
+            return Err(format!("joint_limits_deg[{i}] must satisfy -360 <= min < max <= 360"));
+        }
+        out[i] = [l[0].to_radians(), l[1].to_radians()];
+    }
+    Ok(out)
+}
+
 /// Wraps `x` to the representative `x + 2πk` closest to `near`.
 fn wrap_near(x: f64, near: f64) -> f64 {
     x - TAU * ((x - near) / TAU).round()
@@ -156,20 +168,14 @@ fn wrap_near(x: f64, near: f64) -> f64 {
 impl Robot {
     /// Loads a shipped robot (`ur5`, `ur10`) or a robot TOML file.
     pub fn load(name_or_path: &str) -> Result<Self, InputError> {
-        let key = name_or_path.trim().to_ascii_lowercase();
-        if let Some((n, text)) = ROBOTS.iter().find(|(n, _)| *n == key) {
-            return Self::from_toml(text, Path::new(&format!("models/robots/{n}.toml")));
-        }
-        let path = Path::new(name_or_path);
-        if path.exists() || name_or_path.ends_with(".toml") {
-            let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-            return Self::from_toml(&text, path);
-        }
-        Err(InputError::UnknownModel {
-            kind: "robot",
-            name: name_or_path.into(),
-            known: "ur5, ur10 (or a robot .toml file)".into(),
-        })
+        crate::models::load_model(
+            "robot",
+            "robots",
+            ROBOTS,
+            name_or_path,
+            |n| n.trim().to_ascii_lowercase(),
+            Self::from_toml,
+        )
     }
 
     /// Parses a robot TOML (`path` names it in errors).
@@ -184,13 +190,7 @@ impl Robot {
         if !(f.a2.is_finite() && f.a3.is_finite() && f.a2 != 0.0 && f.a3 != 0.0) {
             return Err(bad("a2 and a3 must be finite and non-zero (m)".into()));
         }
-        let mut joint_limits = [[0.0; 2]; 6];
-        for (i, l) in f.joint_limits_deg.iter().enumerate() {
-            if !(l[0] < l[1] && l[0] >= -360.0 && l[1] <= 360.0) {
-                return Err(bad(format!("joint_limits_deg[{i}] must satisfy -360 <= min < max <= 360")));
-            }
-            joint_limits[i] = [l[0].to_radians(), l[1].to_radians()];
-        }
+        let joint_limits = joint_limits_from_deg(&f.joint_limits_deg).map_err(bad)?;
         let tool = match f.tool {
             Some(t) => t.to_isometry().map_err(|e| bad(format!("tool: {e}")))?,
             None => Isometry3::identity(),

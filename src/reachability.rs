@@ -83,19 +83,14 @@ struct SetupFile {
 impl Setup {
     /// Loads a shipped setup (`testbed`) or a setup TOML file.
     pub fn load(name_or_path: &str) -> Result<Self, InputError> {
-        if let Some((n, text)) = SETUPS.iter().find(|(n, _)| *n == name_or_path) {
-            return Self::from_toml(text, Path::new(&format!("models/setups/{n}.toml")));
-        }
-        let path = Path::new(name_or_path);
-        if path.exists() || name_or_path.ends_with(".toml") {
-            let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-            return Self::from_toml(&text, path);
-        }
-        Err(InputError::UnknownModel {
-            kind: "setup",
-            name: name_or_path.into(),
-            known: "testbed (or a setup .toml file)".into(),
-        })
+        crate::models::load_model(
+            "setup",
+            "setups",
+            SETUPS,
+            name_or_path,
+            |n| n.trim().to_ascii_lowercase(),
+            Self::from_toml,
+        )
     }
 
     /// The default setup: the paper's testbed.
@@ -109,12 +104,7 @@ impl Setup {
         let bad = |m: String| InputError::invalid(path, m);
         let mut robot = Robot::load(&f.robot).map_err(|e| bad(format!("robot: {e}")))?;
         if let Some(limits) = f.joint_limits_deg {
-            for (i, l) in limits.iter().enumerate() {
-                if !(l[0] < l[1] && l[0] >= -360.0 && l[1] <= 360.0) {
-                    return Err(bad(format!("joint_limits_deg[{i}] must satisfy -360 <= min < max <= 360")));
-                }
-                robot.joint_limits[i] = [l[0].to_radians(), l[1].to_radians()];
-            }
+            robot.joint_limits = crate::kinematics::joint_limits_from_deg(&limits).map_err(bad)?;
         }
         if let Some(t) = f.tool {
             robot.tool = t.to_isometry().map_err(|e| bad(format!("tool: {e}")))?;

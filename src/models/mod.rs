@@ -66,26 +66,39 @@ pub fn material_names() -> Vec<&'static str> {
     material_table().keys().map(String::as_str).collect()
 }
 
-/// Loads a target by shipped name (`star13b`, `star24c`, `star48b`, case-insensitive, dashes ignored) or from a
-/// TOML file path.
-pub fn target(name_or_path: &str) -> Result<Target, InputError> {
-    let key = normalise(name_or_path).replace('-', "");
-    if let Some((_, text)) = TARGETS.iter().find(|(n, _)| *n == key) {
-        return Target::from_toml(text, Path::new(&format!("models/targets/{key}.toml")));
+/// Loads a model of `kind` (its shipped files in `models/{dir}/`) by shipped name — compared after `key` has
+/// normalised it — or from a TOML file path, parsing with `parse(text, path)`. Unknown names list the shipped ones.
+pub fn load_model<T>(
+    kind: &'static str,
+    dir: &str,
+    shipped: &[(&str, &str)],
+    name_or_path: &str,
+    key: impl Fn(&str) -> String,
+    parse: impl Fn(&str, &Path) -> Result<T, InputError>,
+) -> Result<T, InputError> {
+    let k = key(name_or_path);
+    if let Some((n, text)) = shipped.iter().find(|(n, _)| *n == k) {
+        return parse(text, Path::new(&format!("models/{dir}/{n}.toml")));
     }
     let path = Path::new(name_or_path);
     if path.exists() || name_or_path.ends_with(".toml") {
         let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-        return Target::from_toml(&text, path);
+        return parse(&text, path);
     }
     Err(InputError::UnknownModel {
-        kind: "target",
+        kind,
         name: name_or_path.to_string(),
         known: format!(
-            "{} (or a path to a target .toml file)",
-            TARGETS.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
+            "{} (or a path to a {kind} .toml file)",
+            shipped.iter().map(|t| t.0).collect::<Vec<_>>().join(", ")
         ),
     })
+}
+
+/// Loads a target by shipped name (`star13b`, `star24c`, `star48b`, case-insensitive, dashes ignored) or from a
+/// TOML file path.
+pub fn target(name_or_path: &str) -> Result<Target, InputError> {
+    load_model("target", "targets", TARGETS, name_or_path, |n| normalise(n).replace('-', ""), Target::from_toml)
 }
 
 #[cfg(test)]
