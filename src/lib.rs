@@ -11,10 +11,12 @@
 pub mod cloud;
 pub mod contacts_file;
 pub mod error;
+pub mod eval;
 pub mod geometry;
 pub mod kinematics;
 pub mod models;
 pub mod reachability;
 pub mod score;
+pub mod segment;
 pub mod sweep;
 pub mod synth;

@@ -40,6 +40,24 @@ enum Command {
     Features(FeaturesArgs),
     /// A synthetic D435 depth frame of a nozzle, with ground truth.
     Synth(SynthArgs),
+    /// Accuracy of the rim stage against synthetic ground truth (folders or *.truth.json files).
+    Eval(EvalArgs),
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Folders holding scenes, or *.truth.json files.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Target for every scene (default: the one each truth file names).
+    #[arg(long)]
+    target: Option<String>,
+    /// Print JSON (results and summary) instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -219,6 +237,7 @@ fn main() -> ExitCode {
         Command::Ik(a) => run_ik(a),
         Command::Features(a) => run_features(a),
         Command::Synth(a) => run_synth(a),
+        Command::Eval(a) => run_eval(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -641,5 +660,72 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         scene.truth.counts,
         ply.display()
     );
+    Ok(())
+}
+
+fn run_eval(a: EvalArgs) -> Result<(), Failure> {
+    use nozzle_grasp::eval;
+    use rayon::prelude::*;
+    use std::io::IsTerminal;
+    let scenes = eval::collect(&a.inputs)?;
+    if scenes.is_empty() {
+        return Err(input_failure("no *.truth.json scenes found".into()));
+    }
+    let bar = if !a.quiet && std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(scenes.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let results: Vec<Result<eval::SceneResult, String>> = scenes
+        .par_iter()
+        .map(|s| {
+            let r = eval::evaluate_scene(s, a.target.as_deref()).map_err(|e| e.to_string());
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let (ok, bad): (Vec<_>, Vec<_>) = results.into_iter().partition(|r| r.is_ok());
+    let ok: Vec<eval::SceneResult> = ok.into_iter().filter_map(Result::ok).collect();
+    let summary = eval::summarise(&ok);
+    if a.json {
+        let errors: Vec<String> = bad.into_iter().filter_map(Result::err).collect();
+        let v = serde_json::json!({ "results": ok, "summary": summary, "errors": errors });
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+    } else {
+        println!(
+            "{:<44} {:>6} {:>10} {:>9} {:>9} {:>7} {:>7}  grasp",
+            "scene", "rim", "centre mm", "axis deg", "radius %", "arc deg", "ms"
+        );
+        let f = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
+        for r in &ok {
+            let name = r.scene.file_name().map(|n| n.to_string_lossy().replace(".truth.json", "")).unwrap_or_default();
+            println!(
+                "{:<44} {:>6} {:>10} {:>9} {:>9} {:>7} {:>7.0}  {}",
+                name,
+                if r.found { "found" } else { "no" },
+                f(r.center_error_mm, 2),
+                f(r.axis_error_deg, 2),
+                f(r.radius_error_pct, 2),
+                f(r.arc_coverage_deg, 0),
+                r.time_ms,
+                r.reason.as_deref().unwrap_or("- (planner not yet available)")
+            );
+        }
+        for e in bad.iter().filter_map(|r| r.as_ref().err()) {
+            println!("error: {e}");
+        }
+        println!(
+            "\n{} scenes, rim found in {:.0} %; centre error median {:.2} mm (p95 {:.2}); axis {:.2}° ({:.2}); |radius| {:.2} % ({:.2})",
+            summary.scenes,
+            summary.found_rate * 100.0,
+            summary.center_error_mm[0],
+            summary.center_error_mm[1],
+            summary.axis_error_deg[0],
+            summary.axis_error_deg[1],
+            summary.radius_error_pct[0],
+            summary.radius_error_pct[1]
+        );
+    }
     Ok(())
 }

@@ -1,0 +1,139 @@
+//! The rim stage on synthetic D435 frames with ground truth, and `eval` over a folder of scenes.
+
+use nalgebra::Vector3;
+use nozzle_grasp::models;
+use nozzle_grasp::segment::{self, NoRim, RimPrior};
+use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
+
+fn prior(t: &models::Target) -> RimPrior {
+    RimPrior { inner_radius: t.nozzle.exit_radius, wall_thickness: t.nozzle.wall_thickness, radius_tolerance: 0.2 }
+}
+
+#[test]
+fn rim_is_found_on_every_kind_of_scene_with_small_errors() {
+    let mut errs = (vec![], vec![], vec![]);
+    let mut n = 0;
+    for (i, (name, bell, closeup, bg, tilt)) in [
+        ("star13b", false, false, Background::None, 10.0),
+        ("star13b", true, false, Background::Lab, 35.0),
+        ("star13b", false, true, Background::Wall, 25.0),
+        ("star24c", false, false, Background::Lab, 30.0),
+        ("star24c", true, true, Background::None, 45.0),
+        ("star48b", false, true, Background::Lab, 20.0),
+        ("star48b", true, false, Background::None, 15.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut t = models::target(name).unwrap();
+        if bell {
+            t = t.with_profile(models::NozzleProfile::Bell).unwrap();
+        }
+        let distance = if closeup { 0.4 } else { 3.0 * t.nozzle.exit_radius + 0.2 };
+        let p = SynthParams {
+            target: t.clone(),
+            distance,
+            tilt: f64::to_radians(tilt),
+            tilt_azimuth: 0.3 + i as f64,
+            closeup,
+            background: bg,
+            resolution: (848, 480),
+            seed: 100 + i as u64,
+            sensor: SensorModel::default(),
+        };
+        let scene = synth::render(&p);
+        let rim = segment::find_rim(&scene.cloud(), &prior(&t), 1).unwrap_or_else(|e| panic!("{name} scene {i}: {e}"));
+        let dc = (Vector3::from(rim.center) - Vector3::from(scene.truth.rim.center)).norm();
+        let da = Vector3::from(rim.axis).dot(&Vector3::from(scene.truth.rim.axis)).clamp(-1.0, 1.0).acos().to_degrees();
+        let dr = ((rim.radius - t.nozzle.exit_radius) / t.nozzle.exit_radius).abs();
+        eprintln!(
+            "{name} bell={bell} closeup={closeup} {bg:?}: centre {:.2} mm, axis {da:.2}°, radius {:.2} %",
+            dc * 1e3,
+            dr * 100.0
+        );
+        errs.0.push(dc);
+        errs.1.push(da);
+        errs.2.push(dr);
+        n += 1;
+    }
+    let med = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    assert_eq!(n, 7);
+    assert!(med(errs.0) < 0.0015, "median centre error");
+    assert!(med(errs.1) < 1.0, "median axis error");
+    assert!(med(errs.2) < 0.01, "median radius error");
+}
+
+#[test]
+fn a_frame_without_a_nozzle_has_no_rim() {
+    // A lab corner (wall at 1.7 m, floor 0.6 m below the camera) with D435 noise, and a round hole in the wall (a
+    // circular edge with nothing behind it).
+    let (w, h) = (848usize, 480usize);
+    let intr = synth::d435_intrinsics(w, h);
+    let mut rng = 7u64;
+    let mut noise = || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng % 1000) as f64 / 1000.0 - 0.5
+    };
+    let mut pos = Vec::with_capacity(w * h);
+    for v in 0..h {
+        for u in 0..w {
+            let d = Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0);
+            let mut t = 1.7 / d.z;
+            if d.y > 0.0 {
+                t = t.min(0.6 / d.y);
+            }
+            let p = d * t;
+            let hole = ((p.x - 0.2).powi(2) + p.y.powi(2)).sqrt() < 0.19 && (p.z - 1.7).abs() < 1e-9;
+            if hole {
+                pos.push([f32::NAN; 3]);
+            } else {
+                let z = p.z + noise() * 0.02 * p.z * p.z;
+                pos.push([(p.x * z / p.z) as f32, (p.y * z / p.z) as f32, z as f32]);
+            }
+        }
+    }
+    let cloud = nozzle_grasp::cloud::PointCloud {
+        positions: pos,
+        organized: Some((w, h)),
+        intrinsics: Some(intr),
+        ..Default::default()
+    };
+    let t = models::target("star24c").unwrap();
+    let e = segment::find_rim(&cloud, &prior(&t), 1).unwrap_err();
+    assert!(matches!(e, NoRim::NoBell(_) | NoRim::NoCircularEdge { .. }), "{e}");
+    let empty = nozzle_grasp::cloud::PointCloud::from_positions(vec![[0.0, 0.0, 1.0]; 10]);
+    assert!(matches!(segment::find_rim(&empty, &prior(&t), 1), Err(NoRim::TooFewPoints(10))));
+}
+
+#[test]
+fn eval_prints_a_table_and_json_over_a_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_nozzle-grasp");
+    for (name, extra) in [
+        ("a", vec!["--target", "star13b", "--distance", "0.45", "--tilt-deg", "20"]),
+        ("b", vec!["--target", "star24c", "--closeup", "--distance", "0.4", "--tilt-deg", "30", "--png"]),
+    ] {
+        let prefix = dir.path().join(name);
+        let o = std::process::Command::new(bin)
+            .arg("synth")
+            .args(&extra)
+            .args(["-o", prefix.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = std::process::Command::new(bin).args(["eval", dir.path().to_str().unwrap()]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && out.contains("2 scenes, rim found in 100 %"), "{out}");
+    let o = std::process::Command::new(bin).args(["eval", dir.path().to_str().unwrap(), "--json"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["summary"]["scenes"], 2);
+    assert!(v["summary"]["center_error_mm"][0].as_f64().unwrap() < 3.0);
+    let o = std::process::Command::new(bin).args(["eval", "/nonexistent"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
