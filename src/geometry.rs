@@ -211,22 +211,21 @@ pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
 /// every point.
 pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     // The support: valid points, voxel-thinned in radius mode so a patch holds about max_support points.
-    let mut support = cloud.clone();
-    support.normals = None;
-    support.colors = None;
-    filter::remove_invalid(&mut support);
-    let pitch = median_spacing(&support.positions);
+    let mut support = PointCloud::from_positions(cloud.positions.iter().copied().filter(is_finite).collect());
+    if support.is_empty() {
+        return collect(vec![NONE; cloud.len()]);
+    }
+    // One tree over the valid points serves the spacing estimate, and the queries too when no thinning is needed.
+    let mut tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support.positions);
+    let pitch = spacing_with(&tree, &support.positions);
     if let Neighbourhood::Radius(r) = params.neighbourhood {
         // A disc of radius r holds ~π r² / s² points on a voxel grid of pitch s.
         let s = r * (std::f32::consts::PI / params.max_support.max(8) as f32).sqrt();
         if s > 1.5 * pitch {
             filter::voxel_grid(&mut support, s);
+            tree = ImmutableKdTree::new_from_slice(&support.positions);
         }
     }
-    if support.is_empty() {
-        return collect(vec![NONE; cloud.len()]);
-    }
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support.positions);
     let view = cloud.viewpoint;
     let gather = |p: &[f32; 3], buf: &mut Vec<[f32; 3]>| {
         buf.clear();
@@ -378,7 +377,14 @@ pub fn median_spacing(points: &[[f32; 3]]) -> f32 {
     if points.len() < 2 {
         return 0.0;
     }
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(points);
+    spacing_with(&ImmutableKdTree::new_from_slice(points), points)
+}
+
+/// [`median_spacing`] with a tree already built over `points`.
+fn spacing_with(tree: &ImmutableKdTree<f32, 3>, points: &[[f32; 3]]) -> f32 {
+    if points.len() < 2 {
+        return 0.0;
+    }
     let step = (points.len() / 512).max(1);
     let two = std::num::NonZero::new(2).expect("2 > 0");
     let mut d: Vec<f32> = points
