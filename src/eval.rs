@@ -112,36 +112,30 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>) -> Result<SceneRe
     let t0 = std::time::Instant::now();
     let r = segment::find_rim(&cloud, &prior, 1);
     let time_ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(match r {
+    let mut result = SceneResult {
+        scene: truth_path.into(),
+        cloud: cloud_path,
+        found: r.is_ok(),
+        reason: None,
+        center_error_mm: None,
+        axis_error_deg: None,
+        radius_error_pct: None,
+        arc_coverage_deg: None,
+        grasp_found: None,
+        time_ms,
+    };
+    match r {
         Ok(rim) => {
             let dc = (Vector3::from(rim.center) - Vector3::from(truth.rim.center)).norm();
             let da = Vector3::from(rim.axis).dot(&Vector3::from(truth.rim.axis)).clamp(-1.0, 1.0).acos();
-            SceneResult {
-                scene: truth_path.into(),
-                cloud: cloud_path,
-                found: true,
-                reason: None,
-                center_error_mm: Some(dc * 1e3),
-                axis_error_deg: Some(da.to_degrees()),
-                radius_error_pct: Some((rim.radius - truth.rim.inner_radius) / truth.rim.inner_radius * 100.0),
-                arc_coverage_deg: Some(rim.arc_coverage_deg),
-                grasp_found: None,
-                time_ms,
-            }
+            result.center_error_mm = Some(dc * 1e3);
+            result.axis_error_deg = Some(da.to_degrees());
+            result.radius_error_pct = Some((rim.radius - truth.rim.inner_radius) / truth.rim.inner_radius * 100.0);
+            result.arc_coverage_deg = Some(rim.arc_coverage_deg);
         }
-        Err(e) => SceneResult {
-            scene: truth_path.into(),
-            cloud: cloud_path,
-            found: false,
-            reason: Some(e.to_string()),
-            center_error_mm: None,
-            axis_error_deg: None,
-            radius_error_pct: None,
-            arc_coverage_deg: None,
-            grasp_found: None,
-            time_ms,
-        },
-    })
+        Err(e) => result.reason = Some(e.to_string()),
+    }
+    Ok(result)
 }
 
 fn median_p95(mut v: Vec<f64>) -> [f64; 2] {

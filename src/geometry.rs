@@ -73,6 +73,13 @@ struct Estimate {
 const NONE: Estimate =
     Estimate { n: [f32::NAN; 3], k1: f32::NAN, k2: f32::NAN, d1: [f32::NAN; 3], quality: 0.0, count: 0 };
 
+/// An orthonormal pair (u, v) with u × v = n, for a unit normal `n`.
+pub fn tangent_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let u = (u - n * n.dot(&u)).normalize();
+    (u, n.cross(&u))
+}
+
 /// A quadric height field h = a x² + b xy + c y² + d x + e y + f fitted in the tangent frame (u, v, n) at `origin`.
 #[derive(Debug, Clone, Copy)]
 struct Quadric {
@@ -145,9 +152,7 @@ fn fit_quadric(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -
     if n.dot(&to_view) < 0.0 {
         n = -n;
     }
-    let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-    let u = (u - n * n.dot(&u)).normalize();
-    let v = n.cross(&u);
+    let (u, v) = tangent_basis(&n);
     // Normal equations of the least-squares fit, with Σh² for the residual (one pass).
     let mut ata = Matrix6::zeros();
     let mut atb = Vector6::zeros();

@@ -12,7 +12,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use std::borrow::Cow;
+
 use crate::cloud::{Intrinsics, PointCloud, is_finite};
+use crate::geometry::tangent_basis;
+use crate::synth::SensorModel;
 
 /// What the segmentation may assume.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,13 +80,16 @@ pub const BELL_EVIDENCE_MIN: usize = 200;
 
 /// Nominal D435 intrinsics for re-projecting an unorganized cloud: 848×480, 90° horizontal field of view.
 fn nominal_intrinsics() -> Intrinsics {
-    Intrinsics { fx: 424.0, fy: 424.0, cx: 423.5, cy: 239.5, depth_scale: 0.001, width: 848, height: 480 }
+    crate::synth::d435_intrinsics(848, 480)
 }
 
+/// Focal length (px) of the nominal D435 depth stream (848×480), for the noise model.
+const NOMINAL_FX: f64 = 424.0;
+
 /// An organized view of the cloud: the cloud itself when organized, else a z-buffer re-projection.
-fn organized(cloud: &PointCloud) -> (Vec<[f32; 3]>, usize, usize) {
+fn organized(cloud: &PointCloud) -> (Cow<'_, [[f32; 3]]>, usize, usize) {
     if let Some((w, h)) = cloud.organized {
-        return (cloud.positions.clone(), w, h);
+        return (Cow::Borrowed(&cloud.positions), w, h);
     }
     let i = cloud.intrinsics.unwrap_or_else(nominal_intrinsics);
     let (w, h) = (i.width.max(1), i.height.max(1));
@@ -101,7 +108,7 @@ fn organized(cloud: &PointCloud) -> (Vec<[f32; 3]>, usize, usize) {
             img[k] = *p;
         }
     }
-    (img, w, h)
+    (Cow::Owned(img), w, h)
 }
 
 /// Near-side points of depth edges: a neighbour 2 px away is missing (with the one between), or farther by more
@@ -110,6 +117,7 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<Vector3<f64>> {
     let (img, w, h) = organized(cloud);
     let mut out = Vec::new();
     let jump = 0.03f32;
+    let sensor = SensorModel::default();
     for v in 2..h.saturating_sub(2) {
         for u in 2..w.saturating_sub(2) {
             let p = img[v * w + u];
@@ -121,8 +129,8 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<Vector3<f64>> {
                 let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
                 // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
                 let q1 = img[(v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize];
-                // The jump must stand out of the D435 noise at this depth (5 σ, σ = z² s/(f B)).
-                let sigma = p[2] * p[2] * 0.08 / (424.0 * 0.05);
+                // The jump must stand out of the D435 noise at this depth (5 σ).
+                let sigma = sensor.depth_sigma(p[2] as f64, NOMINAL_FX) as f32;
                 if (!is_finite(&q) && !is_finite(&q1))
                     || (is_finite(&q) && q[2] - p[2] > (jump * p[2]).max(5.0 * sigma))
                 {
@@ -213,9 +221,7 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
         let k = (0..3).min_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j])).unwrap_or(0);
         let nn = se.eigenvectors.column(k).into_owned();
         n = if nn.dot(&n) < 0.0 { -nn } else { nn };
-        let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-        let u = (u - n * n.dot(&u)).normalize();
-        let v = n.cross(&u);
+        let (u, v) = tangent_basis(&n);
         // Kåsa fit: x² + y² + D x + E y + F = 0.
         let mut ata = nalgebra::Matrix3::zeros();
         let mut atb = Vector3::zeros();
@@ -254,9 +260,7 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
         return Err(NoRim::NoBell(ahead.max(behind)));
     }
     // Arc coverage in 10° bins.
-    let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-    let u = (u - n * n.dot(&u)).normalize();
-    let v = n.cross(&u);
+    let (u, v) = tangent_basis(&n);
     let mut bins = [false; 36];
     for p in &inliers {
         let d = p - centre;
@@ -269,8 +273,8 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
     if arc < 60.0 {
         return Err(NoRim::ArcTooShort(arc));
     }
-    // Allowed RMS: 3 mm plus 1.5 σ of the D435 depth noise at the rim's depth (σ = z² s/(f B), s 0.08, f 424, B 0.05).
-    let sigma = centre.z.powi(2) * 0.08 / (424.0 * 0.05);
+    // Allowed RMS: 3 mm plus 1.5 σ of the D435 depth noise at the rim's depth.
+    let sigma = SensorModel::default().depth_sigma(centre.z, NOMINAL_FX);
     if rms > 0.003 + 1.5 * sigma {
         return Err(NoRim::FitTooPoor(rms * 1e3));
     }

@@ -62,6 +62,13 @@ pub struct SensorModel {
     pub artefacts: bool,
 }
 
+impl SensorModel {
+    /// Depth noise σ(z) = z² s / (f B) (m) at depth `z` (m) for focal length `f` (px).
+    pub fn depth_sigma(&self, z: f64, f: f64) -> f64 {
+        z * z * self.subpixel / (f * self.baseline)
+    }
+}
+
 impl Default for SensorModel {
     fn default() -> Self {
         Self {
@@ -299,9 +306,7 @@ pub fn render(p: &SynthParams) -> Scene {
     let back = -Vector3::z();
     let tilt_axis = Vector3::new(p.tilt_azimuth.cos(), p.tilt_azimuth.sin(), 0.0);
     let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * back;
-    let x_ref = if axis_cam.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-    let x_n = (x_ref - axis_cam * axis_cam.dot(&x_ref)).normalize();
-    let y_n = axis_cam.cross(&x_n);
+    let (x_n, y_n) = crate::geometry::tangent_basis(&axis_cam);
     let rot = Matrix3::from_columns(&[x_n, y_n, axis_cam]);
     let translation = if p.closeup {
         // One rim point (on the side of +x_n, mid-wall) on the optical axis at `distance`.
@@ -476,7 +481,7 @@ fn apply_sensor(
                     z[i] = f64::NAN;
                     continue;
                 }
-                let sigma = z[i] * z[i] * s.subpixel / (f * s.baseline);
+                let sigma = s.depth_sigma(z[i], f);
                 z[i] += sigma * gaussian(&mut rng);
             }
         }
