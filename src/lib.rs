@@ -13,6 +13,8 @@ pub mod contacts_file;
 pub mod error;
 pub mod eval;
 pub mod geometry;
+pub mod grasp;
+pub mod gripper;
 pub mod kinematics;
 pub mod models;
 pub mod reachability;

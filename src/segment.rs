@@ -46,6 +46,33 @@ pub struct Rim {
     pub arc_coverage_deg: f64,
     /// RMS distance of the inliers to the circle (m).
     pub fit_rms: f64,
+    /// Exit half-angle of the inner wall near the rim, measured from the bell points behind the exit (degrees);
+    /// `None` when too little of the inner wall near the rim is seen.
+    pub exit_half_angle_deg: Option<f64>,
+    /// The verdict on the fit.
+    pub quality: RimQuality,
+    /// Which 10° bins of azimuth (from the x of [`crate::grasp::rim_frame`]) hold inliers: the observed arc.
+    #[serde(skip)]
+    pub arc_bins: [bool; 36],
+}
+
+/// The verdict on a rim fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RimQuality {
+    /// At least half the rim seen, and the fit within the depth noise.
+    Good,
+    /// At least a quarter of the rim seen.
+    Fair,
+    /// A short arc (60°–90°): centre and radius are weakly determined along the chord.
+    Poor,
+}
+
+impl Rim {
+    /// Whether the rim is seen at `azimuth` (rad, from the rim frame's x).
+    pub fn observed_at(&self, azimuth: f64) -> bool {
+        self.arc_bins[(azimuth.to_degrees().rem_euclid(360.0) / 10.0) as usize % 36]
+    }
 }
 
 /// Why no rim was found.
@@ -278,6 +305,14 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
     if rms > 0.003 + 1.5 * sigma {
         return Err(NoRim::FitTooPoor(rms * 1e3));
     }
+    let exit_half_angle_deg = measure_half_angle(cloud, &centre, &n, r - prior.wall_thickness / 2.0);
+    let quality = if arc >= 180.0 && rms <= 0.0015 + sigma {
+        RimQuality::Good
+    } else if arc >= 90.0 {
+        RimQuality::Fair
+    } else {
+        RimQuality::Poor
+    };
     Ok(Rim {
         center: centre.into(),
         axis: n.into(),
@@ -287,5 +322,52 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
         inliers: inliers.len(),
         arc_coverage_deg: arc,
         fit_rms: rms,
+        exit_half_angle_deg,
+        quality,
+        arc_bins: bins,
     })
+}
+
+/// The inner wall's half-angle at the exit: a least-squares fit of the radial distance ρ = a − b·d − c·d² to the
+/// points 5 mm to 0.3 r_e behind the exit plane and inside the rim, the slope at d = 0 giving atan(b).
+fn measure_half_angle(cloud: &PointCloud, centre: &Vector3<f64>, axis: &Vector3<f64>, r_inner: f64) -> Option<f64> {
+    let mut ata = Matrix3::zeros();
+    let mut atb = Vector3::zeros();
+    let mut pts = Vec::new();
+    for p in cloud.positions.iter().filter(|p| is_finite(p)) {
+        let d = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre;
+        let depth = -d.dot(axis);
+        if !(0.005..=0.3 * r_inner).contains(&depth) {
+            continue;
+        }
+        let rho = (d + axis * depth).norm();
+        if rho > 0.6 * r_inner && rho < r_inner + 0.002 {
+            pts.push((depth, rho));
+        }
+    }
+    if pts.len() < 50 {
+        return None;
+    }
+    // Two passes: fit, then refit without points farther than 2.5 RMS (the outer face of the far wall, noise).
+    let mut keep = vec![true; pts.len()];
+    let mut sol = Vector3::zeros();
+    for pass in 0..2 {
+        ata.fill(0.0);
+        atb.fill(0.0);
+        for (&(d, rho), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
+            let row = Vector3::new(1.0, -d, -d * d);
+            ata += row * row.transpose();
+            atb += row * rho;
+        }
+        sol = ata.cholesky()?.solve(&atb);
+        if pass == 0 {
+            let res: Vec<f64> = pts.iter().map(|&(d, rho)| rho - (sol.x - sol.y * d - sol.z * d * d)).collect();
+            let rms = (res.iter().map(|e| e * e).sum::<f64>() / res.len() as f64).sqrt();
+            for (k, e) in keep.iter_mut().zip(&res) {
+                *k = e.abs() <= 2.5 * rms;
+            }
+        }
+    }
+    let a = sol.y.atan().to_degrees();
+    (a.is_finite() && a > -5.0 && a < 60.0).then_some(a)
 }

@@ -1,0 +1,332 @@
+//! Collision of the gripper (two finger boxes and a palm box, parry3d cuboids) with the scene at the grasp and along
+//! the straight approach from the pre-grasp: against the cloud (what the camera sees: the case, the lab, the far
+//! wall) and against the fitted nozzle model as a parry3d triangle mesh (the side of the wall the camera does not
+//! see).
+//!
+//! At the grasp the fingers are closed on the wall, so the boxes stop `contact_setback` short of the pad faces: the
+//! wall under the pads is the contact, not a collision. Along the approach the fingers are open at the pre-grasp
+//! width. Cloud points that the fitted wall explains are left to the mesh; the rest count as a collision only in
+//! numbers (`min_points`), inside boxes shrunk by the depth noise, so a single noisy point does not veto a grasp.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use parry3d::math::{Pose, Vector as PVec};
+use parry3d::shape::{Cuboid, TriMesh};
+use serde::Serialize;
+
+use super::candidates::{Candidate, rim_frame};
+use crate::cloud::{PointCloud, filter, is_finite};
+use crate::gripper::Gripper;
+use crate::models::Target;
+use crate::segment::Rim;
+use crate::synth::SensorModel;
+
+/// Where a gripper part collides.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Collision {
+    /// "inner finger", "outer finger" or "palm".
+    pub part: &'static str,
+    /// "grasp" or "approach".
+    pub phase: &'static str,
+    /// "cloud" (with the point count) or "nozzle model".
+    pub with: String,
+}
+
+impl std::fmt::Display for Collision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} hits the {} at the {}", self.part, self.with, self.phase)
+    }
+}
+
+/// Collision settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionParams {
+    /// Voxel size of the obstacle cloud (m).
+    pub voxel: f32,
+    /// Gap left between the finger boxes and the wall faces at the grasp (m).
+    pub contact_setback: f64,
+    /// Cloud points inside a box needed for a collision.
+    pub min_points: usize,
+    /// Pre-grasp offset back along the approach (m).
+    pub pregrasp_offset: f64,
+}
+
+impl Default for CollisionParams {
+    fn default() -> Self {
+        Self { voxel: 0.004, contact_setback: 0.003, min_points: 3, pregrasp_offset: 0.3 }
+    }
+}
+
+/// One box of the gripper: centre and half-extents in the gripper (TCP) frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperBox {
+    /// Part name.
+    pub part: &'static str,
+    /// Centre in the TCP frame (m).
+    pub centre: Vector3<f64>,
+    /// Half-extents (m).
+    pub half: Vector3<f64>,
+}
+
+/// The gripper's boxes in the TCP frame: at the grasp (`opening = None`: closed on a wall of thickness `wall`,
+/// set back from it) or swept along the approach over `sweep` metres with the fingers open at `opening`.
+pub fn gripper_boxes(g: &Gripper, wall: f64, setback: f64, opening: Option<f64>, sweep: f64) -> [GripperBox; 3] {
+    let tip = 0.5 * g.pad.length;
+    let palm_face = -(g.finger.length - tip);
+    let (y_in, y_out) = match opening {
+        None => (0.5 * wall + setback, 0.5 * wall + g.finger.thickness),
+        Some(o) => (0.5 * o, 0.5 * o + g.finger.thickness),
+    };
+    let wx = 0.5 * g.finger.width.max(g.pad.width);
+    let (z0, z1) = (palm_face - sweep, tip);
+    let finger = |part, sign: f64| GripperBox {
+        part,
+        centre: Vector3::new(0.0, sign * 0.5 * (y_in + y_out), 0.5 * (z0 + z1)),
+        half: Vector3::new(wx, 0.5 * (y_out - y_in), 0.5 * (z1 - z0)),
+    };
+    let [px, py, pz] = g.palm;
+    [
+        finger("inner finger", 1.0),
+        finger("outer finger", -1.0),
+        GripperBox {
+            part: "palm",
+            centre: Vector3::new(0.0, 0.0, palm_face - 0.5 * (pz + sweep)),
+            half: Vector3::new(0.5 * px, 0.5 * py, 0.5 * (pz + sweep)),
+        },
+    ]
+}
+
+/// The scene's obstacles for one plan.
+pub struct Obstacles {
+    points: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+    mesh: TriMesh,
+    camera_to_target: Isometry3<f64>,
+    params: CollisionParams,
+}
+
+fn to_pose(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.coords;
+    Pose::from_parts(
+        PVec::new(t.x as f32, t.y as f32, t.z as f32),
+        parry3d::glamx::Quat::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32),
+    )
+}
+
+/// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame.
+pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize) -> TriMesh {
+    let n = &target.nozzle;
+    let t = n.wall_thickness;
+    let mut v: Vec<PVec> = Vec::new();
+    let mut idx: Vec<[u32; 3]> = Vec::new();
+    let ring = |d: f64, off: f64, v: &mut Vec<PVec>| {
+        let r = n.inner_radius(d) + off / n.half_angle(d).cos();
+        for j in 0..azimuths {
+            let a = j as f64 * std::f64::consts::TAU / azimuths as f64;
+            v.push(PVec::new((r * a.cos()) as f32, (r * a.sin()) as f32, -d as f32));
+        }
+    };
+    // Rings from the exit (d = 0) to the throat, inner face then outer face.
+    for off in [0.0, t] {
+        for i in 0..=rings {
+            ring(n.length * i as f64 / rings as f64, off, &mut v);
+        }
+    }
+    let a = azimuths as u32;
+    let quad = |r0: u32, r1: u32, idx: &mut Vec<[u32; 3]>| {
+        for j in 0..a {
+            let k = (j + 1) % a;
+            idx.push([r0 * a + j, r1 * a + j, r1 * a + k]);
+            idx.push([r0 * a + j, r1 * a + k, r0 * a + k]);
+        }
+    };
+    let per_face = rings as u32 + 1;
+    for face in 0..2 {
+        for i in 0..rings as u32 {
+            quad(face * per_face + i, face * per_face + i + 1, &mut idx);
+        }
+    }
+    // The rim annulus joins the exit rings of the two faces.
+    quad(0, per_face, &mut idx);
+    TriMesh::new(v, idx).expect("the nozzle mesh has vertices and valid indices")
+}
+
+impl Obstacles {
+    /// Obstacles from the cloud (voxel-thinned) and the target model placed at the fitted rim.
+    pub fn new(cloud: &PointCloud, rim: &Rim, target: &Target, params: CollisionParams) -> Self {
+        let camera_to_target = rim_frame(rim).inverse();
+        let sensor = SensorModel::default();
+        let n = &target.nozzle;
+        // Points the fitted wall explains (within its half-thickness plus 2 mm and 3 σ of the depth noise) are the
+        // nozzle itself: the mesh stands for them, so noise on the wall under the pads is not a collision.
+        let explained = |p: &[f32; 3]| {
+            let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let depth = -q.z;
+            let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sensor.depth_sigma(p[2] as f64, 424.0);
+            if depth < -band || depth > n.length + band {
+                return false;
+            }
+            let d = depth.clamp(0.0, n.length);
+            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / n.half_angle(d).cos();
+            let radial = (q.x * q.x + q.y * q.y).sqrt() - mid;
+            let across = radial * n.half_angle(d).cos();
+            // Beyond the exit plane only the rim annulus itself counts.
+            let above = (-depth).max(0.0);
+            (across * across + above * above).sqrt() < band
+        };
+        let mut c = PointCloud::from_positions(
+            cloud.positions.iter().copied().filter(|p| is_finite(p) && !explained(p)).collect(),
+        );
+        filter::voxel_grid(&mut c, params.voxel);
+        let tree = ImmutableKdTree::new_from_slice(&c.positions);
+        Self { points: c.positions, tree, mesh: nozzle_mesh(target, 96, 24), camera_to_target, params }
+    }
+
+    /// Number of obstacle points (after thinning).
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether there are no obstacle points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Cloud points inside a box at `pose` (camera frame), shrunk by the depth noise there.
+    pub fn points_in_box(&self, pose: &Isometry3<f64>, b: &GripperBox) -> usize {
+        let centre = pose * Point3::from(b.centre);
+        let sigma = SensorModel::default().depth_sigma(centre.z.max(0.1), 424.0);
+        let shrink = (0.001 + sigma).min(0.4 * b.half.min());
+        let half = (b.half - Vector3::repeat(shrink)).map(|h| h as f32);
+        let cuboid = Cuboid::new(PVec::new(half.x, half.y, half.z));
+        let box_pose = to_pose(&(pose * Translation3::from(b.centre)));
+        // Query spheres along the box's longest axis, each covering a near-cubic slab.
+        let long = if b.half.z >= b.half.x.max(b.half.y) {
+            2
+        } else if b.half.y >= b.half.x {
+            1
+        } else {
+            0
+        };
+        let short = (0..3).filter(|&i| i != long).map(|i| b.half[i]).fold(0.0, f64::max);
+        let slabs = (b.half[long] / short.max(0.005)).ceil().max(1.0) as usize;
+        let mut count = 0;
+        let mut seen = std::collections::HashSet::new();
+        for s in 0..slabs {
+            let mut offset = Vector3::zeros();
+            offset[long] = -b.half[long] + b.half[long] * (2 * s + 1) as f64 / slabs as f64;
+            let c = pose * Point3::from(b.centre + offset);
+            let mut ext = b.half;
+            ext[long] = b.half[long] / slabs as f64;
+            let r2 = ext.norm_squared() as f32;
+            for nb in self.tree.within_unsorted::<SquaredEuclidean>(&[c.x as f32, c.y as f32, c.z as f32], r2) {
+                let p = self.points[nb.item as usize];
+                if parry3d::query::PointQuery::contains_point(&cuboid, &box_pose, PVec::new(p[0], p[1], p[2]))
+                    && seen.insert(nb.item)
+                {
+                    count += 1;
+                }
+            }
+        }
+        count
+    }
+
+    /// Whether a box at `pose` (camera frame) intersects the nozzle model.
+    pub fn hits_model(&self, pose: &Isometry3<f64>, b: &GripperBox) -> bool {
+        let cuboid = Cuboid::new(PVec::new(b.half.x as f32, b.half.y as f32, b.half.z as f32));
+        let box_pose = to_pose(&(self.camera_to_target * pose * Translation3::from(b.centre)));
+        parry3d::query::intersection_test(&box_pose, &cuboid, &Pose::IDENTITY, &self.mesh)
+            .map(|r| r.intersecting)
+            .unwrap_or(true)
+    }
+
+    /// The first collision of a candidate's gripper at the grasp or along its approach, if any.
+    pub fn check(&self, c: &Candidate, g: &Gripper, wall: f64) -> Option<Collision> {
+        let p = &self.params;
+        let grasp = gripper_boxes(g, wall, p.contact_setback, None, 0.0);
+        let approach = gripper_boxes(g, wall, p.contact_setback, Some(c.opening_width), p.pregrasp_offset);
+        for (phase, boxes) in [("grasp", &grasp), ("approach", &approach)] {
+            for b in boxes.iter() {
+                if self.hits_model(&c.tcp, b) {
+                    return Some(Collision { part: b.part, phase, with: "nozzle model".into() });
+                }
+                let n = self.points_in_box(&c.tcp, b);
+                if n >= p.min_points {
+                    return Some(Collision { part: b.part, phase, with: format!("cloud ({n} points)") });
+                }
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp::candidates::{CandidateParams, generate};
+    use crate::segment::{Rim, RimQuality};
+
+    fn rim() -> Rim {
+        Rim {
+            center: [0.0, 0.0, 0.6],
+            axis: [0.0, 0.0, -1.0],
+            radius: 0.1885,
+            wall_thickness: 0.002,
+            inliers: 100,
+            arc_coverage_deg: 360.0,
+            fit_rms: 0.001,
+            exit_half_angle_deg: None,
+            quality: RimQuality::Good,
+            arc_bins: [true; 36],
+        }
+    }
+
+    #[test]
+    fn a_pinch_on_the_bare_model_is_free_and_one_through_the_wall_is_not() {
+        let t = crate::models::target("star24c").unwrap();
+        let g = Gripper::load("robotiq-2f85").unwrap();
+        let obs = Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, CollisionParams::default());
+        let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
+        // Straight pinches are free at every depth; turned ones tilt the palm onto the rim at depth (the paper's
+        // "rotate without hitting the nozzle edge with the wrist"): the shallowest survives ±20°, none ±30°.
+        for c in &cands {
+            let hit = obs.check(c, &g, 0.002);
+            if c.psi.abs() < 1e-9 || (c.psi.abs() < 0.35 && c.insertion_depth < 0.025) {
+                assert!(hit.is_none(), "psi {} d {}: {hit:?}", c.psi, c.insertion_depth);
+            }
+            if c.psi.abs() > 0.5 {
+                assert_eq!(hit.map(|h| h.part), Some("palm"));
+            }
+        }
+        // The same pinch pushed 10 mm into the wall hits the model.
+        let mut c = cands.iter().find(|c| c.psi == 0.0).unwrap().clone();
+        let y = c.tcp.rotation * Vector3::y();
+        c.tcp.translation.vector += y * 0.01;
+        assert!(obs.check(&c, &g, 0.002).is_some_and(|k| k.with == "nozzle model"));
+    }
+
+    #[test]
+    fn cloud_points_in_the_fingers_path_are_a_collision() {
+        let t = crate::models::target("star24c").unwrap();
+        let g = Gripper::load("robotiq-2f85").unwrap();
+        let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
+        let c = cands.iter().find(|c| c.psi == 0.0).unwrap();
+        let empty = Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, CollisionParams::default());
+        assert!(empty.check(c, &g, 0.002).is_none());
+        // A 6 mm cluster of points 0.25 m back along the approach (behind the palm at the grasp), where the open inner finger passes.
+        let y = c.tcp.rotation * Vector3::y();
+        let z = c.tcp.rotation * Vector3::z();
+        let at = c.tcp.translation.vector - z * 0.25 + y * (0.5 * c.opening_width + 0.006);
+        let pts: Vec<[f32; 3]> = (0..27)
+            .map(|i| {
+                let d = Vector3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0) * 0.003;
+                let p = at + d;
+                [p.x as f32, p.y as f32, p.z as f32]
+            })
+            .collect();
+        let obs = Obstacles::new(&PointCloud::from_positions(pts), &rim(), &t, CollisionParams::default());
+        let hit = obs.check(c, &g, 0.002).expect("collides");
+        assert_eq!((hit.part, hit.phase), ("inner finger", "approach"), "{hit}");
+    }
+}
