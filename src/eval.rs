@@ -1,5 +1,6 @@
-//! Accuracy against synthetic ground truth: for each scene with a `*.truth.json`, run the rim stage and compare.
-//! The grasp columns (closing direction, TCP to wall) wait for the planner (issue 6) and are reported as absent.
+//! Accuracy against synthetic ground truth: for each scene with a `*.truth.json`, run the planner and compare the
+//! rim and the top grasp with the truth (closing direction against the true wall normal, TCP against the true wall
+//! mid-surface).
 
 use std::path::{Path, PathBuf};
 
@@ -8,12 +9,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
 use crate::models;
-use crate::segment::{self, RimPrior};
+use crate::plan::PlanError;
 
 #[derive(Deserialize)]
 struct TruthFile {
     target: String,
     rim: TruthRim,
+    nozzle_to_camera: TruthPose,
+    params: TruthParams,
+}
+
+#[derive(Deserialize)]
+struct TruthPose {
+    rotation: [[f64; 3]; 3],
+    translation: [f64; 3],
+}
+
+#[derive(Deserialize)]
+struct TruthParams {
+    profile: crate::models::NozzleProfile,
 }
 
 #[derive(Deserialize)]
@@ -42,9 +56,15 @@ pub struct SceneResult {
     pub radius_error_pct: Option<f64>,
     /// Arc coverage of the fit (degrees).
     pub arc_coverage_deg: Option<f64>,
-    /// Grasp found (always `None` until the planner exists).
+    /// Grasp found (`None` when no rim).
     pub grasp_found: Option<bool>,
-    /// Wall-clock time of the rim stage (ms).
+    /// Top grasp: angle between its closing direction and the true inward wall normal (degrees).
+    pub closing_error_deg: Option<f64>,
+    /// Top grasp: distance from the TCP to the true wall mid-surface (mm).
+    pub tcp_wall_mm: Option<f64>,
+    /// Top grasp: ψ (degrees).
+    pub psi_deg: Option<f64>,
+    /// Wall-clock time of the planner, reading excluded (ms).
     pub time_ms: f64,
 }
 
@@ -61,6 +81,40 @@ pub struct Summary {
     pub axis_error_deg: [f64; 2],
     /// Median and 95th percentile of |radius error| (%).
     pub radius_error_pct: [f64; 2],
+    /// Fraction of scenes with a rim that have a grasp.
+    pub grasp_rate: f64,
+    /// Median and 95th percentile of the closing-direction error (degrees).
+    pub closing_error_deg: [f64; 2],
+    /// Median and 95th percentile of the TCP-to-wall distance (mm).
+    pub tcp_wall_mm: [f64; 2],
+}
+
+/// How far a grasp is from the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GraspError {
+    /// Angle between the closing direction (gripper y) and the true inward wall normal at the TCP (degrees).
+    pub closing_deg: f64,
+    /// Distance from the TCP to the true wall mid-surface (m).
+    pub tcp_to_wall: f64,
+}
+
+/// Compares a TCP pose (camera frame; y = closing) with the true nozzle (`target` placed by `nozzle_to_camera`).
+pub fn grasp_error(
+    tcp: &nalgebra::Isometry3<f64>,
+    target: &crate::models::Target,
+    nozzle_to_camera: &nalgebra::Isometry3<f64>,
+) -> GraspError {
+    let local = nozzle_to_camera.inverse() * tcp;
+    let p = local.translation.vector;
+    let depth = (-p.z).clamp(0.0, target.nozzle.length);
+    let site = target.wall_site(depth, p.y.atan2(p.x));
+    let y = local.rotation * Vector3::y();
+    let closing_deg = y.dot(&-site.normal).clamp(-1.0, 1.0).acos().to_degrees();
+    // Distance to the mid-surface, measured along the wall normal in the meridian plane.
+    let rho = p.xy().norm();
+    let mid = site.point.xy().norm();
+    let tcp_to_wall = ((rho - mid) * site.half_angle.cos()).abs();
+    GraspError { closing_deg, tcp_to_wall }
 }
 
 /// The cloud file of a scene: `PREFIX.ply`, else `PREFIX-depth.png`, else `PREFIX.pcd`.
@@ -98,40 +152,69 @@ fn target_key(name: &str) -> String {
     name.split_whitespace().next().unwrap_or(name).to_ascii_lowercase().replace('-', "")
 }
 
-/// Evaluates one scene. `target` overrides the truth file's target name (for custom targets).
-pub fn evaluate_scene(truth_path: &Path, target: Option<&str>) -> Result<SceneResult, InputError> {
+/// Evaluates one scene with the planner (`gripper` by name or path). `target` overrides the truth file's target
+/// name (for custom targets).
+pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) -> Result<SceneResult, InputError> {
     let text =
         std::fs::read_to_string(truth_path).map_err(|source| InputError::Io { path: truth_path.into(), source })?;
     let truth: TruthFile = serde_json::from_str(&text).map_err(|e| InputError::invalid(truth_path, e.to_string()))?;
     let cloud_path = cloud_for(truth_path)
         .ok_or_else(|| InputError::invalid(truth_path, "no PREFIX.ply, PREFIX-depth.png or PREFIX.pcd beside it"))?;
     let t = models::target(target.unwrap_or(&target_key(&truth.target)))?;
+    let t = t.with_profile(truth.params.profile).map_err(|e| InputError::invalid(truth_path, e))?;
+    let g = crate::gripper::Gripper::load(gripper)?;
     let cloud = crate::cloud::io::read(&cloud_path, None)?;
-    let prior =
-        RimPrior { inner_radius: t.nozzle.exit_radius, wall_thickness: t.nozzle.wall_thickness, radius_tolerance: 0.2 };
+    let cfg = crate::plan::PlanConfig::new(t.clone(), g);
     let t0 = std::time::Instant::now();
-    let r = segment::find_rim(&cloud, &prior, 1);
+    let r = crate::plan::plan(&cloud, &cfg);
     let time_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut result = SceneResult {
         scene: truth_path.into(),
         cloud: cloud_path,
-        found: r.is_ok(),
+        found: false,
         reason: None,
         center_error_mm: None,
         axis_error_deg: None,
         radius_error_pct: None,
         arc_coverage_deg: None,
         grasp_found: None,
+        closing_error_deg: None,
+        tcp_wall_mm: None,
+        psi_deg: None,
         time_ms,
     };
+    let rim = match &r {
+        Ok(p) => Some(&p.rim),
+        Err(PlanError::NoGrasp { rim, .. }) => Some(rim.as_ref()),
+        Err(PlanError::NoRim(_)) => None,
+    };
+    if let Some(rim) = rim {
+        let dc = (Vector3::from(rim.center) - Vector3::from(truth.rim.center)).norm();
+        let da = Vector3::from(rim.axis).dot(&Vector3::from(truth.rim.axis)).clamp(-1.0, 1.0).acos();
+        result.found = true;
+        result.center_error_mm = Some(dc * 1e3);
+        result.axis_error_deg = Some(da.to_degrees());
+        result.radius_error_pct = Some((rim.radius - truth.rim.inner_radius) / truth.rim.inner_radius * 100.0);
+        result.arc_coverage_deg = Some(rim.arc_coverage_deg);
+        result.grasp_found = Some(r.is_ok());
+    }
     match r {
-        Ok(rim) => {
-            let dc = (Vector3::from(rim.center) - Vector3::from(truth.rim.center)).norm();
-            let da = Vector3::from(rim.axis).dot(&Vector3::from(truth.rim.axis)).clamp(-1.0, 1.0).acos();
-            result.center_error_mm = Some(dc * 1e3);
-            result.axis_error_deg = Some(da.to_degrees());
-            result.radius_error_pct = Some((rim.radius - truth.rim.inner_radius) / truth.rim.inner_radius * 100.0);
-            result.arc_coverage_deg = Some(rim.arc_coverage_deg);
+        Ok(p) => {
+            let g = &p.grasps[0];
+            let rot = nalgebra::Matrix3::from_fn(|i, j| truth.nozzle_to_camera.rotation[i][j]);
+            let pose = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::from(Vector3::from(truth.nozzle_to_camera.translation)),
+                nalgebra::UnitQuaternion::from_matrix(&rot),
+            );
+            let q = g.pose.orientation_xyzw;
+            let tcp = nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::from(Vector3::from(g.pose.position)),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
+            );
+            let e = grasp_error(&tcp, &t, &pose);
+            result.closing_error_deg = Some(e.closing_deg);
+            result.tcp_wall_mm = Some(e.tcp_to_wall * 1e3);
+            result.psi_deg = Some(g.psi.to_degrees());
         }
         Err(e) => result.reason = Some(e.to_string()),
     }
@@ -156,5 +239,12 @@ pub fn summarise(results: &[SceneResult]) -> Summary {
         center_error_mm: median_p95(results.iter().filter_map(|r| r.center_error_mm).collect()),
         axis_error_deg: median_p95(results.iter().filter_map(|r| r.axis_error_deg).collect()),
         radius_error_pct: median_p95(results.iter().filter_map(|r| r.radius_error_pct.map(f64::abs)).collect()),
+        grasp_rate: if found == 0 {
+            0.0
+        } else {
+            results.iter().filter(|r| r.grasp_found == Some(true)).count() as f64 / found as f64
+        },
+        closing_error_deg: median_p95(results.iter().filter_map(|r| r.closing_error_deg).collect()),
+        tcp_wall_mm: median_p95(results.iter().filter_map(|r| r.tcp_wall_mm).collect()),
     }
 }

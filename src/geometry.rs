@@ -298,6 +298,36 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     collect(est)
 }
 
+/// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
+/// from the `support` points within `radius` of each, the normal oriented toward `view`. NaN where fewer than
+/// `min_neighbours` support points are near.
+pub fn estimate_at(
+    support: &[[f32; 3]],
+    queries: &[[f32; 3]],
+    radius: f32,
+    view: [f32; 3],
+    min_neighbours: usize,
+) -> LocalGeometry {
+    if support.is_empty() {
+        return collect(vec![NONE; queries.len()]);
+    }
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(support);
+    let mut buf = Vec::new();
+    let est = queries
+        .iter()
+        .map(|q| {
+            buf.clear();
+            buf.extend(
+                tree.within_unsorted::<SquaredEuclidean>(q, radius * radius).iter().map(|n| support[n.item as usize]),
+            );
+            fit_quadric(q, &buf, &view, min_neighbours)
+                .map(|f| f.at(q))
+                .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
+        })
+        .collect();
+    collect(est)
+}
+
 /// The organized fast path: neighbours from an image window around each pixel (no tree), sampled on a grid of
 /// at most `max_support` pixels spread over the window that a `radius` patch covers at that depth. Quadrics are
 /// fitted on a pixel grid of seeds about [`SEED_SPACING`] × r apart and evaluated at every pixel of their cell.

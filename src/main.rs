@@ -16,6 +16,10 @@ use nozzle_grasp::sweep::{self, Parameter, PinchSetup, SweepRow};
 const EXIT_INPUT: u8 = 2;
 /// Exit code for an unreachable pose.
 const EXIT_UNREACHABLE: u8 = 3;
+/// Exit code of `plan` when no rim is found.
+const EXIT_NO_RIM: u8 = 4;
+/// Exit code of `plan` when a rim is found but no valid grasp.
+const EXIT_NO_GRASP: u8 = 5;
 
 #[derive(Parser)]
 #[command(
@@ -30,6 +34,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Plan a grasp: find the rim in a cloud, score candidate pinches, print the best and write the JSON report.
+    Plan(PlanArgs),
     /// Score a grasp's stability: the nozzle pinch from flags, or any N-contact grasp from a JSON file.
     Score(ScoreArgs),
     /// One-at-a-time sensitivity analysis of the nozzle pinch around the nominal (paper §2.4, Table 2).
@@ -40,8 +46,42 @@ enum Command {
     Features(FeaturesArgs),
     /// A synthetic D435 depth frame of a nozzle, with ground truth.
     Synth(SynthArgs),
-    /// Accuracy of the rim stage against synthetic ground truth (folders or *.truth.json files).
+    /// Accuracy of the planner (rim and top grasp) against synthetic ground truth (folders or *.truth.json files).
     Eval(EvalArgs),
+}
+
+#[derive(Args)]
+struct PlanArgs {
+    /// Input cloud: .ply, .pcd, or a 16-bit depth .png (with --intrinsics or PREFIX-intrinsics.json beside it).
+    input: PathBuf,
+    /// Setup (name or .toml): robot and camera-to-base extrinsics enable reachability and base-frame poses.
+    /// Without it the testbed's target, gripper, ψ range and pre-grasp offset are used, reachability is not checked.
+    #[arg(long)]
+    setup: Option<String>,
+    /// Target: star13b, star24c, star48b or a target .toml (default: the setup's).
+    #[arg(long)]
+    target: Option<String>,
+    /// Gripper: robotiq-2f85, robotiq-2f85-sphere8|10|12, onrobot-rg2 or a gripper .toml (default: the setup's).
+    #[arg(long)]
+    gripper: Option<String>,
+    /// Gripper yaw range ψ (degrees), default: the setup's.
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"], allow_hyphen_values = true)]
+    psi_range_deg: Option<Vec<f64>>,
+    /// Grip force per finger (N); default: the gripper's.
+    #[arg(long)]
+    force: Option<f64>,
+    /// Also try the part of the rim the camera does not see (flagged observed: false).
+    #[arg(long)]
+    inferred: bool,
+    /// Intrinsics JSON for a depth PNG.
+    #[arg(long)]
+    intrinsics: Option<PathBuf>,
+    /// Write the JSON report to this file, or "-" for stdout (then the summary goes to stderr).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Number of grasps to report (best of distinct clusters).
+    #[arg(long, default_value_t = 5)]
+    top: usize,
 }
 
 #[derive(Args)]
@@ -52,6 +92,9 @@ struct EvalArgs {
     /// Target for every scene (default: the one each truth file names).
     #[arg(long)]
     target: Option<String>,
+    /// Gripper (name or .toml).
+    #[arg(long, default_value = "robotiq-2f85")]
+    gripper: String,
     /// Print JSON (results and summary) instead of the table.
     #[arg(long)]
     json: bool,
@@ -232,6 +275,7 @@ fn main() -> ExitCode {
     }
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Plan(a) => run_plan(a),
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),
         Command::Ik(a) => run_ik(a),
@@ -663,6 +707,73 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_plan(a: PlanArgs) -> Result<(), Failure> {
+    use nozzle_grasp::gripper::Gripper;
+    use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
+    use nozzle_grasp::report;
+    let given = a.setup.as_deref().map(Setup::load).transpose()?;
+    let base = given.clone().unwrap_or_else(Setup::default_setup);
+    let target = models::target(a.target.as_deref().unwrap_or(&base.target))?;
+    let gripper = Gripper::load(a.gripper.as_deref().unwrap_or(&base.gripper))?;
+    let mut cfg = PlanConfig::new(target, gripper);
+    cfg.candidates.psi_range = base.psi_range;
+    cfg.collision.pregrasp_offset = base.pregrasp_offset;
+    if let Some(s) = given {
+        cfg = cfg.with_setup(s);
+    }
+    if let Some(r) = &a.psi_range_deg {
+        if !(r[0] <= r[1] && r.iter().all(|x| x.abs() <= 90.0)) {
+            return Err(input_failure("--psi-range-deg: expected MIN MAX within [-90, 90]".into()));
+        }
+        cfg.candidates.psi_range = [r[0].to_radians(), r[1].to_radians()];
+    }
+    if let Some(f) = a.force {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(input_failure(format!("--force must be positive (N), got {f}")));
+        }
+        cfg.force = Some(f);
+    }
+    cfg.candidates.include_inferred = a.inferred;
+    cfg.top = a.top.max(1);
+    let t0 = std::time::Instant::now();
+    let cloud = nozzle_grasp::cloud::io::read(&a.input, a.intrinsics.as_deref())?;
+    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let input = a.input.display().to_string();
+    let to_stdout = a.json.as_deref() == Some(Path::new("-"));
+    let write_json = |v: String| -> Result<(), Failure> {
+        match &a.json {
+            Some(p) if p.as_os_str() == "-" => println!("{v}"),
+            Some(p) => std::fs::write(p, v + "\n")
+                .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", p.display())))?,
+            None => {}
+        }
+        Ok(())
+    };
+    match plan(&cloud, &cfg) {
+        Ok(mut p) => {
+            p.timing_ms.read = read_ms;
+            p.timing_ms.total += read_ms;
+            let text = report::summary(&p, &input);
+            if to_stdout {
+                eprint!("{text}")
+            } else {
+                print!("{text}")
+            }
+            let r =
+                report::Report { input, target: cfg.target.name.clone(), gripper: cfg.gripper.name.clone(), plan: &p };
+            write_json(serde_json::to_string_pretty(&r).expect("serialisable"))
+        }
+        Err(e) => {
+            write_json(
+                serde_json::to_string_pretty(&report::failure_json(&input, &cfg.target.name, &cfg.gripper.name, &e))
+                    .expect("serialisable"),
+            )?;
+            let code = if matches!(e, PlanError::NoRim(_)) { EXIT_NO_RIM } else { EXIT_NO_GRASP };
+            Err(Failure { message: format!("{input}: {e}"), code })
+        }
+    }
+}
+
 fn run_eval(a: EvalArgs) -> Result<(), Failure> {
     use nozzle_grasp::eval;
     use rayon::prelude::*;
@@ -679,7 +790,7 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
     let results: Vec<Result<eval::SceneResult, String>> = scenes
         .par_iter()
         .map(|s| {
-            let r = eval::evaluate_scene(s, a.target.as_deref()).map_err(|e| e.to_string());
+            let r = eval::evaluate_scene(s, a.target.as_deref(), &a.gripper).map_err(|e| e.to_string());
             bar.inc(1);
             r
         })
@@ -694,22 +805,39 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
         println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
         println!(
-            "{:<44} {:>6} {:>10} {:>9} {:>9} {:>7} {:>7}  grasp",
-            "scene", "rim", "centre mm", "axis deg", "radius %", "arc deg", "ms"
+            "{:<28} {:>5} {:>9} {:>8} {:>8} {:>7} {:>5} {:>9} {:>8} {:>5} {:>6}",
+            "scene",
+            "rim",
+            "centre mm",
+            "axis deg",
+            "radius %",
+            "arc deg",
+            "grasp",
+            "close deg",
+            "wall mm",
+            "psi",
+            "ms"
         );
         let f = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
         for r in &ok {
             let name = r.scene.file_name().map(|n| n.to_string_lossy().replace(".truth.json", "")).unwrap_or_default();
             println!(
-                "{:<44} {:>6} {:>10} {:>9} {:>9} {:>7} {:>7.0}  {}",
+                "{:<28} {:>5} {:>9} {:>8} {:>8} {:>7} {:>5} {:>9} {:>8} {:>5} {:>6.0}{}",
                 name,
                 if r.found { "found" } else { "no" },
                 f(r.center_error_mm, 2),
                 f(r.axis_error_deg, 2),
                 f(r.radius_error_pct, 2),
                 f(r.arc_coverage_deg, 0),
+                match r.grasp_found {
+                    Some(true) => "yes",
+                    _ => "no",
+                },
+                f(r.closing_error_deg, 2),
+                f(r.tcp_wall_mm, 2),
+                f(r.psi_deg, 0),
                 r.time_ms,
-                r.reason.as_deref().unwrap_or("- (planner not yet available)")
+                r.reason.as_deref().map(|m| format!("  {m}")).unwrap_or_default()
             );
         }
         for e in bad.iter().filter_map(|r| r.as_ref().err()) {
@@ -725,6 +853,14 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
             summary.axis_error_deg[1],
             summary.radius_error_pct[0],
             summary.radius_error_pct[1]
+        );
+        println!(
+            "grasp on {:.0} % of the rims found; closing direction error median {:.2}° (p95 {:.2}); TCP to wall {:.2} mm ({:.2})",
+            summary.grasp_rate * 100.0,
+            summary.closing_error_deg[0],
+            summary.closing_error_deg[1],
+            summary.tcp_wall_mm[0],
+            summary.tcp_wall_mm[1]
         );
     }
     Ok(())

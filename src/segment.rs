@@ -102,6 +102,14 @@ pub enum NoRim {
     FitTooPoor(f64),
 }
 
+/// Fewest RANSAC hypotheses.
+pub const RANSAC_MIN: usize = 400;
+/// Most RANSAC hypotheses.
+pub const RANSAC_MAX: usize = 3000;
+
+/// Edge points each RANSAC hypothesis is scored on.
+pub const PROBE_POINTS: usize = 1500;
+
 /// Points of the inner wall needed inside the circle, behind the exit plane, to accept a rim.
 pub const BELL_EVIDENCE_MIN: usize = 200;
 
@@ -216,7 +224,16 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
     let mut best: Option<(usize, Vector3<f64>, Vector3<f64>, f64)> = None;
     let tree: kiddo::ImmutableKdTree<f64, 3> =
         kiddo::ImmutableKdTree::new_from_slice(&pts.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>());
-    for _ in 0..3000 {
+    // Hypotheses are scored on at most PROBE_POINTS edge points spread evenly through the list (the refinement
+    // below uses them all): the count ratios between hypotheses are what matters.
+    let stride = pts.len().div_ceil(PROBE_POINTS).max(1);
+    let probe: Vec<Vector3<f64>> = pts.iter().step_by(stride).copied().collect();
+    // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
+    // RANSAC_MIN and at most RANSAC_MAX hypotheses.
+    let mut needed = RANSAC_MAX;
+    let mut it = 0;
+    while it < needed {
+        it += 1;
         // Local sampling: the second and third points within a rim diameter of the first.
         let a = pts[rng.random_range(0..pts.len())];
         let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&[a.x, a.y, a.z], (2.0 * r_hi).powi(2));
@@ -229,9 +246,12 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
         if r < r_lo || r > r_hi || (b - a).norm() < 0.3 * r || (c - a).norm() < 0.3 * r || (c - b).norm() < 0.3 * r {
             continue;
         }
-        let count = pts.iter().filter(|p| circle_distance(p, &centre, &n, r) < band(p)).count();
+        let count = probe.iter().filter(|p| circle_distance(p, &centre, &n, r) < band(p)).count();
         if best.is_none_or(|b| count > b.0) {
             best = Some((count, centre, n, r));
+            let w = (count as f64 / probe.len() as f64).min(0.999);
+            let n_req = ((1.0 - 0.999f64).ln() / (1.0 - w.powi(3)).ln()).ceil();
+            needed = (n_req as usize).clamp(RANSAC_MIN, RANSAC_MAX);
         }
     }
     let Some((_, mut centre, mut n, mut r)) = best else { return Err(no_edge()) };

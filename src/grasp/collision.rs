@@ -153,15 +153,48 @@ pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize) -> TriMesh {
 }
 
 impl Obstacles {
-    /// Obstacles from the cloud (voxel-thinned) and the target model placed at the fitted rim.
-    pub fn new(cloud: &PointCloud, rim: &Rim, target: &Target, params: CollisionParams) -> Self {
+    /// Obstacles from the cloud (voxel-thinned) and the target model placed at the fitted rim. Only the part of
+    /// the cloud that the gripper of some candidate can reach is kept: the cylinder about the rim axis that holds
+    /// every candidate's boxes at the grasp and along the approach (all when `candidates` is empty).
+    pub fn new(
+        cloud: &PointCloud,
+        rim: &Rim,
+        target: &Target,
+        gripper: &Gripper,
+        candidates: &[Candidate],
+        params: CollisionParams,
+    ) -> Self {
         let camera_to_target = rim_frame(rim).inverse();
+        // (lowest and highest axial coordinate, largest distance from the axis) of any box corner, target frame.
+        let mut reach = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for c in candidates {
+            let w = target.nozzle.wall_thickness;
+            let boxes = [
+                gripper_boxes(gripper, w, params.contact_setback, None, 0.0),
+                gripper_boxes(gripper, w, params.contact_setback, Some(c.opening_width), params.pregrasp_offset),
+            ];
+            let pose = camera_to_target * c.tcp;
+            for b in boxes.iter().flatten() {
+                for k in 0..8 {
+                    let s = Vector3::new([-1.0, 1.0][k & 1], [-1.0, 1.0][(k >> 1) & 1], [-1.0, 1.0][k >> 2]);
+                    let q = pose * Point3::from(b.centre + b.half.component_mul(&s));
+                    reach = (reach.0.min(q.z), reach.1.max(q.z), reach.2.max(q.xy().coords.norm()));
+                }
+            }
+        }
+        let reachable = |q: &Point3<f64>| {
+            candidates.is_empty()
+                || (q.z > reach.0 - 0.01 && q.z < reach.1 + 0.01 && q.xy().coords.norm() < reach.2 + 0.01)
+        };
         let sensor = SensorModel::default();
         let n = &target.nozzle;
         // Points the fitted wall explains (within its half-thickness plus 2 mm and 3 σ of the depth noise) are the
         // nozzle itself: the mesh stands for them, so noise on the wall under the pads is not a collision.
-        let explained = |p: &[f32; 3]| {
+        let explained_or_out = |p: &[f32; 3]| {
             let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if !reachable(&q) {
+                return true;
+            }
             let depth = -q.z;
             let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sensor.depth_sigma(p[2] as f64, 424.0);
             if depth < -band || depth > n.length + band {
@@ -176,7 +209,7 @@ impl Obstacles {
             (across * across + above * above).sqrt() < band
         };
         let mut c = PointCloud::from_positions(
-            cloud.positions.iter().copied().filter(|p| is_finite(p) && !explained(p)).collect(),
+            cloud.positions.iter().copied().filter(|p| is_finite(p) && !explained_or_out(p)).collect(),
         );
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);
@@ -243,15 +276,20 @@ impl Obstacles {
 
     /// The first collision of a candidate's gripper at the grasp or along its approach, if any.
     pub fn check(&self, c: &Candidate, g: &Gripper, wall: f64) -> Option<Collision> {
+        self.check_pose(&c.tcp, c.opening_width, g, wall)
+    }
+
+    /// [`Obstacles::check`] for a TCP pose (camera frame) and pre-grasp opening.
+    pub fn check_pose(&self, tcp: &Isometry3<f64>, opening: f64, g: &Gripper, wall: f64) -> Option<Collision> {
         let p = &self.params;
         let grasp = gripper_boxes(g, wall, p.contact_setback, None, 0.0);
-        let approach = gripper_boxes(g, wall, p.contact_setback, Some(c.opening_width), p.pregrasp_offset);
+        let approach = gripper_boxes(g, wall, p.contact_setback, Some(opening), p.pregrasp_offset);
         for (phase, boxes) in [("grasp", &grasp), ("approach", &approach)] {
             for b in boxes.iter() {
-                if self.hits_model(&c.tcp, b) {
+                if self.hits_model(tcp, b) {
                     return Some(Collision { part: b.part, phase, with: "nozzle model".into() });
                 }
-                let n = self.points_in_box(&c.tcp, b);
+                let n = self.points_in_box(tcp, b);
                 if n >= p.min_points {
                     return Some(Collision { part: b.part, phase, with: format!("cloud ({n} points)") });
                 }
@@ -286,7 +324,7 @@ mod tests {
     fn a_pinch_on_the_bare_model_is_free_and_one_through_the_wall_is_not() {
         let t = crate::models::target("star24c").unwrap();
         let g = Gripper::load("robotiq-2f85").unwrap();
-        let obs = Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, CollisionParams::default());
+        let obs = Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, &g, &[], CollisionParams::default());
         let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
         // Straight pinches are free at every depth; turned ones tilt the palm onto the rim at depth (the paper's
         // "rotate without hitting the nozzle edge with the wrist"): the shallowest survives ±20°, none ±30°.
@@ -312,7 +350,8 @@ mod tests {
         let g = Gripper::load("robotiq-2f85").unwrap();
         let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
         let c = cands.iter().find(|c| c.psi == 0.0).unwrap();
-        let empty = Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, CollisionParams::default());
+        let empty =
+            Obstacles::new(&PointCloud::from_positions(vec![]), &rim(), &t, &g, &[], CollisionParams::default());
         assert!(empty.check(c, &g, 0.002).is_none());
         // A 6 mm cluster of points 0.25 m back along the approach (behind the palm at the grasp), where the open inner finger passes.
         let y = c.tcp.rotation * Vector3::y();
@@ -325,7 +364,7 @@ mod tests {
                 [p.x as f32, p.y as f32, p.z as f32]
             })
             .collect();
-        let obs = Obstacles::new(&PointCloud::from_positions(pts), &rim(), &t, CollisionParams::default());
+        let obs = Obstacles::new(&PointCloud::from_positions(pts), &rim(), &t, &g, &cands, CollisionParams::default());
         let hit = obs.check(c, &g, 0.002).expect("collides");
         assert_eq!((hit.part, hit.phase), ("inner finger", "approach"), "{hit}");
     }

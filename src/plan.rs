@@ -1,0 +1,602 @@
+//! The grasp planner end to end, on a cloud already read: rim segmentation → candidates → stability (ISM) →
+//! reachability (when a setup with extrinsics is given) → clustering → collision (best first in each cluster) →
+//! ranked grasps, with per-stage counts and times. The JSON report has the shape of design.md.
+//!
+//! Combined score of a grasp: `(λ_min / λ_best) · s_reach`, with λ_best the largest λ_min among the candidates that
+//! survive stability and reachability, and s_reach the reachability score in [0, 1]
+//! ([`crate::reachability::reachability_score`]), or 1 when reachability is not checked. Stability thus ranks
+//! relative to the best grasp this rim offers, reachability in absolute terms.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::cloud::{PointCloud, filter, is_finite};
+use crate::grasp::collision::{CollisionParams, Obstacles};
+use crate::grasp::{Candidate, CandidateParams, ContactPoint, candidates, rim_frame};
+use crate::gripper::Gripper;
+use crate::models::Target;
+use crate::reachability::{Reachability, Setup, grasp_reachability};
+use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, evaluate_pinch};
+use crate::segment::{self, NoRim, Rim, RimPrior};
+use crate::select::{self, Feature};
+use crate::synth::SensorModel;
+
+/// Everything the planner needs besides the cloud.
+#[derive(Debug, Clone)]
+pub struct PlanConfig {
+    /// The target model (geometry for segmentation and contacts, mass for stability).
+    pub target: Target,
+    /// The gripper.
+    pub gripper: Gripper,
+    /// Grip force per finger (N); the gripper's default when `None`.
+    pub force: Option<f64>,
+    /// A setup with camera-to-base extrinsics and a robot: reachability and base-frame poses. `None`: neither.
+    pub setup: Option<Setup>,
+    /// The candidate grid.
+    pub candidates: CandidateParams,
+    /// Collision settings (its `pregrasp_offset` is the pre-grasp distance).
+    pub collision: CollisionParams,
+    /// Accepted rim-radius range as a factor of the target's.
+    pub radius_tolerance: f64,
+    /// Number of grasps reported (best of distinct clusters).
+    pub top: usize,
+    /// RANSAC seed.
+    pub seed: u64,
+}
+
+impl PlanConfig {
+    /// A configuration for `target` and `gripper` with default ranges and no setup.
+    pub fn new(target: Target, gripper: Gripper) -> Self {
+        Self {
+            target,
+            gripper,
+            force: None,
+            setup: None,
+            candidates: CandidateParams::default(),
+            collision: CollisionParams::default(),
+            radius_tolerance: 0.2,
+            top: 5,
+            seed: 1,
+        }
+    }
+
+    /// Takes the setup's ψ range and pre-grasp offset, and keeps the setup for reachability.
+    pub fn with_setup(mut self, setup: Setup) -> Self {
+        self.candidates.psi_range = setup.psi_range;
+        self.collision.pregrasp_offset = setup.pregrasp_offset;
+        self.setup = Some(setup);
+        self
+    }
+}
+
+/// A pose for the report: position (m), unit quaternion [x, y, z, w], rotation matrix (rows), frame name.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PoseReport {
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Orientation as a unit quaternion [x, y, z, w] (w ≥ 0).
+    pub orientation_xyzw: [f64; 4],
+    /// Rotation matrix, rows.
+    pub rotation: [[f64; 3]; 3],
+    /// "camera" (optical: x right, y down, z forward) or "base".
+    pub frame: &'static str,
+}
+
+impl PoseReport {
+    /// From an isometry.
+    pub fn new(iso: &Isometry3<f64>, frame: &'static str) -> Self {
+        let q = iso.rotation.coords;
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        let r = iso.rotation.to_rotation_matrix();
+        Self {
+            position: iso.translation.vector.into(),
+            orientation_xyzw: [s * q.x, s * q.y, s * q.z, s * q.w],
+            rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
+            frame,
+        }
+    }
+}
+
+/// Stability of a grasp (design.md shape).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StabilityReport {
+    /// λ_min of M⁻¹K_o (s⁻²).
+    pub lambda_min: f64,
+    /// All six λ (s⁻²), ascending; `null` for modes a planar pad makes rigid.
+    pub eigenvalues: Vec<Option<f64>>,
+    /// Stability class.
+    pub class: StabilityClass,
+    /// √λ_min / 2π (Hz) when stable.
+    pub softest_mode_hz: Option<f64>,
+    /// The contact model used.
+    pub model: &'static str,
+}
+
+/// Reachability of a grasp (design.md shape).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReachReport {
+    /// Reachable with a feasible approach.
+    pub reachable: bool,
+    /// Joint angles at the grasp (rad).
+    pub joints: Option<[f64; 6]>,
+    /// Smallest manipulability along the approach (m³).
+    pub manipulability: f64,
+    /// Smallest joint-limit margin (rad).
+    pub joint_margin: f64,
+    /// Pull-to-retreat alignment (degrees).
+    pub alignment_deg: f64,
+    /// Reachability score in [0, 1].
+    pub score: f64,
+}
+
+/// The pre-grasp pose.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PregraspReport {
+    /// Position (m), camera frame.
+    pub position: [f64; 3],
+    /// Orientation [x, y, z, w], the grasp's.
+    pub orientation_xyzw: [f64; 4],
+}
+
+/// One grasp of the answer.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GraspReport {
+    /// 1 = best.
+    pub rank: usize,
+    /// Cluster label.
+    pub cluster: usize,
+    /// TCP pose, camera frame.
+    pub pose: PoseReport,
+    /// TCP pose, base frame (when a setup gives extrinsics).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_base: Option<PoseReport>,
+    /// Pre-grasp, camera frame.
+    pub pregrasp: PregraspReport,
+    /// Gripper yaw ψ (rad).
+    pub psi: f64,
+    /// Contact depth below the exit plane (m).
+    pub insertion_depth: f64,
+    /// Opening before closing (m).
+    pub opening_width: f64,
+    /// Azimuth on the rim (rad, from the rim frame's x).
+    pub azimuth: f64,
+    /// On the observed arc of the rim.
+    pub observed: bool,
+    /// Outer then inner contact.
+    pub contacts: Vec<ContactPoint>,
+    /// Stability.
+    pub stability: StabilityReport,
+    /// Reachability (`null` when not checked).
+    pub reachability: Option<ReachReport>,
+    /// Combined score (module docs).
+    pub score: f64,
+}
+
+/// Per-stage counts.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Counts {
+    /// Candidates generated.
+    pub candidates: usize,
+    /// Rejected as unstable (λ_min < 0) or not scorable.
+    pub unstable: usize,
+    /// Rejected as unreachable, by reason.
+    pub unreachable: BTreeMap<String, usize>,
+    /// Candidates left for clustering.
+    pub clustered: usize,
+    /// Clusters.
+    pub clusters: usize,
+    /// Collision checks run (best first in each cluster, until one is free).
+    pub collision_checked: usize,
+    /// Rejected by collision, by part and phase.
+    pub collision: BTreeMap<String, usize>,
+    /// Grasps reported.
+    pub grasps: usize,
+}
+
+/// Stage times (ms).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Timing {
+    /// Reading the input (set by the caller).
+    pub read: f64,
+    /// Validity filter.
+    pub filter: f64,
+    /// Local geometry (the curvature cross-check at the reported contacts).
+    pub geometry: f64,
+    /// Rim segmentation.
+    pub segment: f64,
+    /// Candidate generation.
+    pub candidates: f64,
+    /// Stability and reachability.
+    pub score: f64,
+    /// Clustering, collision and ranking.
+    pub select: f64,
+    /// All of the above.
+    pub total: f64,
+}
+
+/// The plan's answer.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// Points in the input.
+    pub points: usize,
+    /// Valid points used.
+    pub points_used: usize,
+    /// The fitted rim.
+    pub rim: Rim,
+    /// Grasps, best first, one per cluster.
+    pub grasps: Vec<GraspReport>,
+    /// Per-stage counts.
+    pub counts: Counts,
+    /// Stage times (ms).
+    pub timing_ms: Timing,
+    /// Things the user should know (planar pads, measured vs model geometry, unchecked reachability).
+    pub warnings: Vec<String>,
+}
+
+/// Why the planner gives no grasp.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// Rim segmentation found no rim.
+    #[error("no rim: {0}")]
+    NoRim(NoRim),
+    /// A rim, but no valid grasp on it.
+    #[error("no valid grasp: {reason}")]
+    NoGrasp {
+        /// Which stage removed the last candidates, with counts.
+        reason: String,
+        /// The rim found.
+        rim: Box<Rim>,
+        /// Per-stage counts.
+        counts: Box<Counts>,
+    },
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Marginal tolerance of the class: as [`ScoreOptions::default`].
+fn class_of(lambda: &[f64]) -> StabilityClass {
+    let max = lambda.iter().filter(|l| l.is_finite()).fold(0.0f64, |m, l| m.max(l.abs()));
+    let min = lambda.iter().copied().fold(f64::INFINITY, f64::min);
+    let tol = ScoreOptions::default().marginal_tolerance * max;
+    if min < -tol {
+        StabilityClass::Unstable
+    } else if min <= tol {
+        StabilityClass::Marginal
+    } else {
+        StabilityClass::Stable
+    }
+}
+
+fn unreachable_category(reason: &str) -> &'static str {
+    if reason.starts_with("grasp pose") {
+        "grasp pose out of reach or joint limits"
+    } else if reason.contains("singular") {
+        "singularity at the grasp or on the approach"
+    } else if reason.contains("flips") {
+        "approach flips the arm configuration"
+    } else {
+        "approach out of reach or joint limits"
+    }
+}
+
+/// Plans a grasp on `cloud` (camera optical frame). Deterministic: the same input gives the same output.
+pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
+    let t_all = Instant::now();
+    let mut timing = Timing::default();
+    let mut warnings = Vec::new();
+    let target = &cfg.target;
+    let g = &cfg.gripper;
+    let wall = target.nozzle.wall_thickness;
+
+    let t = Instant::now();
+    let points_used = cloud.valid_count();
+    timing.filter = ms(t);
+
+    let t = Instant::now();
+    let prior = RimPrior {
+        inner_radius: target.nozzle.exit_radius,
+        wall_thickness: wall,
+        radius_tolerance: cfg.radius_tolerance,
+    };
+    let rim = segment::find_rim(cloud, &prior, cfg.seed).map_err(PlanError::NoRim)?;
+    timing.segment = ms(t);
+    let model_angle = target.nozzle.half_angle(0.0).to_degrees();
+    if let Some(a) = rim.exit_half_angle_deg
+        && (a - model_angle).abs() > 5.0
+    {
+        warnings.push(format!(
+            "the inner wall near the rim opens at {a:.1}° but the {} model says {model_angle:.1}°: is it the right target?",
+            target.name
+        ));
+    }
+    let r_err = (rim.radius - target.nozzle.exit_radius) / target.nozzle.exit_radius;
+    if r_err.abs() > 0.05 {
+        warnings.push(format!(
+            "fitted rim radius {:.1} mm differs from the {} model's {:.1} mm by {:.0} %",
+            rim.radius * 1e3,
+            target.name,
+            target.nozzle.exit_radius * 1e3,
+            r_err * 100.0
+        ));
+    }
+
+    let t = Instant::now();
+    let cands = candidates::generate(&rim, target, g, &cfg.candidates, |a| rim.observed_at(a));
+    let mut counts = Counts { candidates: cands.len(), ..Default::default() };
+    timing.candidates = ms(t);
+    let no_grasp = |reason: String, counts: &Counts| PlanError::NoGrasp {
+        reason,
+        rim: Box::new(rim.clone()),
+        counts: Box::new(counts.clone()),
+    };
+    if cands.is_empty() {
+        return Err(no_grasp(
+            format!(
+                "no candidates: the gripper's stroke {:.0} mm or pad ({:.1} mm long, finger {:.0} mm) does not fit a {:.1} mm wall",
+                g.stroke * 1e3,
+                g.pad.length * 1e3,
+                g.finger.length * 1e3,
+                wall * 1e3
+            ),
+            &counts,
+        ));
+    }
+
+    // Stability of every candidate; one mass factorisation per wall site.
+    let t = Instant::now();
+    let force = cfg.force.unwrap_or(g.force);
+    if force < g.force_range[0] || force > g.force_range[1] {
+        warnings.push(format!(
+            "grip force {force} N is outside the {}'s range [{}, {}] N",
+            g.name, g.force_range[0], g.force_range[1]
+        ));
+    }
+    let finger = g.fingertip();
+    let planar = g.pad.shape == FingerShape::Planar;
+    if planar {
+        warnings.push(
+            "flat pads on a curved wall: the paper's point-contact model calls this grasp only marginally stable; \
+             scored here by the line-contact limit (rolling about the contact line removed as a constraint), with \
+             the pad stiffness from the gripper file; on the concave inner wall a real flat pad bears on its edges"
+                .into(),
+        );
+    }
+    let scorer = PinchScorer::new(&target.mass).map_err(|e| no_grasp(format!("target mass model: {e}"), &counts))?;
+    let params = |c: &Candidate| PinchParams {
+        hoop_radius: c.site.hoop_radius,
+        wall_thickness: wall,
+        force,
+        psi: c.psi,
+        finger: finger.clone(),
+        wall_material: target.nozzle.material,
+    };
+    let stability: Vec<Option<StabilityReport>> = cands
+        .par_iter()
+        .map(|c| {
+            let p = params(c);
+            if planar {
+                let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default()).ok()?;
+                Some(StabilityReport {
+                    lambda_min: s.lambda_min,
+                    eigenvalues: s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect(),
+                    class: s.class,
+                    softest_mode_hz: s.softest_mode_hz,
+                    model: "planar line-contact limit",
+                })
+            } else {
+                let l = scorer.at(&c.site).ok()?.eigenvalues(&p).ok()?;
+                let class = class_of(&l);
+                Some(StabilityReport {
+                    lambda_min: l[0],
+                    eigenvalues: l.iter().map(|x| Some(*x)).collect(),
+                    class,
+                    softest_mode_hz: (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU),
+                    model: "Hertz point contact (spherical tip)",
+                })
+            }
+        })
+        .collect();
+    let stable: Vec<usize> = (0..cands.len())
+        .filter(|&i| stability[i].as_ref().is_some_and(|s| s.class != StabilityClass::Unstable))
+        .collect();
+    counts.unstable = cands.len() - stable.len();
+    if stable.is_empty() {
+        return Err(no_grasp(format!("all {} candidates are unstable (λ_min < 0)", cands.len()), &counts));
+    }
+
+    // Reachability, when a setup places the camera relative to a robot.
+    let reach: Vec<Option<Reachability>> = match &cfg.setup {
+        Some(setup) => stable
+            .par_iter()
+            .map(|&i| Some(grasp_reachability(setup, &(setup.camera_to_base * cands[i].tcp))))
+            .collect(),
+        None => {
+            warnings.push(
+                "reachability not checked: no setup given (pass --setup with calibrated camera-to-base extrinsics)"
+                    .into(),
+            );
+            vec![None; stable.len()]
+        }
+    };
+    let mut alive: Vec<(usize, Option<Reachability>)> = Vec::new();
+    for (&i, r) in stable.iter().zip(reach) {
+        match &r {
+            Some(x) if !x.reachable => {
+                let why = unreachable_category(x.reason.as_deref().unwrap_or(""));
+                *counts.unreachable.entry(why.to_string()).or_default() += 1;
+            }
+            _ => alive.push((i, r)),
+        }
+    }
+    timing.score = ms(t);
+    if alive.is_empty() {
+        let detail: Vec<String> = counts.unreachable.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        return Err(no_grasp(
+            format!("all {} stable candidates are unreachable ({})", stable.len(), detail.join(", ")),
+            &counts,
+        ));
+    }
+
+    // Score, cluster, then walk each cluster best first until a collision-free grasp.
+    let t = Instant::now();
+    let best_lambda =
+        alive.iter().map(|(i, _)| stability[*i].as_ref().map_or(0.0, |s| s.lambda_min)).fold(0.0f64, f64::max);
+    let score = |i: usize, r: &Option<Reachability>| {
+        let l = stability[i].as_ref().map_or(0.0, |s| s.lambda_min).max(0.0);
+        let s = if best_lambda > 0.0 { l / best_lambda } else { 0.0 };
+        s * r.as_ref().map_or(1.0, |r| r.score)
+    };
+    let scores: Vec<f64> = alive.iter().map(|(i, r)| score(*i, r)).collect();
+    counts.clustered = alive.len();
+    // Best first; scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the smaller
+    // |ψ| (the paper's nominal ψ = 0), then the candidate order.
+    let rank_key = |j: usize| {
+        let psi_mdeg = (cands[alive[j].0].psi.abs().to_degrees() * 1e3).round() as i64;
+        (std::cmp::Reverse((scores[j] * 1e6).round() as i64), psi_mdeg, j)
+    };
+    let frame = rim_frame(&rim);
+    let features: Vec<Feature> = alive
+        .iter()
+        .map(|(i, _)| Feature {
+            azimuth: cands[*i].azimuth,
+            approach: frame.rotation.inverse() * (cands[*i].tcp.rotation * Vector3::z()),
+        })
+        .collect();
+    let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
+    let labels = select::cluster(&features, k);
+    counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
+    let obstacles = Obstacles::new(cloud, &rim, target, g, &cands, cfg.collision);
+    let mut chosen: Vec<(usize, usize)> = Vec::new(); // (index into alive, cluster)
+    for cl in 0..counts.clusters {
+        let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
+        members.sort_by_key(|&j| rank_key(j));
+        for j in members {
+            counts.collision_checked += 1;
+            match obstacles.check(&cands[alive[j].0], g, wall) {
+                None => {
+                    chosen.push((j, cl));
+                    break;
+                }
+                Some(hit) => {
+                    let with = if hit.with.starts_with("cloud") { "cloud" } else { "nozzle model" };
+                    *counts
+                        .collision
+                        .entry(format!("{} hits the {with} at the {}", hit.part, hit.phase))
+                        .or_default() += 1
+                }
+            }
+        }
+    }
+    if chosen.is_empty() {
+        let detail: Vec<String> = counts.collision.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        return Err(no_grasp(
+            format!("every cluster's candidates collide ({} checked: {})", counts.collision_checked, detail.join(", ")),
+            &counts,
+        ));
+    }
+    chosen.sort_by_key(|&(j, _)| rank_key(j));
+    chosen.truncate(cfg.top.max(1));
+    timing.select = ms(t);
+
+    // Cross-check the model's curvature against the cloud at the reported contacts.
+    let t = Instant::now();
+    let mut grasps = Vec::new();
+    let support = rim_support(cloud, &rim, target);
+    for (rank, &(j, cl)) in chosen.iter().enumerate() {
+        let (i, r) = &alive[j];
+        let c = &cands[*i];
+        let pre = c.tcp * nalgebra::Translation3::new(0.0, 0.0, -cfg.collision.pregrasp_offset);
+        let pose = PoseReport::new(&c.tcp, "camera");
+        grasps.push(GraspReport {
+            rank: rank + 1,
+            cluster: cl,
+            pregrasp: PregraspReport {
+                position: pre.translation.vector.into(),
+                orientation_xyzw: pose.orientation_xyzw,
+            },
+            pose,
+            pose_base: cfg.setup.as_ref().map(|s| PoseReport::new(&(s.camera_to_base * c.tcp), "base")),
+            psi: c.psi,
+            insertion_depth: c.insertion_depth,
+            opening_width: c.opening_width,
+            azimuth: c.azimuth,
+            observed: c.observed,
+            contacts: c.contacts.to_vec(),
+            stability: stability[*i].clone().expect("alive candidates have a stability"),
+            reachability: r.as_ref().map(|r| ReachReport {
+                reachable: r.reachable,
+                joints: r.joints,
+                manipulability: r.manipulability,
+                joint_margin: r.joint_margin,
+                alignment_deg: r.alignment_deg,
+                score: r.score,
+            }),
+            score: scores[j],
+        });
+    }
+    observe(&mut grasps, &support, cloud, 0.3 * target.nozzle.exit_radius);
+    timing.geometry = ms(t);
+    counts.grasps = grasps.len();
+    timing.total = ms(t_all);
+    Ok(Plan { points: cloud.len(), points_used, rim, grasps, counts, timing_ms: timing, warnings })
+}
+
+/// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the
+/// curvature cross-check.
+fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> {
+    let to_target = rim_frame(rim).inverse();
+    let r = target.nozzle.exit_radius;
+    let mut c = PointCloud::from_positions(
+        cloud
+            .positions
+            .iter()
+            .copied()
+            .filter(|p| {
+                if !is_finite(p) {
+                    return false;
+                }
+                let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                let rho = (q.x * q.x + q.y * q.y).sqrt();
+                (rho - r).abs() < 0.06 && q.z < 0.01 && q.z > -0.08
+            })
+            .collect(),
+    );
+    filter::voxel_grid(&mut c, 0.002);
+    c.positions
+}
+
+/// Marks the contacts the cloud sees (points near the contact on a face turned toward the camera) and measures
+/// the curvature there, in one batch.
+fn observe(grasps: &mut [GraspReport], support: &[[f32; 3]], cloud: &PointCloud, patch_radius: f64) {
+    if support.is_empty() {
+        return;
+    }
+    let tree: kiddo::ImmutableKdTree<f32, 3> = kiddo::ImmutableKdTree::new_from_slice(support);
+    let sensor = SensorModel::default();
+    let eye = Vector3::from(cloud.viewpoint.map(f64::from));
+    let mut queries = Vec::new();
+    for c in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()) {
+        let p = Vector3::from(c.position);
+        let n = Vector3::from(c.normal);
+        let band = 0.004 + 3.0 * sensor.depth_sigma(p.z, 424.0);
+        let q = [p.x as f32, p.y as f32, p.z as f32];
+        let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2));
+        c.observed = near.len() >= 2 && n.dot(&(eye - p)) > 0.0;
+        if c.observed {
+            queries.push(q);
+        }
+    }
+    let radius = patch_radius.clamp(0.015, 0.06) as f32;
+    let geo = crate::geometry::estimate_at(support, &queries, radius, cloud.viewpoint, 20);
+    for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
+        if geo.k1[k].is_finite() {
+            c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
+        }
+    }
+}

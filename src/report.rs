@@ -1,0 +1,145 @@
+//! The planner's output: the JSON report of design.md (and its failure form) and the human summary.
+
+use serde::Serialize;
+
+use crate::plan::{Plan, PlanError};
+
+/// The JSON report: the input's name, the models used, and the plan.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report<'a> {
+    /// The input file.
+    pub input: String,
+    /// Target model name.
+    pub target: String,
+    /// Gripper model name.
+    pub gripper: String,
+    /// The plan (points, rim, grasps, counts, timing, warnings).
+    #[serde(flatten)]
+    pub plan: &'a Plan,
+}
+
+/// The failure report: which stage stopped, why, and what was found before.
+pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -> serde_json::Value {
+    let (stage, rim, counts) = match err {
+        PlanError::NoRim(_) => ("segment", None, None),
+        PlanError::NoGrasp { rim, counts, .. } => ("grasp", Some(rim), Some(counts)),
+    };
+    serde_json::json!({
+        "input": input,
+        "target": target,
+        "gripper": gripper,
+        "rim": rim,
+        "grasps": [],
+        "counts": counts,
+        "error": { "stage": stage, "reason": err.to_string() },
+    })
+}
+
+fn v3(v: &[f64; 3], scale: f64) -> String {
+    format!("[{:.1}, {:.1}, {:.1}]", v[0] * scale, v[1] * scale, v[2] * scale)
+}
+
+/// A human summary: rim, top grasp, alternatives, counts, times.
+pub fn summary(plan: &Plan, input: &str) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let r = &plan.rim;
+    let _ = writeln!(s, "{input}: {} points ({} valid)", plan.points, plan.points_used);
+    let _ = writeln!(
+        s,
+        "rim: centre {} mm, axis [{:.3}, {:.3}, {:.3}], inner radius {:.1} mm, wall {:.1} mm, {} inliers over {:.0}°, \
+         fit RMS {:.2} mm, {:?}{}",
+        v3(&r.center, 1e3),
+        r.axis[0],
+        r.axis[1],
+        r.axis[2],
+        r.radius * 1e3,
+        r.wall_thickness * 1e3,
+        r.inliers,
+        r.arc_coverage_deg,
+        r.fit_rms * 1e3,
+        r.quality,
+        r.exit_half_angle_deg.map(|a| format!(", exit half-angle {a:.1}° (measured)")).unwrap_or_default()
+    );
+    for g in &plan.grasps {
+        let p = &g.pose;
+        let head = if g.rank == 1 { "best grasp" } else { "alternative" };
+        let _ = writeln!(
+            s,
+            "{head} #{} (cluster {}): score {:.3}, TCP {} mm (camera), q_xyzw [{:.4}, {:.4}, {:.4}, {:.4}], \
+             ψ {:+.0}°, depth {:.1} mm, azimuth {:.0}°{}",
+            g.rank,
+            g.cluster,
+            g.score,
+            v3(&p.position, 1e3),
+            p.orientation_xyzw[0],
+            p.orientation_xyzw[1],
+            p.orientation_xyzw[2],
+            p.orientation_xyzw[3],
+            g.psi.to_degrees(),
+            g.insertion_depth * 1e3,
+            g.azimuth.to_degrees(),
+            if g.observed { "" } else { " (inferred arc)" }
+        );
+        let st = &g.stability;
+        let _ = write!(
+            s,
+            "    stability: λ_min {:.4} s⁻² ({}{}), {}",
+            st.lambda_min,
+            st.class,
+            st.softest_mode_hz.map(|f| format!(", softest mode {f:.3} Hz")).unwrap_or_default(),
+            st.model
+        );
+        match &g.reachability {
+            Some(re) => {
+                let _ = writeln!(
+                    s,
+                    "; reach: manipulability {:.4}, joint margin {:.2} rad, pull alignment {:.0}°, score {:.2}",
+                    re.manipulability, re.joint_margin, re.alignment_deg, re.score
+                );
+            }
+            None => s.push('\n'),
+        }
+        if g.rank == 1 {
+            if let Some(b) = &g.pose_base {
+                let _ = writeln!(s, "    TCP {} mm (base)", v3(&b.position, 1e3));
+            }
+            for c in &g.contacts {
+                let _ = writeln!(
+                    s,
+                    "    {:?} contact {} mm, model curvature [{:.2}, {:.2}] 1/m{}",
+                    c.side,
+                    v3(&c.position, 1e3),
+                    c.curvatures[0],
+                    c.curvatures[1],
+                    match (c.observed, c.measured_curvatures) {
+                        (true, Some(m)) => format!(", seen: measured [{:.2}, {:.2}] 1/m", m[0], m[1]),
+                        (true, None) => ", seen (too few points for a curvature)".to_string(),
+                        (false, _) => ", not seen".to_string(),
+                    }
+                );
+            }
+        }
+    }
+    let c = &plan.counts;
+    let unreach: usize = c.unreachable.values().sum();
+    let coll: usize = c.collision.values().sum();
+    let _ = writeln!(
+        s,
+        "candidates {}: {} unstable, {} unreachable, {} clustered into {}; collision checked {} ({} hit); {} reported",
+        c.candidates, c.unstable, unreach, c.clustered, c.clusters, c.collision_checked, coll, c.grasps
+    );
+    for (k, v) in c.unreachable.iter().chain(c.collision.iter()) {
+        let _ = writeln!(s, "    {v:>5}  {k}");
+    }
+    let t = &plan.timing_ms;
+    let _ = writeln!(
+        s,
+        "time (ms): read {:.1}, segment {:.1}, candidates {:.1}, score {:.1}, select {:.1}, geometry {:.1}, total {:.1}",
+        t.read, t.segment, t.candidates, t.score, t.select, t.geometry, t.total
+    );
+    for w in &plan.warnings {
+        let _ = writeln!(s, "note: {w}");
+    }
+    s
+}

@@ -1,0 +1,209 @@
+//! The planner end to end on synthetic D435 frames with ground truth (issue 6's accuracy targets), on a frame
+//! with no nozzle, and through the `plan` command.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nozzle_grasp::cloud::PointCloud;
+use nozzle_grasp::eval::grasp_error;
+use nozzle_grasp::grasp::{CollisionParams, Obstacles};
+use nozzle_grasp::gripper::Gripper;
+use nozzle_grasp::models::{self, NozzleProfile};
+use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
+use nozzle_grasp::segment::{Rim, RimQuality};
+use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
+
+fn pose(p: &nozzle_grasp::plan::PoseReport) -> Isometry3<f64> {
+    let q = p.orientation_xyzw;
+    Isometry3::from_parts(
+        Translation3::from(nalgebra::Vector3::from(p.position)),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
+    )
+}
+
+#[test]
+fn top_grasp_meets_the_accuracy_targets_on_every_kind_of_scene() {
+    let mut n = 0;
+    let mut closing = Vec::new();
+    for (i, (name, bell, closeup, bg, tilt, gripper)) in [
+        ("star13b", false, false, Background::None, 10.0, "robotiq-2f85"),
+        ("star13b", true, true, Background::Lab, 35.0, "robotiq-2f85-sphere10"),
+        ("star24c", false, false, Background::Lab, 30.0, "robotiq-2f85"),
+        ("star24c", true, true, Background::Wall, 40.0, "onrobot-rg2"),
+        ("star48b", false, true, Background::Lab, 25.0, "robotiq-2f85-sphere12"),
+        ("star48b", true, false, Background::None, 15.0, "robotiq-2f85"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut t = models::target(name).unwrap();
+        if bell {
+            t = t.with_profile(NozzleProfile::Bell).unwrap();
+        }
+        let distance = if closeup { 0.4 } else { 3.0 * t.nozzle.exit_radius + 0.2 };
+        let scene = synth::render(&SynthParams {
+            target: t.clone(),
+            distance,
+            tilt: f64::to_radians(tilt),
+            tilt_azimuth: 0.7 + i as f64,
+            closeup,
+            background: bg,
+            resolution: (848, 480),
+            seed: 200 + i as u64,
+            sensor: SensorModel::default(),
+        });
+        let g = Gripper::load(gripper).unwrap();
+        let cfg = PlanConfig::new(t.clone(), g.clone());
+        let label = format!("{name} bell={bell} closeup={closeup} {bg:?} {gripper}");
+        let p = plan(&scene.cloud(), &cfg).unwrap_or_else(|e| panic!("{label}: {e}"));
+        let top = &p.grasps[0];
+        let truth_pose =
+            Isometry3::from_parts(Translation3::from(scene.translation), UnitQuaternion::from_matrix(&scene.rotation));
+        let tcp = pose(&top.pose);
+        let e = grasp_error(&tcp, &t, &truth_pose);
+        eprintln!(
+            "{label}: closing {:.2}°, TCP to wall {:.2} mm, ψ {:.0}°",
+            e.closing_deg,
+            e.tcp_to_wall * 1e3,
+            top.psi.to_degrees()
+        );
+        assert!(e.closing_deg < 5.0, "{label}: closing direction {:.2}° off", e.closing_deg);
+        assert!(e.tcp_to_wall < 0.003, "{label}: TCP {:.2} mm from the wall", e.tcp_to_wall * 1e3);
+        let [lo, hi] = cfg.candidates.psi_range;
+        assert!(top.psi >= lo - 1e-12 && top.psi <= hi + 1e-12);
+        assert!(top.stability.lambda_min > 0.0 && top.score > 0.0 && top.score <= 1.0);
+        // Collision-free against the noise-free scene, with the nozzle model at the true rim.
+        let clean = PointCloud::from_positions(
+            scene.clean.iter().filter(|p| p[2].is_finite()).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(),
+        );
+        let true_rim = Rim {
+            center: scene.truth.rim.center,
+            axis: scene.truth.rim.axis,
+            radius: scene.truth.rim.inner_radius,
+            wall_thickness: t.nozzle.wall_thickness,
+            inliers: 0,
+            arc_coverage_deg: 360.0,
+            fit_rms: 0.0,
+            exit_half_angle_deg: None,
+            quality: RimQuality::Good,
+            arc_bins: [true; 36],
+        };
+        let params = CollisionParams { pregrasp_offset: cfg.collision.pregrasp_offset, ..Default::default() };
+        let obs = Obstacles::new(&clean, &true_rim, &t, &g, &[], params);
+        let hit = obs.check_pose(&tcp, top.opening_width, &g, t.nozzle.wall_thickness);
+        assert!(hit.is_none(), "{label}: {}", hit.unwrap());
+        // Alternatives are distinct and ranked.
+        for w in p.grasps.windows(2) {
+            assert!(w[0].score >= w[1].score - 1e-6 && w[0].cluster != w[1].cluster);
+        }
+        closing.push(e.closing_deg);
+        n += 1;
+    }
+    assert_eq!(n, 6);
+}
+
+#[test]
+fn a_frame_without_a_nozzle_gives_no_grasp_and_says_why() {
+    // A wall at 1.5 m and a floor: no circular edge.
+    let (w, h) = (424usize, 240usize);
+    let intr = synth::d435_intrinsics(w, h);
+    let mut pos = Vec::with_capacity(w * h);
+    for v in 0..h {
+        for u in 0..w {
+            let d = nalgebra::Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0);
+            let mut t = 1.5 / d.z;
+            if d.y > 0.0 {
+                t = t.min(0.5 / d.y);
+            }
+            let p = d * t;
+            pos.push([p.x as f32, p.y as f32, p.z as f32]);
+        }
+    }
+    let cloud = PointCloud { positions: pos, organized: Some((w, h)), intrinsics: Some(intr), ..Default::default() };
+    let cfg = PlanConfig::new(models::target("star24c").unwrap(), Gripper::load("robotiq-2f85").unwrap());
+    let e = plan(&cloud, &cfg).unwrap_err();
+    assert!(matches!(e, PlanError::NoRim(_)), "{e}");
+    assert!(e.to_string().starts_with("no rim: "), "{e}");
+}
+
+#[test]
+fn plan_is_deterministic_and_a_gripper_too_small_for_the_wall_gives_no_grasp() {
+    let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star13b-cone-depth.png"), None).unwrap();
+    let t = models::target("star13b").unwrap();
+    let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85-sphere10").unwrap());
+    let a = plan(&cloud, &cfg).unwrap();
+    let b = plan(&cloud, &cfg).unwrap();
+    assert_eq!(a.grasps, b.grasps);
+    assert_eq!(a.rim, b.rim);
+    let text = include_str!("../models/grippers/robotiq-2f85.toml").replace("stroke = 0.085", "stroke = 0.003");
+    let tiny = Gripper::from_toml(&text, std::path::Path::new("tiny.toml")).unwrap();
+    let e = plan(&cloud, &PlanConfig::new(t, tiny)).unwrap_err();
+    assert!(matches!(e, PlanError::NoGrasp { .. }) && e.to_string().contains("no candidates"), "{e}");
+}
+
+#[test]
+fn plan_command_prints_a_summary_writes_the_design_json_and_uses_distinct_exit_codes() {
+    let bin = env!("CARGO_BIN_EXE_nozzle-grasp");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.json");
+    let o = std::process::Command::new(bin)
+        .args(["plan", "data/star24c-lab-depth.png", "--setup", "testbed", "--top", "3", "--json"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    // The testbed's nominal extrinsics put this frame's nozzle (0.75 m from the camera) beyond the UR5: the plan
+    // says so with its own exit code; a setup with the camera nearer the base reaches it.
+    let text = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(0) || o.status.code() == Some(5), "{text}{err}");
+    let setup = include_str!("../models/setups/testbed.toml")
+        .replace("translation = [0.6, 0.0, 0.5]", "translation = [-0.25, 0.0, 0.45]");
+    let setup_path = dir.path().join("near.toml");
+    std::fs::write(&setup_path, setup).unwrap();
+    let o = std::process::Command::new(bin)
+        .args(["plan", "data/star24c-lab-depth.png", "--top", "3", "--setup"])
+        .arg(&setup_path)
+        .arg("--json")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("best grasp #1") && text.contains("rim: centre"), "{text}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    for k in ["input", "points", "points_used", "rim", "grasps", "timing_ms"] {
+        assert!(!v[k].is_null(), "{k} missing");
+    }
+    for k in ["center", "axis", "radius", "wall_thickness", "inliers", "arc_coverage_deg", "fit_rms"] {
+        assert!(!v["rim"][k].is_null(), "rim.{k} missing");
+    }
+    let g = &v["grasps"][0];
+    assert_eq!(g["rank"], 1);
+    assert_eq!(g["pose"]["frame"], "camera");
+    assert_eq!(g["pose_base"]["frame"], "base");
+    assert!(g["reachability"]["reachable"].as_bool().unwrap());
+    let q: Vec<f64> = g["pose"]["orientation_xyzw"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9);
+    assert_eq!(g["pose"]["rotation"].as_array().unwrap().len(), 3);
+    assert_eq!(g["contacts"].as_array().unwrap().len(), 2);
+    assert_eq!(g["contacts"][0]["side"], "outer");
+    assert_eq!(g["stability"]["eigenvalues"].as_array().unwrap().len(), 6);
+    for k in ["read", "segment", "candidates", "score", "select", "total"] {
+        assert!(v["timing_ms"][k].as_f64().is_some(), "timing {k}");
+    }
+    // JSON on stdout.
+    let o = std::process::Command::new(bin)
+        .args(["plan", "data/star13b-cone-depth.png", "--target", "star13b", "--json", "-"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["grasps"].as_array().unwrap().len() >= 2);
+    // A cloud with no nozzle: exit 4 and the reason; a bad file: exit 2.
+    let ply = dir.path().join("wall.ply");
+    let pts: Vec<[f32; 3]> = (0..4000).map(|i| [(i % 80) as f32 * 0.01, (i / 80) as f32 * 0.01, 1.0]).collect();
+    nozzle_grasp::cloud::io::write_ply(&ply, &PointCloud::from_positions(pts), &[]).unwrap();
+    let o = std::process::Command::new(bin).arg("plan").arg(&ply).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(err.contains("no rim") && err.contains("wall.ply"), "{err}");
+    let o = std::process::Command::new(bin).args(["plan", "/nonexistent.ply"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
