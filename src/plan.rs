@@ -455,10 +455,17 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     let scores: Vec<f64> = alive.iter().map(|(i, r)| score(*i, r)).collect();
     counts.clustered = alive.len();
     // Best first; scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the smaller
-    // |ψ| (the paper's nominal ψ = 0), then the candidate order.
+    // |ψ| (the paper's nominal ψ = 0), then contacts the camera sees (the data backs the model there), then the
+    // candidate order.
+    let t_seen = Instant::now();
+    let seen = Seen::new(cloud, &rim, target);
+    let observed: Vec<[bool; 2]> =
+        alive.par_iter().map(|(i, _)| cands[*i].contacts.each_ref().map(|c| seen.sees(c))).collect();
+    let seen_ms = ms(t_seen);
     let rank_key = |j: usize| {
         let psi_mdeg = (cands[alive[j].0].psi.abs().to_degrees() * 1e3).round() as i64;
-        (std::cmp::Reverse((scores[j] * 1e6).round() as i64), psi_mdeg, j)
+        let unseen = observed[j].iter().filter(|o| !**o).count();
+        (std::cmp::Reverse((scores[j] * 1e6).round() as i64), psi_mdeg, unseen, j)
     };
     let frame = rim_frame(&rim);
     let features: Vec<Feature> = alive
@@ -507,10 +514,13 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     // Cross-check the model's curvature against the cloud at the reported contacts.
     let t = Instant::now();
     let mut grasps = Vec::new();
-    let support = rim_support(cloud, &rim, target);
     for (rank, &(j, cl)) in chosen.iter().enumerate() {
         let (i, r) = &alive[j];
         let c = &cands[*i];
+        let mut contacts = c.contacts.to_vec();
+        for (k, o) in contacts.iter_mut().zip(observed[j]) {
+            k.observed = o;
+        }
         let pre = c.tcp * nalgebra::Translation3::new(0.0, 0.0, -cfg.collision.pregrasp_offset);
         let pose = PoseReport::new(&c.tcp, "camera");
         grasps.push(GraspReport {
@@ -527,7 +537,7 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
             opening_width: c.opening_width,
             azimuth: c.azimuth,
             observed: c.observed,
-            contacts: c.contacts.to_vec(),
+            contacts,
             stability: stability[*i].clone().expect("alive candidates have a stability"),
             reachability: r.as_ref().map(|r| ReachReport {
                 reachable: r.reachable,
@@ -540,8 +550,9 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
             score: scores[j],
         });
     }
-    observe(&mut grasps, &support, cloud, 0.3 * target.nozzle.exit_radius);
-    timing.geometry = ms(t);
+    seen.measure(&mut grasps, 0.3 * target.nozzle.exit_radius, cloud.viewpoint);
+    timing.geometry = ms(t) + seen_ms;
+    timing.select -= seen_ms;
     counts.grasps = grasps.len();
     timing.total = ms(t_all);
     Ok(Plan { points: cloud.len(), points_used, rim, grasps, counts, timing_ms: timing, warnings })
@@ -555,7 +566,7 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     let mut c = PointCloud::from_positions(
         cloud
             .positions
-            .iter()
+            .par_iter()
             .copied()
             .filter(|p| {
                 if !is_finite(p) {
@@ -571,32 +582,48 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     c.positions
 }
 
-/// Marks the contacts the cloud sees (points near the contact on a face turned toward the camera) and measures
-/// the curvature there, in one batch.
-fn observe(grasps: &mut [GraspReport], support: &[[f32; 3]], cloud: &PointCloud, patch_radius: f64) {
-    if support.is_empty() {
-        return;
+/// What the cloud sees of the wall near the rim: the support points and a kd-tree over them.
+struct Seen {
+    support: Vec<[f32; 3]>,
+    tree: Option<kiddo::ImmutableKdTree<f32, 3>>,
+    eye: Vector3<f64>,
+}
+
+impl Seen {
+    fn new(cloud: &PointCloud, rim: &Rim, target: &Target) -> Self {
+        let support = rim_support(cloud, rim, target);
+        let tree = (!support.is_empty()).then(|| kiddo::ImmutableKdTree::new_from_slice(&support));
+        Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)) }
     }
-    let tree: kiddo::ImmutableKdTree<f32, 3> = kiddo::ImmutableKdTree::new_from_slice(support);
-    let sensor = SensorModel::default();
-    let eye = Vector3::from(cloud.viewpoint.map(f64::from));
-    let mut queries = Vec::new();
-    for c in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()) {
+
+    /// A contact's face is seen: support points within the noise band of it, and the face turned toward the camera
+    /// (the other face is only a wall's thickness behind).
+    fn sees(&self, c: &ContactPoint) -> bool {
+        let Some(tree) = &self.tree else { return false };
         let p = Vector3::from(c.position);
-        let n = Vector3::from(c.normal);
-        let band = 0.004 + 3.0 * sensor.depth_sigma(p.z, 424.0);
+        let band = 0.004 + 3.0 * SensorModel::default().depth_sigma(p.z, 424.0);
         let q = [p.x as f32, p.y as f32, p.z as f32];
-        let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2));
-        c.observed = near.len() >= 2 && n.dot(&(eye - p)) > 0.0;
-        if c.observed {
-            queries.push(q);
-        }
+        Vector3::from(c.normal).dot(&(self.eye - p)) > 0.0
+            && tree.within_unsorted::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2)).len() >= 2
     }
-    let radius = patch_radius.clamp(0.015, 0.06) as f32;
-    let geo = crate::geometry::estimate_at(support, &queries, radius, cloud.viewpoint, 20);
-    for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
-        if geo.k1[k].is_finite() {
-            c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
+
+    /// Measures the curvature at the seen contacts of the reported grasps, in one batch.
+    fn measure(&self, grasps: &mut [GraspReport], patch_radius: f64, view: [f32; 3]) {
+        let queries: Vec<[f32; 3]> = grasps
+            .iter()
+            .flat_map(|g| g.contacts.iter())
+            .filter(|c| c.observed)
+            .map(|c| c.position.map(|x| x as f32))
+            .collect();
+        if queries.is_empty() {
+            return;
+        }
+        let radius = patch_radius.clamp(0.015, 0.06) as f32;
+        let geo = crate::geometry::estimate_at(&self.support, &queries, radius, view, 20);
+        for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
+            if geo.k1[k].is_finite() {
+                c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
+            }
         }
     }
 }

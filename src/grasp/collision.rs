@@ -12,6 +12,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d::math::{Pose, Vector as PVec};
 use parry3d::shape::{Cuboid, TriMesh};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::candidates::{Candidate, rim_frame};
@@ -209,7 +210,7 @@ impl Obstacles {
             (across * across + above * above).sqrt() < band
         };
         let mut c = PointCloud::from_positions(
-            cloud.positions.iter().copied().filter(|p| is_finite(p) && !explained_or_out(p)).collect(),
+            cloud.positions.par_iter().copied().filter(|p| is_finite(p) && !explained_or_out(p)).collect(),
         );
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);
