@@ -2,9 +2,9 @@
 //!
 //! The stages, in the order the data flows (see README.md): read the cloud → preprocess → local geometry →
 //! rim segmentation → candidate grasps → scoring (stability [`score`], reachability) → selection → report.
-//! This version holds the scoring core: [`score`] (the Intrinsic Stiffness Matrix stability measure of
-//! Mavrakis, Hao & Gao 2021), [`models`] (targets and materials as data), [`contacts_file`] (the N-contact JSON
-//! input) and [`sweep`] (the paper's one-at-a-time sensitivity analysis).
+//! [`plan::plan`] runs them all on a cloud; [`report`] writes its answer. The stability core is [`score`] (the
+//! Intrinsic Stiffness Matrix measure of Mavrakis, Hao & Gao 2021); [`models`], [`gripper`] and
+//! [`reachability::Setup`] hold the world as data; [`sweep`] is the paper's sensitivity analysis.
 
 #![warn(missing_docs)]
 
