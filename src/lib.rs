@@ -8,6 +8,7 @@
 
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod cloud;
 pub mod contacts_file;
 pub mod error;
@@ -17,6 +18,7 @@ pub mod grasp;
 pub mod gripper;
 pub mod kinematics;
 pub mod models;
+pub mod picture;
 pub mod plan;
 pub mod reachability;
 pub mod report;

@@ -28,6 +28,12 @@ const EXIT_NO_GRASP: u8 = 5;
     about = "Grasp a spent rocket stage by its nozzle rim: ISM grasp stability, sweeps"
 )]
 struct Cli {
+    /// More detail on stderr (per-stage counts of every input in batch mode).
+    #[arg(short, long, global = true, conflicts_with = "quiet")]
+    verbose: bool,
+    /// Only errors on stderr, no summaries or progress bar; machine output (JSON) is unaffected.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -52,8 +58,10 @@ enum Command {
 
 #[derive(Args)]
 struct PlanArgs {
-    /// Input cloud: .ply, .pcd, or a 16-bit depth .png (with --intrinsics or PREFIX-intrinsics.json beside it).
-    input: PathBuf,
+    /// Input clouds: .ply, .pcd, or 16-bit depth .png (with --intrinsics or PREFIX-intrinsics.json beside it);
+    /// folders (their .ply, .pcd and -depth.png files) and glob patterns too. Several inputs run in parallel.
+    #[arg(required = true)]
+    inputs: Vec<String>,
     /// Setup (name or .toml): robot and camera-to-base extrinsics enable reachability and base-frame poses.
     /// Without it the testbed's target, gripper, ψ range and pre-grasp offset are used, reachability is not checked.
     #[arg(long)]
@@ -76,9 +84,17 @@ struct PlanArgs {
     /// Intrinsics JSON for a depth PNG.
     #[arg(long)]
     intrinsics: Option<PathBuf>,
-    /// Write the JSON report to this file, or "-" for stdout (then the summary goes to stderr).
+    /// Write the JSON report to this file, or "-" for stdout (then the summary goes to stderr). With several
+    /// inputs: "-" or a file gets JSON lines (one report per input, in input order), a folder one FILE.json each.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Draw the camera view with the rim and the grasps to this PNG (a folder with several inputs).
+    #[arg(long)]
+    image: Option<PathBuf>,
+    /// Write the cloud with the gripper at the top grasp and pre-grasp as a coloured-point PLY (a folder with
+    /// several inputs).
+    #[arg(long)]
+    export_ply: Option<PathBuf>,
     /// Number of grasps to report (best of distinct clusters).
     #[arg(long, default_value_t = 5)]
     top: usize,
@@ -262,6 +278,9 @@ struct SweepArgs {
     /// Print the rows as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also plot λ_min against each swept parameter to this PNG (one panel per parameter, the nominal ringed).
+    #[arg(long)]
+    plot: Option<PathBuf>,
     #[command(flatten)]
     pinch: PinchArgs,
 }
@@ -274,8 +293,15 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    let verbosity = if cli.quiet {
+        Verbosity::Quiet
+    } else if cli.verbose {
+        Verbosity::Verbose
+    } else {
+        Verbosity::Normal
+    };
     let result = match cli.command {
-        Command::Plan(a) => run_plan(a),
+        Command::Plan(a) => run_plan(a, verbosity),
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),
         Command::Ik(a) => run_ik(a),
@@ -286,10 +312,20 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", e.message);
+            if !e.message.is_empty() {
+                eprintln!("error: {}", e.message);
+            }
             ExitCode::from(e.code)
         }
     }
+}
+
+/// How much goes to stderr.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Verbosity {
+    Quiet,
+    Normal,
+    Verbose,
 }
 
 struct Failure {
@@ -444,6 +480,10 @@ fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
     }
     if let Some(path) = &a.csv {
         write_csv_file(path, &rows)?;
+    }
+    if let Some(path) = &a.plot {
+        nozzle_grasp::picture::sweep_plot(&rows, path)
+            .map_err(|e| input_failure(format!("--plot {}: {e}", path.display())))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rows).expect("serialisable"));
@@ -707,10 +747,12 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn run_plan(a: PlanArgs) -> Result<(), Failure> {
+fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
+    use nozzle_grasp::batch::{self, Outputs};
     use nozzle_grasp::gripper::Gripper;
-    use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
-    use nozzle_grasp::report;
+    use nozzle_grasp::plan::{PlanConfig, PlanError};
+    use rayon::prelude::*;
+    use std::io::IsTerminal;
     let given = a.setup.as_deref().map(Setup::load).transpose()?;
     let base = given.clone().unwrap_or_else(Setup::default_setup);
     let target = models::target(a.target.as_deref().unwrap_or(&base.target))?;
@@ -735,42 +777,154 @@ fn run_plan(a: PlanArgs) -> Result<(), Failure> {
     }
     cfg.candidates.include_inferred = a.inferred;
     cfg.top = a.top.max(1);
-    let t0 = std::time::Instant::now();
-    let cloud = nozzle_grasp::cloud::io::read(&a.input, a.intrinsics.as_deref())?;
-    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let input = a.input.display().to_string();
-    let to_stdout = a.json.as_deref() == Some(Path::new("-"));
-    let write_json = |v: String| -> Result<(), Failure> {
-        match &a.json {
-            Some(p) if p.as_os_str() == "-" => println!("{v}"),
-            Some(p) => std::fs::write(p, v + "\n")
-                .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", p.display())))?,
-            None => {}
+    let inputs = batch::expand_inputs(&a.inputs)?;
+    let many = inputs.len() > 1;
+    let json_stdout = a.json.as_deref() == Some(Path::new("-"));
+    // With several inputs, per-input outputs go into folders.
+    let dir_for = |p: &Option<PathBuf>, flag: &str| -> Result<(), Failure> {
+        if let Some(d) = p
+            && many
+        {
+            std::fs::create_dir_all(d)
+                .map_err(|e| input_failure(format!("{flag} {}: cannot create the folder: {e}", d.display())))?;
         }
         Ok(())
     };
-    match plan(&cloud, &cfg) {
-        Ok(mut p) => {
-            p.timing_ms.read = read_ms;
-            p.timing_ms.total += read_ms;
-            let text = report::summary(&p, &input);
-            if to_stdout {
-                eprint!("{text}")
-            } else {
-                print!("{text}")
+    dir_for(&a.image, "--image")?;
+    dir_for(&a.export_ply, "--export-ply")?;
+    let json_dir = a.json.as_ref().filter(|p| many && (p.is_dir() || p.to_string_lossy().ends_with('/')));
+    if let Some(d) = json_dir {
+        std::fs::create_dir_all(d).map_err(|e| input_failure(format!("--json {}: {e}", d.display())))?;
+    }
+    let stem = |p: &Path| {
+        let n = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        n.trim_end_matches(".ply").trim_end_matches(".pcd").trim_end_matches(".png").to_string()
+    };
+    let outputs = |input: &Path| Outputs {
+        image: a.image.as_ref().map(|p| if many { p.join(format!("{}.png", stem(input))) } else { p.clone() }),
+        export_ply: a
+            .export_ply
+            .as_ref()
+            .map(|p| if many { p.join(format!("{}.ply", stem(input))) } else { p.clone() }),
+    };
+    let bar = if many && verbosity != Verbosity::Quiet && std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(inputs.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let pretty = !many || json_dir.is_some();
+    let outcomes: Vec<batch::Outcome> = inputs
+        .par_iter()
+        .map(|p| {
+            let o = batch::run_one(p, a.intrinsics.as_deref(), &cfg, &outputs(p), pretty);
+            bar.inc(1);
+            o
+        })
+        .collect();
+    bar.finish_and_clear();
+    // Machine output.
+    if let Some(j) = &a.json {
+        if let Some(d) = json_dir {
+            for o in &outcomes {
+                if let Some(text) = &o.json {
+                    let path = d.join(format!("{}.json", stem(&o.input)));
+                    std::fs::write(&path, format!("{text}\n"))
+                        .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", path.display())))?;
+                }
             }
-            let r =
-                report::Report { input, target: cfg.target.name.clone(), gripper: cfg.gripper.name.clone(), plan: &p };
-            write_json(serde_json::to_string_pretty(&r).expect("serialisable"))
+        } else {
+            let text: String = outcomes.iter().filter_map(|o| o.json.as_ref()).map(|t| format!("{t}\n")).collect();
+            if json_stdout {
+                print!("{text}");
+            } else {
+                std::fs::write(j, text)
+                    .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", j.display())))?;
+            }
         }
-        Err(e) => {
-            write_json(
-                serde_json::to_string_pretty(&report::failure_json(&input, &cfg.target.name, &cfg.gripper.name, &e))
-                    .expect("serialisable"),
-            )?;
-            let code = if matches!(e, PlanError::NoRim(_)) { EXIT_NO_RIM } else { EXIT_NO_GRASP };
-            Err(Failure { message: format!("{input}: {e}"), code })
+    }
+    // Human output: stdout unless JSON goes there.
+    let human = |t: &str| {
+        if verbosity == Verbosity::Quiet {
+        } else if json_stdout {
+            eprint!("{t}");
+        } else {
+            print!("{t}");
         }
+    };
+    let code_of = |f: &batch::Failure| match f {
+        batch::Failure::Input(_) => EXIT_INPUT,
+        batch::Failure::Plan(PlanError::NoRim(_)) => EXIT_NO_RIM,
+        batch::Failure::Plan(PlanError::NoGrasp { .. }) => EXIT_NO_GRASP,
+    };
+    if !many {
+        let o = &outcomes[0];
+        return match &o.result {
+            Ok(p) => {
+                human(&nozzle_grasp::report::summary(p, &o.input.display().to_string()));
+                Ok(())
+            }
+            Err(f) => Err(Failure { message: format!("{}: {f}", o.input.display()), code: code_of(f) }),
+        };
+    }
+    let mut worst: Option<u8> = None;
+    let mut reasons: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut ok = 0;
+    for o in &outcomes {
+        match &o.result {
+            Ok(p) => {
+                ok += 1;
+                if verbosity == Verbosity::Verbose {
+                    human(&nozzle_grasp::report::summary(p, &o.input.display().to_string()));
+                } else if let Some(g) = p.grasps.first() {
+                    human(&format!(
+                        "{}: grasp, λ_min {:.3e} s⁻² ({}), ψ {:+.0}°, rim {:.0}° seen, {:.0} ms\n",
+                        o.input.display(),
+                        g.stability.lambda_min,
+                        g.stability.class,
+                        g.psi.to_degrees(),
+                        p.rim.arc_coverage_deg,
+                        p.timing_ms.total
+                    ));
+                }
+            }
+            Err(f) => {
+                let code = code_of(f);
+                // Priority: bad input, then no rim, then no grasp.
+                let rank = |c: u8| match c {
+                    EXIT_INPUT => 0,
+                    EXIT_NO_RIM => 1,
+                    _ => 2,
+                };
+                worst = Some(worst.map_or(code, |w| if rank(code) < rank(w) { code } else { w }));
+                let kind = match f {
+                    batch::Failure::Input(_) => "bad input".to_string(),
+                    batch::Failure::Plan(PlanError::NoRim(r)) => format!("no rim ({})", no_rim_kind(r)),
+                    batch::Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".to_string(),
+                };
+                *reasons.entry(kind).or_default() += 1;
+                eprintln!("error: {}: {f}", o.input.display());
+            }
+        }
+    }
+    let mut line = format!("{} inputs: {ok} with a grasp", outcomes.len());
+    for (k, v) in &reasons {
+        line += &format!(", {v} {k}");
+    }
+    human(&format!("{line}\n"));
+    match worst {
+        None => Ok(()),
+        Some(code) => Err(Failure { message: String::new(), code }),
+    }
+}
+
+fn no_rim_kind(r: &nozzle_grasp::segment::NoRim) -> &'static str {
+    use nozzle_grasp::segment::NoRim;
+    match r {
+        NoRim::TooFewPoints(_) => "too few points",
+        NoRim::NoCircularEdge { .. } => "no circular edge",
+        NoRim::NoBell(_) => "no bell behind the edge",
+        NoRim::ArcTooShort(_) => "arc too short",
+        NoRim::FitTooPoor(_) => "fit too poor",
     }
 }
 
