@@ -17,6 +17,8 @@ pub mod geometry;
 pub mod grasp;
 pub mod gripper;
 pub mod kinematics;
+#[cfg(feature = "realsense")]
+pub mod live;
 pub mod models;
 pub mod picture;
 pub mod plan;
@@ -27,3 +29,4 @@ pub mod segment;
 pub mod select;
 pub mod sweep;
 pub mod synth;
+pub mod track;

@@ -52,16 +52,44 @@ enum Command {
     Features(FeaturesArgs),
     /// A synthetic D435 depth frame of a nozzle, with ground truth.
     Synth(SynthArgs),
+    /// Live grasp planning from a RealSense D435 or a recorded .bag: one JSON line per processed frame.
+    #[cfg(feature = "realsense")]
+    Live(LiveArgs),
     /// Accuracy of the planner (rim and top grasp) against synthetic ground truth (folders or *.truth.json files).
     Eval(EvalArgs),
 }
 
+#[cfg(feature = "realsense")]
 #[derive(Args)]
-struct PlanArgs {
-    /// Input clouds: .ply, .pcd, or 16-bit depth .png (with --intrinsics or PREFIX-intrinsics.json beside it);
-    /// folders (their .ply, .pcd and -depth.png files) and glob patterns too. Several inputs run in parallel.
-    #[arg(required = true)]
-    inputs: Vec<String>,
+struct LiveArgs {
+    /// Play back this recording (non-real-time: every frame is processed) instead of a live device.
+    #[arg(long)]
+    bag: Option<PathBuf>,
+    /// Serial number of the device to open (live).
+    #[arg(long)]
+    serial: Option<String>,
+    /// Depth resolution WxH (live).
+    #[arg(long, default_value = "848x480")]
+    resolution: String,
+    /// Frame rate (live).
+    #[arg(long, default_value_t = 30)]
+    fps: usize,
+    /// Stop after this many processed frames.
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Process every K-th frame.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    #[command(flatten)]
+    models: ModelArgs,
+    /// Write one JSON line per processed frame here ("-" for stdout).
+    #[arg(long)]
+    json_lines: Option<PathBuf>,
+}
+
+/// The models and ranges a plan uses (shared by `plan` and `live`).
+#[derive(Args)]
+struct ModelArgs {
     /// Setup (name or .toml): robot and camera-to-base extrinsics enable reachability and base-frame poses.
     /// Without it the testbed's target, gripper, ψ range and pre-grasp offset are used, reachability is not checked.
     #[arg(long)]
@@ -78,6 +106,16 @@ struct PlanArgs {
     /// Grip force per finger (N); default: the gripper's.
     #[arg(long)]
     force: Option<f64>,
+}
+
+#[derive(Args)]
+struct PlanArgs {
+    /// Input clouds: .ply, .pcd, or 16-bit depth .png (with --intrinsics or PREFIX-intrinsics.json beside it);
+    /// folders (their .ply, .pcd and -depth.png files) and glob patterns too. Several inputs run in parallel.
+    #[arg(required = true)]
+    inputs: Vec<String>,
+    #[command(flatten)]
+    models: ModelArgs,
     /// Also try the part of the rim the camera does not see (flagged observed: false).
     #[arg(long)]
     inferred: bool,
@@ -302,6 +340,8 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Plan(a) => run_plan(a, verbosity),
+        #[cfg(feature = "realsense")]
+        Command::Live(a) => run_live(a, verbosity),
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),
         Command::Ik(a) => run_ik(a),
@@ -749,32 +789,10 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
 
 fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
     use nozzle_grasp::batch::{self, Outputs};
-    use nozzle_grasp::gripper::Gripper;
-    use nozzle_grasp::plan::{PlanConfig, PlanError};
+    use nozzle_grasp::plan::PlanError;
     use rayon::prelude::*;
     use std::io::IsTerminal;
-    let given = a.setup.as_deref().map(Setup::load).transpose()?;
-    let base = given.clone().unwrap_or_else(Setup::default_setup);
-    let target = models::target(a.target.as_deref().unwrap_or(&base.target))?;
-    let gripper = Gripper::load(a.gripper.as_deref().unwrap_or(&base.gripper))?;
-    let mut cfg = PlanConfig::new(target, gripper);
-    cfg.candidates.psi_range = base.psi_range;
-    cfg.collision.pregrasp_offset = base.pregrasp_offset;
-    if let Some(s) = given {
-        cfg = cfg.with_setup(s);
-    }
-    if let Some(r) = &a.psi_range_deg {
-        if !(r[0] <= r[1] && r.iter().all(|x| x.abs() <= 90.0)) {
-            return Err(input_failure("--psi-range-deg: expected MIN MAX within [-90, 90]".into()));
-        }
-        cfg.candidates.psi_range = [r[0].to_radians(), r[1].to_radians()];
-    }
-    if let Some(f) = a.force {
-        if !(f.is_finite() && f > 0.0) {
-            return Err(input_failure(format!("--force must be positive (N), got {f}")));
-        }
-        cfg.force = Some(f);
-    }
+    let mut cfg = plan_config(&a.models)?;
     cfg.candidates.include_inferred = a.inferred;
     cfg.top = a.top.max(1);
     let inputs = batch::expand_inputs(&a.inputs)?;
@@ -915,6 +933,132 @@ fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
         None => Ok(()),
         Some(code) => Err(Failure { message: String::new(), code }),
     }
+}
+
+#[cfg(feature = "realsense")]
+fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure> {
+    use nozzle_grasp::live::{self, GraspTracker, Source, SourceOptions};
+    use std::io::Write;
+    let cfg = plan_config(&a.models)?;
+    let resolution = a
+        .resolution
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+        .ok_or_else(|| input_failure(format!("--resolution: expected WxH, got '{}'", a.resolution)))?;
+    let opts = SourceOptions { bag: a.bag.clone(), serial: a.serial.clone(), resolution, fps: a.fps };
+    live::install_interrupt_handler();
+    let mut source = Source::open(&opts).map_err(|e| input_failure(e.to_string()))?;
+    let name = a.bag.as_ref().map_or_else(|| "live".to_string(), |b| b.display().to_string());
+    let mut out: Option<Box<dyn Write>> = match &a.json_lines {
+        Some(p) if p.as_os_str() == "-" => Some(Box::new(std::io::stdout().lock())),
+        Some(p) => Some(Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| input_failure(format!("{}: {e}", p.display())))?,
+        ))),
+        None => None,
+    };
+    let to_stdout = a.json_lines.as_deref() == Some(Path::new("-"));
+    let mut tracker = GraspTracker::default();
+    let (mut seen, mut processed, mut with_grasp) = (0usize, 0usize, 0usize);
+    let mut times = Vec::new();
+    loop {
+        if a.frames.is_some_and(|n| processed >= n) {
+            break;
+        }
+        let frame = match source.next_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(e) => return Err(input_failure(format!("{name}: {e}"))),
+        };
+        seen += 1;
+        if (seen - 1) % a.every.max(1) != 0 {
+            continue;
+        }
+        processed += 1;
+        let result = nozzle_grasp::plan::plan(&frame.cloud, &cfg);
+        let tracked = result.as_ref().ok().and_then(|p| tracker.update(&p.grasps));
+        if let Ok(p) = &result {
+            with_grasp += 1;
+            times.push(p.timing_ms.total);
+        }
+        let v = live::frame_json(
+            &name,
+            &frame,
+            source.dropped,
+            result.as_ref(),
+            tracked,
+            &cfg.target.name,
+            &cfg.gripper.name,
+        );
+        if let Some(w) = out.as_mut() {
+            let line = serde_json::to_string(&v).expect("serialisable");
+            if writeln!(w, "{line}").and_then(|_| w.flush()).is_err() {
+                break;
+            }
+        }
+        if verbosity != Verbosity::Quiet {
+            let msg = match (&result, tracked) {
+                (Ok(p), Some((k, changed))) => {
+                    let g = &p.grasps[k];
+                    format!(
+                        "frame {}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms",
+                        frame.number,
+                        k + 1,
+                        if changed { "(new)" } else { "(held)" },
+                        g.pose.position[0] * 1e3,
+                        g.pose.position[1] * 1e3,
+                        g.pose.position[2] * 1e3,
+                        g.psi.to_degrees(),
+                        g.stability.lambda_min,
+                        p.timing_ms.total
+                    )
+                }
+                (Ok(_), None) => format!("frame {}: no grasp", frame.number),
+                (Err(e), _) => format!("frame {}: {e}", frame.number),
+            };
+            if to_stdout { eprintln!("{msg}") } else { println!("{msg}") }
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let q = |f: f64| times.get(((times.len().max(1) - 1) as f64 * f).round() as usize).copied().unwrap_or(f64::NAN);
+    let summary = format!(
+        "{name}: {processed} frames processed ({seen} received, {} dropped), grasp on {with_grasp}; plan time median {:.1} ms, p95 {:.1} ms{}",
+        source.dropped,
+        q(0.5),
+        q(0.95),
+        if live::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) { "; interrupted" } else { "" }
+    );
+    if verbosity != Verbosity::Quiet {
+        eprintln!("{summary}");
+    }
+    Ok(())
+}
+
+fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure> {
+    use nozzle_grasp::gripper::Gripper;
+    use nozzle_grasp::plan::PlanConfig;
+    let given = m.setup.as_deref().map(Setup::load).transpose()?;
+    let base = given.clone().unwrap_or_else(Setup::default_setup);
+    let target = models::target(m.target.as_deref().unwrap_or(&base.target))?;
+    let gripper = Gripper::load(m.gripper.as_deref().unwrap_or(&base.gripper))?;
+    let mut cfg = PlanConfig::new(target, gripper);
+    cfg.candidates.psi_range = base.psi_range;
+    cfg.collision.pregrasp_offset = base.pregrasp_offset;
+    if let Some(s) = given {
+        cfg = cfg.with_setup(s);
+    }
+    if let Some(r) = &m.psi_range_deg {
+        if !(r[0] <= r[1] && r.iter().all(|x| x.abs() <= 90.0)) {
+            return Err(input_failure("--psi-range-deg: expected MIN MAX within [-90, 90]".into()));
+        }
+        cfg.candidates.psi_range = [r[0].to_radians(), r[1].to_radians()];
+    }
+    if let Some(f) = m.force {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(input_failure(format!("--force must be positive (N), got {f}")));
+        }
+        cfg.force = Some(f);
+    }
+    Ok(cfg)
 }
 
 fn no_rim_kind(r: &nozzle_grasp::segment::NoRim) -> &'static str {
