@@ -348,7 +348,7 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         ));
     }
 
-    // Stability of every candidate; one mass factorisation per wall site.
+    // Stability of every candidate (the closed form for spherical tips, ~1 µs each; the full model for flat pads).
     let t = Instant::now();
     let force = cfg.force.unwrap_or(g.force);
     if force < g.force_range[0] || force > g.force_range[1] {
