@@ -155,6 +155,7 @@ pub fn generate(
     let Some(opening) = gripper.pregrasp_opening(t) else { return Vec::new() };
     let depths = insertion_depths(gripper, params);
     let psis = psi_values(params);
+    let radial_shift = rim.radius - target.nozzle.exit_radius;
     let steps = ((std::f64::consts::TAU / params.azimuth_step.max(1e-3)).round() as usize).max(1);
     let mut out = Vec::new();
     for i in 0..steps {
@@ -164,7 +165,10 @@ pub fn generate(
             continue;
         }
         for &d in &depths {
-            let site = target.wall_site(d, azimuth);
+            // The model wall, moved radially so that its exit edge lies on the fitted rim: on a short arc the fitted
+            // centre and radius err together along the arc's bisector, but the fitted circle stays on the points.
+            let mut site = target.wall_site(d, azimuth);
+            site.point += Vector3::new(azimuth.cos(), azimuth.sin(), 0.0) * radial_shift;
             let (r1, r2) = (site.hoop_radius + 0.5 * t, site.hoop_radius - 0.5 * t);
             let cam_point = frame * Point3::from(site.point);
             let cam_normal = frame.rotation * site.normal;

@@ -115,14 +115,15 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
     )
 }
 
-/// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame.
-pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize) -> TriMesh {
+/// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame, every radius
+/// moved by `radial_shift` (m; the fitted rim's radius less the model's, as the candidates are).
+pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize, radial_shift: f64) -> TriMesh {
     let n = &target.nozzle;
     let t = n.wall_thickness;
     let mut v: Vec<PVec> = Vec::new();
     let mut idx: Vec<[u32; 3]> = Vec::new();
     let ring = |d: f64, off: f64, v: &mut Vec<PVec>| {
-        let r = n.inner_radius(d) + off / n.half_angle(d).cos();
+        let r = n.inner_radius(d) + off / n.half_angle(d).cos() + radial_shift;
         for j in 0..azimuths {
             let a = j as f64 * std::f64::consts::TAU / azimuths as f64;
             v.push(PVec::new((r * a.cos()) as f32, (r * a.sin()) as f32, -d as f32));
@@ -166,6 +167,7 @@ impl Obstacles {
         params: CollisionParams,
     ) -> Self {
         let camera_to_target = rim_frame(rim).inverse();
+        let radial_shift = rim.radius - target.nozzle.exit_radius;
         // (lowest and highest axial coordinate, largest distance from the axis) of any box corner, target frame.
         let mut reach = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
         for c in candidates {
@@ -202,7 +204,7 @@ impl Obstacles {
                 return false;
             }
             let d = depth.clamp(0.0, n.length);
-            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / n.half_angle(d).cos();
+            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / n.half_angle(d).cos() + radial_shift;
             let radial = (q.x * q.x + q.y * q.y).sqrt() - mid;
             let across = radial * n.half_angle(d).cos();
             // Beyond the exit plane only the rim annulus itself counts.
@@ -214,7 +216,7 @@ impl Obstacles {
         );
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);
-        Self { points: c.positions, tree, mesh: nozzle_mesh(target, 96, 24), camera_to_target, params }
+        Self { points: c.positions, tree, mesh: nozzle_mesh(target, 96, 24, radial_shift), camera_to_target, params }
     }
 
     /// Number of obstacle points (after thinning).
