@@ -206,12 +206,7 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
                 nalgebra::Translation3::from(Vector3::from(truth.nozzle_to_camera.translation)),
                 nalgebra::UnitQuaternion::from_matrix(&rot),
             );
-            let q = g.pose.orientation_xyzw;
-            let tcp = nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::from(Vector3::from(g.pose.position)),
-                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
-            );
-            let e = grasp_error(&tcp, &t, &pose);
+            let e = grasp_error(&g.pose.isometry(), &t, &pose);
             result.closing_error_deg = Some(e.closing_deg);
             result.tcp_wall_mm = Some(e.tcp_to_wall * 1e3);
             result.psi_deg = Some(g.psi.to_degrees());

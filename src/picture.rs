@@ -5,13 +5,12 @@
 use ab_glyph::{FontRef, PxScale};
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_circle_mut, draw_line_segment_mut, draw_text_mut, text_size};
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 use crate::cloud::{Intrinsics, PointCloud, is_finite};
-use crate::geometry::tangent_basis;
 use crate::grasp::collision::{GripperBox, gripper_boxes};
 use crate::gripper::Gripper;
-use crate::plan::{GraspReport, Plan, PoseReport};
+use crate::plan::{GraspReport, Plan};
 use crate::sweep::SweepRow;
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`), for legends.
@@ -72,14 +71,6 @@ fn colour_map(t: f64) -> Rgb<u8> {
     Rgb([c(0), c(1), c(2)])
 }
 
-fn pose_of(p: &PoseReport) -> Isometry3<f64> {
-    let q = p.orientation_xyzw;
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(p.position)),
-        UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])),
-    )
-}
-
 fn blend(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>, a: f32) {
     if x < 0 || y < 0 || x >= img.width() as i64 || y >= img.height() as i64 {
         return;
@@ -99,19 +90,16 @@ fn thick_line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>, widt
 }
 
 fn draw_box(img: &mut RgbImage, cam: &Intrinsics, pose: &Isometry3<f64>, b: &GripperBox, c: Rgb<u8>, width: i32) {
-    let corner = |k: usize| {
-        let s = Vector3::new([-1.0, 1.0][k & 1], [-1.0, 1.0][(k >> 1) & 1], [-1.0, 1.0][k >> 2]);
-        (pose * Point3::from(b.centre + b.half.component_mul(&s))).coords
-    };
+    let corner = b.corners(pose);
     for (i, j) in [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)] {
-        if let (Some(a), Some(bb)) = (project(cam, &corner(i)), project(cam, &corner(j))) {
+        if let (Some(a), Some(bb)) = (project(cam, &corner[i]), project(cam, &corner[j])) {
             thick_line(img, a, bb, c, width);
         }
     }
 }
 
 fn draw_gripper(img: &mut RgbImage, cam: &Intrinsics, g: &GraspReport, gripper: &Gripper, wall: f64, top: bool) {
-    let pose = pose_of(&g.pose);
+    let pose = g.pose.isometry();
     let boxes = gripper_boxes(gripper, wall, 0.0, None, 0.0);
     for b in &boxes {
         let c = match (top, b.part) {
@@ -188,15 +176,8 @@ pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &Overla
     }
     // The rim: the circle through the middle of the rim annulus.
     let rim = &plan.rim;
-    let (c, n) = (Vector3::from(rim.center), Vector3::from(rim.axis));
-    let (u, v) = tangent_basis(&n);
-    let r = rim.radius + 0.5 * rim.wall_thickness;
-    let ring: Vec<Option<(f32, f32)>> = (0..=180)
-        .map(|k| {
-            let a = k as f64 * std::f64::consts::TAU / 180.0;
-            project(&cam, &(c + (u * a.cos() + v * a.sin()) * r))
-        })
-        .collect();
+    let ring: Vec<Option<(f32, f32)>> =
+        (0..=180).map(|k| project(&cam, &rim.mid_point(k as f64 * std::f64::consts::TAU / 180.0))).collect();
     for seg in ring.windows(2) {
         if let [Some(a), Some(b)] = seg {
             thick_line(&mut img, *a, *b, RIM, 2);
@@ -283,16 +264,13 @@ pub fn scene_cloud(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, spacing: 
         col.push(c);
     };
     let rim = &plan.rim;
-    let (c, n) = (Vector3::from(rim.center), Vector3::from(rim.axis));
-    let (u, v) = tangent_basis(&n);
     let r = rim.radius + 0.5 * rim.wall_thickness;
     let k = ((std::f64::consts::TAU * r / spacing).ceil() as usize).max(36);
     for i in 0..k {
-        let a = i as f64 * std::f64::consts::TAU / k as f64;
-        add(c + (u * a.cos() + v * a.sin()) * r, [255, 235, 0]);
+        add(rim.mid_point(i as f64 * std::f64::consts::TAU / k as f64), [255, 235, 0]);
     }
     if let Some(g) = plan.grasps.first() {
-        let pose = pose_of(&g.pose);
+        let pose = g.pose.isometry();
         let pre = Isometry3::from_parts(Translation3::from(Vector3::from(g.pregrasp.position)), pose.rotation);
         let closed = gripper_boxes(gripper, rim.wall_thickness, 0.0, None, 0.0);
         let open = gripper_boxes(gripper, rim.wall_thickness, 0.0, Some(g.opening_width), 0.0);

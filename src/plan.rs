@@ -99,6 +99,15 @@ impl PoseReport {
             frame,
         }
     }
+
+    /// Back to an isometry.
+    pub fn isometry(&self) -> Isometry3<f64> {
+        let q = self.orientation_xyzw;
+        Isometry3::from_parts(
+            nalgebra::Translation3::from(Vector3::from(self.position)),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
+        )
+    }
 }
 
 /// Stability of a grasp (design.md shape).

@@ -1,11 +1,12 @@
-//! Rim segmentation, first version: the nozzle's exit rim as a 3-D circle fitted by seeded RANSAC and refined by
-//! least squares, to the depth-edge (occluding boundary) points of the frame.
+//! Rim segmentation: the nozzle's exit rim as a 3-D circle fitted by seeded RANSAC and refined by least squares, to
+//! the depth-edge (occluding boundary) points of the frame.
 //!
 //! The rim's outer edge is a depth edge almost everywhere around the exit (against the background, the case or the
 //! bell's own far wall), and so is its inner edge on the near side. Points on the near side of a depth jump are
 //! taken as candidates. An unorganized cloud is first re-projected through its intrinsics, or through nominal D435
-//! ones, so that both kinds of input go the same way. The radius prior comes from the target model. Not yet done
-//! (issue 6): the wall-cone fit, a measured wall thickness, and curvature-based candidates.
+//! ones, so that both kinds of input go the same way. The radius prior comes from the target model. Not done: a
+//! wall-cone surface fit (the exit half-angle is measured instead), a measured wall thickness (a 2 mm wall is below
+//! the D435's resolution), and curvature-based candidates.
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rand::{Rng, SeedableRng};
@@ -69,6 +70,12 @@ pub enum RimQuality {
 }
 
 impl Rim {
+    /// The point at `azimuth` (rad, from the rim frame's x) on the circle through the middle of the rim annulus.
+    pub fn mid_point(&self, azimuth: f64) -> Vector3<f64> {
+        let (u, v) = tangent_basis(&Vector3::from(self.axis));
+        Vector3::from(self.center) + (u * azimuth.cos() + v * azimuth.sin()) * (self.radius + 0.5 * self.wall_thickness)
+    }
+
     /// Whether the rim is seen at `azimuth` (rad, from the rim frame's x).
     pub fn observed_at(&self, azimuth: f64) -> bool {
         self.arc_bins[(azimuth.to_degrees().rem_euclid(360.0) / 10.0) as usize % 36]

@@ -2,7 +2,7 @@
 //! back with the gripper in it, the sweep plot is drawn, and batch mode continues past a bad file.
 
 use image::Rgb;
-use nalgebra::{Point3, Vector3};
+use nalgebra::Vector3;
 use nozzle_grasp::cloud::io;
 use nozzle_grasp::grasp::collision::gripper_boxes;
 use nozzle_grasp::gripper::Gripper;
@@ -33,14 +33,11 @@ fn overlay_draws_the_rim_and_the_fingers_where_they_project() {
         let cam = picture::camera_for(&cloud);
         assert_eq!((img.width() as usize, img.height() as usize), (cam.width, cam.height), "{input}");
         // The rim colour lies on the projected rim (on most of it: the fingers may cover some).
-        let (c, n) = (Vector3::from(p.rim.center), Vector3::from(p.rim.axis));
-        let (u, v) = nozzle_grasp::geometry::tangent_basis(&n);
-        let r = p.rim.radius + 0.5 * p.rim.wall_thickness;
         let mut on = 0;
         let mut total = 0;
         for k in 0..72 {
             let a = k as f64 * std::f64::consts::TAU / 72.0;
-            if let Some((x, y)) = picture::project(&cam, &(c + (u * a.cos() + v * a.sin()) * r))
+            if let Some((x, y)) = picture::project(&cam, &p.rim.mid_point(a))
                 && x >= 0.0
                 && y >= 0.0
                 && x < img.width() as f32
@@ -53,17 +50,11 @@ fn overlay_draws_the_rim_and_the_fingers_where_they_project() {
         assert!(total > 10 && on * 10 >= total * 8, "{input}: rim colour at {on} of {total} projected rim points");
         // The finger colour at the projected corners of the top grasp's finger boxes.
         let top = &p.grasps[0];
-        let q = top.pose.orientation_xyzw;
-        let pose = nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::from(Vector3::from(top.pose.position)),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
-        );
+        let pose = top.pose.isometry();
         let boxes = gripper_boxes(&g, p.rim.wall_thickness, 0.0, None, 0.0);
         let mut hits = 0;
         for b in boxes.iter().filter(|b| b.part != "palm") {
-            for k in 0..8 {
-                let s = Vector3::new([-1.0, 1.0][k & 1], [-1.0, 1.0][(k >> 1) & 1], [-1.0, 1.0][k >> 2]);
-                let w = (pose * Point3::from(b.centre + b.half.component_mul(&s))).coords;
+            for w in b.corners(&pose) {
                 let (x, y) = picture::project(&cam, &w).unwrap();
                 hits += near(&img, x, y, FINGERS, 2) as usize;
             }

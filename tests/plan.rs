@@ -11,14 +11,6 @@ use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
 use nozzle_grasp::segment::{Rim, RimQuality};
 use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
 
-fn pose(p: &nozzle_grasp::plan::PoseReport) -> Isometry3<f64> {
-    let q = p.orientation_xyzw;
-    Isometry3::from_parts(
-        Translation3::from(nalgebra::Vector3::from(p.position)),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
-    )
-}
-
 #[test]
 fn top_grasp_meets_the_accuracy_targets_on_every_kind_of_scene() {
     let mut n = 0;
@@ -57,7 +49,7 @@ fn top_grasp_meets_the_accuracy_targets_on_every_kind_of_scene() {
         let top = &p.grasps[0];
         let truth_pose =
             Isometry3::from_parts(Translation3::from(scene.translation), UnitQuaternion::from_matrix(&scene.rotation));
-        let tcp = pose(&top.pose);
+        let tcp = top.pose.isometry();
         let e = grasp_error(&tcp, &t, &truth_pose);
         eprintln!(
             "{label}: closing {:.2}°, TCP to wall {:.2} mm, ψ {:.0}°",

@@ -69,6 +69,16 @@ pub struct GripperBox {
     pub half: Vector3<f64>,
 }
 
+impl GripperBox {
+    /// The eight corners at `pose` (TCP frame → world), corner k taking −/+ half-extent along x, y, z from bits 0, 1, 2.
+    pub fn corners(&self, pose: &Isometry3<f64>) -> [Vector3<f64>; 8] {
+        std::array::from_fn(|k| {
+            let s = Vector3::new([-1.0, 1.0][k & 1], [-1.0, 1.0][(k >> 1) & 1], [-1.0, 1.0][k >> 2]);
+            (pose * Point3::from(self.centre + self.half.component_mul(&s))).coords
+        })
+    }
+}
+
 /// The gripper's boxes in the TCP frame: at the grasp (`opening = None`: closed on a wall of thickness `wall`,
 /// set back from it) or swept along the approach over `sweep` metres with the fingers open at `opening`.
 pub fn gripper_boxes(g: &Gripper, wall: f64, setback: f64, opening: Option<f64>, sweep: f64) -> [GripperBox; 3] {
@@ -178,10 +188,8 @@ impl Obstacles {
             ];
             let pose = camera_to_target * c.tcp;
             for b in boxes.iter().flatten() {
-                for k in 0..8 {
-                    let s = Vector3::new([-1.0, 1.0][k & 1], [-1.0, 1.0][(k >> 1) & 1], [-1.0, 1.0][k >> 2]);
-                    let q = pose * Point3::from(b.centre + b.half.component_mul(&s));
-                    reach = (reach.0.min(q.z), reach.1.max(q.z), reach.2.max(q.xy().coords.norm()));
+                for q in b.corners(&pose) {
+                    reach = (reach.0.min(q.z), reach.1.max(q.z), reach.2.max(q.xy().norm()));
                 }
             }
         }
