@@ -70,6 +70,22 @@ pub enum RimQuality {
 }
 
 impl Rim {
+    /// A rim known from elsewhere (a model, ground truth, another detector): seen all round, no fit statistics.
+    pub fn known(center: [f64; 3], axis: [f64; 3], radius: f64, wall_thickness: f64) -> Self {
+        Self {
+            center,
+            axis,
+            radius,
+            wall_thickness,
+            inliers: 0,
+            arc_coverage_deg: 360.0,
+            fit_rms: 0.0,
+            exit_half_angle_deg: None,
+            quality: RimQuality::Good,
+            arc_bins: [true; 36],
+        }
+    }
+
     /// The point at `azimuth` (rad, from the rim frame's x) on the circle through the middle of the rim annulus.
     pub fn mid_point(&self, azimuth: f64) -> Vector3<f64> {
         let (u, v) = tangent_basis(&Vector3::from(self.axis));

@@ -8,7 +8,7 @@ use nozzle_grasp::grasp::{CollisionParams, Obstacles};
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models::{self, NozzleProfile};
 use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
-use nozzle_grasp::segment::{Rim, RimQuality};
+use nozzle_grasp::segment::Rim;
 use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
 
 #[test]
@@ -66,18 +66,12 @@ fn top_grasp_meets_the_accuracy_targets_on_every_kind_of_scene() {
         let clean = PointCloud::from_positions(
             scene.clean.iter().filter(|p| p[2].is_finite()).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(),
         );
-        let true_rim = Rim {
-            center: scene.truth.rim.center,
-            axis: scene.truth.rim.axis,
-            radius: scene.truth.rim.inner_radius,
-            wall_thickness: t.nozzle.wall_thickness,
-            inliers: 0,
-            arc_coverage_deg: 360.0,
-            fit_rms: 0.0,
-            exit_half_angle_deg: None,
-            quality: RimQuality::Good,
-            arc_bins: [true; 36],
-        };
+        let true_rim = Rim::known(
+            scene.truth.rim.center,
+            scene.truth.rim.axis,
+            scene.truth.rim.inner_radius,
+            t.nozzle.wall_thickness,
+        );
         let params = CollisionParams { pregrasp_offset: cfg.collision.pregrasp_offset, ..Default::default() };
         let obs = Obstacles::new(&clean, &true_rim, &t, &g, &[], params);
         let hit = obs.check_pose(&tcp, top.opening_width, &g, t.nozzle.wall_thickness);

@@ -212,18 +212,7 @@ mod tests {
     use super::*;
 
     fn rim() -> Rim {
-        Rim {
-            center: [0.0, 0.0, 0.6],
-            axis: [0.0, -0.5f64.sin(), -0.5f64.cos()],
-            radius: 0.1885,
-            wall_thickness: 0.002,
-            inliers: 100,
-            arc_coverage_deg: 360.0,
-            fit_rms: 0.001,
-            exit_half_angle_deg: None,
-            quality: crate::segment::RimQuality::Good,
-            arc_bins: [true; 36],
-        }
+        Rim::known([0.0, 0.0, 0.6], [0.0, -0.5f64.sin(), -0.5f64.cos()], 0.1885, 0.002)
     }
 
     #[test]

@@ -314,21 +314,10 @@ impl Obstacles {
 mod tests {
     use super::*;
     use crate::grasp::candidates::{CandidateParams, generate};
-    use crate::segment::{Rim, RimQuality};
+    use crate::segment::Rim;
 
     fn rim() -> Rim {
-        Rim {
-            center: [0.0, 0.0, 0.6],
-            axis: [0.0, 0.0, -1.0],
-            radius: 0.1885,
-            wall_thickness: 0.002,
-            inliers: 100,
-            arc_coverage_deg: 360.0,
-            fit_rms: 0.001,
-            exit_half_angle_deg: None,
-            quality: RimQuality::Good,
-            arc_bins: [true; 36],
-        }
+        Rim::known([0.0, 0.0, 0.6], [0.0, 0.0, -1.0], 0.1885, 0.002)
     }
 
     #[test]
