@@ -1062,14 +1062,7 @@ fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure>
 }
 
 fn no_rim_kind(r: &nozzle_grasp::segment::NoRim) -> &'static str {
-    use nozzle_grasp::segment::NoRim;
-    match r {
-        NoRim::TooFewPoints(_) => "too few points",
-        NoRim::NoCircularEdge { .. } => "no circular edge",
-        NoRim::NoBell(_) => "no bell behind the edge",
-        NoRim::ArcTooShort(_) => "arc too short",
-        NoRim::FitTooPoor(_) => "fit too poor",
-    }
+    r.kind()
 }
 
 fn run_eval(a: EvalArgs) -> Result<(), Failure> {

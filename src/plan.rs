@@ -42,6 +42,8 @@ pub struct PlanConfig {
     pub collision: CollisionParams,
     /// Accepted rim-radius range as a factor of the target's.
     pub radius_tolerance: f64,
+    /// Confidence a rim needs ([`segment::verify`]): 0.5, the default, means every verification test passes.
+    pub min_confidence: f64,
     /// Number of grasps reported (best of distinct clusters).
     pub top: usize,
     /// RANSAC seed.
@@ -59,6 +61,7 @@ impl PlanConfig {
             candidates: CandidateParams::default(),
             collision: CollisionParams::default(),
             radius_tolerance: 0.2,
+            min_confidence: segment::verify::DEFAULT_MIN_CONFIDENCE,
             top: 5,
             seed: 1,
         }
@@ -294,14 +297,68 @@ fn unreachable_category(reason: &str) -> &'static str {
     }
 }
 
+/// The target with its exit geometry as measured at `rim` (radius, wall thickness, contour), each falling back to
+/// the model's where the frame does not resolve it; warnings say which came from the model and where the measured
+/// geometry departs from it.
+pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) -> Target {
+    use segment::Source;
+    let n = &model.nozzle;
+    let w = &rim.wall;
+    if w.thickness_source == Source::Model {
+        warnings.push(format!(
+            "wall thickness not resolved in this frame: the {} model's {:.1} mm is used",
+            model.name,
+            n.wall_thickness * 1e3
+        ));
+    } else if (w.thickness - n.wall_thickness).abs() > (2.0 * w.thickness_sigma).max(0.001) {
+        warnings.push(format!(
+            "measured wall {:.1} ± {:.1} mm, the {} model says {:.1} mm: the measured wall is used",
+            w.thickness * 1e3,
+            w.thickness_sigma * 1e3,
+            model.name,
+            n.wall_thickness * 1e3
+        ));
+    }
+    let (alpha, curvature) = match &w.contour {
+        // A contour known to better than 2° (far frames are not) places the normals.
+        Some(c) if c.half_angle_sigma_deg < 2.0 => {
+            let model_deg = n.half_angle(0.0).to_degrees();
+            if (c.half_angle_deg - model_deg).abs() > (3.0 * c.half_angle_sigma_deg).max(2.0) {
+                warnings.push(format!(
+                    "the inner wall near the rim opens at {:.1}° but the {} model says {model_deg:.1}°: the measured \
+                     contour is used",
+                    c.half_angle_deg, model.name
+                ));
+            }
+            (c.half_angle_deg.to_radians(), c.curvature)
+        }
+        _ => {
+            warnings.push(format!(
+                "inner wall contour not measured to 2° in this frame: the {} model's is used",
+                model.name
+            ));
+            (n.half_angle(0.0), 0.0)
+        }
+    };
+    let r_err = (rim.radius - n.exit_radius) / n.exit_radius;
+    if r_err.abs() > 0.05 {
+        warnings.push(format!(
+            "rim radius {:.1} mm differs from the {} model's {:.1} mm by {:.0} %",
+            rim.radius * 1e3,
+            model.name,
+            n.exit_radius * 1e3,
+            r_err * 100.0
+        ));
+    }
+    model.with_exit_geometry(rim.radius, rim.wall_thickness, alpha, curvature)
+}
+
 /// Plans a grasp on `cloud` (camera optical frame). Deterministic: the same input gives the same output.
 pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     let t_all = Instant::now();
     let mut timing = Timing::default();
     let mut warnings = Vec::new();
-    let target = &cfg.target;
     let g = &cfg.gripper;
-    let wall = target.nozzle.wall_thickness;
 
     let t = Instant::now();
     let points_used = cloud.valid_count();
@@ -309,31 +366,18 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
 
     let t = Instant::now();
     let prior = RimPrior {
-        inner_radius: target.nozzle.exit_radius,
-        wall_thickness: wall,
+        inner_radius: cfg.target.nozzle.exit_radius,
+        wall_thickness: cfg.target.nozzle.wall_thickness,
         radius_tolerance: cfg.radius_tolerance,
+        exit_half_angle: cfg.target.nozzle.half_angle(0.0),
+        min_confidence: cfg.min_confidence,
     };
     let rim = segment::find_rim(cloud, &prior, cfg.seed).map_err(PlanError::NoRim)?;
     timing.segment = ms(t);
-    let model_angle = target.nozzle.half_angle(0.0).to_degrees();
-    if let Some(a) = rim.exit_half_angle_deg
-        && (a - model_angle).abs() > 5.0
-    {
-        warnings.push(format!(
-            "the inner wall near the rim opens at {a:.1}° but the {} model says {model_angle:.1}°: is it the right target?",
-            target.name
-        ));
-    }
-    let r_err = (rim.radius - target.nozzle.exit_radius) / target.nozzle.exit_radius;
-    if r_err.abs() > 0.05 {
-        warnings.push(format!(
-            "fitted rim radius {:.1} mm differs from the {} model's {:.1} mm by {:.0} %",
-            rim.radius * 1e3,
-            target.name,
-            target.nozzle.exit_radius * 1e3,
-            r_err * 100.0
-        ));
-    }
+    // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
+    let measured = measured_target(&cfg.target, &rim, &mut warnings);
+    let target = &measured;
+    let wall = target.nozzle.wall_thickness;
 
     let t = Instant::now();
     let cands = candidates::generate(&rim, target, g, &cfg.candidates, |a| rim.observed_at(a));

@@ -24,6 +24,13 @@ pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -
         PlanError::NoRim(_) => ("segment", None, None),
         PlanError::NoGrasp { rim, counts, .. } => ("grasp", Some(rim), Some(counts)),
     };
+    // A hypothesis that failed verification: its test, confidence and evidence.
+    let (test, confidence, evidence) = match err {
+        PlanError::NoRim(crate::segment::NoRim::Unverified { failed, confidence, evidence, .. }) => {
+            (Some(failed.test), Some(*confidence), Some(evidence))
+        }
+        _ => (None, None, None),
+    };
     serde_json::json!({
         "input": input,
         "target": target,
@@ -31,7 +38,8 @@ pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -
         "rim": rim,
         "grasps": [],
         "counts": counts,
-        "error": { "stage": stage, "reason": err.to_string() },
+        "error": { "stage": stage, "reason": err.to_string(), "test": test, "confidence": confidence,
+                   "evidence": evidence },
     })
 }
 

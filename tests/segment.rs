@@ -6,7 +6,7 @@ use nozzle_grasp::segment::{self, NoRim, RimPrior};
 use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
 
 fn prior(t: &models::Target) -> RimPrior {
-    RimPrior { inner_radius: t.nozzle.exit_radius, wall_thickness: t.nozzle.wall_thickness, radius_tolerance: 0.2 }
+    RimPrior::of(&t.nozzle)
 }
 
 #[test]
@@ -105,7 +105,7 @@ fn a_frame_without_a_nozzle_has_no_rim() {
     };
     let t = models::target("star24c").unwrap();
     let e = segment::find_rim(&cloud, &prior(&t), 1).unwrap_err();
-    assert!(matches!(e, NoRim::NoBell(_) | NoRim::NoCircularEdge { .. }), "{e}");
+    assert!(matches!(e, NoRim::Unverified { .. } | NoRim::NoCircularEdge { .. } | NoRim::ArcTooShort(_)), "{e}");
     let empty = nozzle_grasp::cloud::PointCloud::from_positions(vec![[0.0, 0.0, 1.0]; 10]);
     assert!(matches!(segment::find_rim(&empty, &prior(&t), 1), Err(NoRim::TooFewPoints(10))));
 }

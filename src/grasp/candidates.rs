@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::geometry::tangent_basis;
 use crate::gripper::Gripper;
 use crate::models::{Target, WallSite};
-use crate::segment::Rim;
+use crate::segment::{Rim, Source};
 
 /// Which face of the wall a finger presses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -38,6 +38,32 @@ pub struct ContactPoint {
     /// Principal curvatures (k1 ≥ k2, 1/m, positive convex seen from outside the material) measured in the cloud,
     /// when observed and a surface fit succeeded.
     pub measured_curvatures: Option<[f64; 2]>,
+    /// Where each quantity of this contact came from (measured in the frame or the target model).
+    pub source: ContactSource,
+}
+
+/// Sources of a contact's quantities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ContactSource {
+    /// The wall's radius and thickness that place the contact.
+    pub position: Source,
+    /// The contour (half-angle) that gives the normal.
+    pub normal: Source,
+    /// The radius that gives the hoop curvature used in the stability score.
+    pub curvature: Source,
+}
+
+impl ContactSource {
+    /// The sources of a rim's measured wall.
+    pub fn of(rim: &Rim) -> Self {
+        let w = &rim.wall;
+        let both = if w.radius_source == Source::Measured && w.thickness_source == Source::Measured {
+            Source::Measured
+        } else {
+            Source::Model
+        };
+        Self { position: both, normal: w.contour_source, curvature: w.radius_source }
+    }
 }
 
 /// Ranges that span the candidate set.
@@ -152,7 +178,9 @@ pub fn generate(
 ) -> Vec<Candidate> {
     let frame = rim_frame(rim);
     let t = target.nozzle.wall_thickness;
-    let Some(opening) = gripper.pregrasp_opening(t) else { return Vec::new() };
+    // The opening must clear the wall plus twice its measured uncertainty.
+    let Some(opening) = gripper.pregrasp_opening(t + 2.0 * rim.wall.thickness_sigma) else { return Vec::new() };
+    let source = ContactSource::of(rim);
     let depths = insertion_depths(gripper, params);
     let psis = psi_values(params);
     let radial_shift = rim.radius - target.nozzle.exit_radius;
@@ -180,6 +208,7 @@ pub fn generate(
                     curvatures: [1.0 / r1, 0.0],
                     observed: false,
                     measured_curvatures: None,
+                    source,
                 },
                 ContactPoint {
                     side: Side::Inner,
@@ -188,6 +217,7 @@ pub fn generate(
                     curvatures: [-1.0 / r2, 0.0],
                     observed: false,
                     measured_curvatures: None,
+                    source,
                 },
             ];
             for &psi in &psis {

@@ -329,6 +329,44 @@ impl Target {
         Ok(t)
     }
 
+    /// The target with its exit geometry replaced by measured values: inner radius `exit_radius` (m), wall
+    /// `wall_thickness` (m) and the contour near the exit, ρ(d) = r − tan(α)·d + c·d² (α = `half_angle` in rad, c =
+    /// `curvature` in 1/m). A bell of that exit angle and curvature when one fits the model's length (shortened if
+    /// needed), else a cone at the angle the contour has 20 mm below the exit. Mass properties are kept.
+    pub fn with_exit_geometry(&self, exit_radius: f64, wall_thickness: f64, half_angle: f64, curvature: f64) -> Self {
+        let mut t = self.clone();
+        t.nozzle.exit_radius = exit_radius;
+        t.nozzle.wall_thickness = wall_thickness;
+        let tan_a = half_angle.tan();
+        let mut l = self.nozzle.length;
+        if curvature < 0.0 && half_angle > 0.0 {
+            while l > 0.02 {
+                let mut b = t.nozzle.clone();
+                b.profile = NozzleProfile::Bell;
+                b.exit_half_angle = half_angle;
+                b.length = l;
+                b.throat_radius = curvature * l * l + exit_radius - tan_a * l;
+                if b.validate().is_ok() {
+                    t.nozzle = b;
+                    return t;
+                }
+                l *= 0.7;
+            }
+        }
+        let a = (tan_a - 2.0 * curvature * 0.02).atan().clamp(-1.2, 1.2);
+        // A cone needs a throat inside the exit: a wall that does not contract is kept nearly straight.
+        let a = a.max(1e-3);
+        let mut l = self.nozzle.length;
+        while exit_radius - l * a.tan() <= 0.1 * exit_radius {
+            l *= 0.7;
+        }
+        t.nozzle.profile = NozzleProfile::Cone;
+        t.nozzle.length = l;
+        t.nozzle.throat_radius = exit_radius - l * a.tan();
+        t.nozzle.exit_half_angle = a;
+        t
+    }
+
     /// The wall's mid-surface site at `depth` below the exit plane (m) and `azimuth` about the axis (rad, from +x).
     pub fn wall_site(&self, depth: f64, azimuth: f64) -> WallSite {
         let n = &self.nozzle;

@@ -1,0 +1,281 @@
+//! The wall measured at the rim, instead of assumed: the lip's outer and inner edge radii from the depth-edge
+//! points (classified by the side of the jump), the inner wall's contour ρ(d) just behind the exit, and from these
+//! the inner radius, the wall thickness and the local half-angle, each with its source and uncertainty.
+//!
+//! Edge pixels lie on the near side of a jump, on average one pixel inside the true boundary (the rule in
+//! [`super::edge_points`] marks the two pixels before it); each edge point is moved by that pixel's footprint along
+//! the rim plane's radial direction before the radii are taken as medians.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+
+use super::{CircleFit, EdgePoint, Sensor};
+use crate::cloud::{PointCloud, is_finite};
+
+/// Where a quantity came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Measured in this frame.
+    Measured,
+    /// Taken from the target model (not resolved in the frame).
+    Model,
+}
+
+/// The inner wall's contour just behind the exit: ρ(d) = ρ₀ − tan(α)·d + c·d² over the fitted depth range.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ContourFit {
+    /// ρ₀: the inner wall's radius extrapolated to the exit plane (m).
+    pub radius_at_exit: f64,
+    /// Its 1-σ uncertainty (m).
+    pub radius_sigma: f64,
+    /// α: the wall's angle to the axis at the exit (degrees); positive when the radius shrinks with depth.
+    pub half_angle_deg: f64,
+    /// Its 1-σ uncertainty (degrees).
+    pub half_angle_sigma_deg: f64,
+    /// c (1/m): the contour's curvature term (0 for a cone).
+    pub curvature: f64,
+    /// Depth range of the points used, below the exit plane (m).
+    pub depth_range: [f64; 2],
+    /// Points used (after outlier removal).
+    pub points: usize,
+    /// Points in the region considered.
+    pub region_points: usize,
+    /// RMS radial residual of the points used (m).
+    pub rms: f64,
+    /// Azimuth covered by the points used (degrees, in 10° bins).
+    pub coverage_deg: f64,
+}
+
+impl ContourFit {
+    /// The inner radius at depth d below the exit (m).
+    pub fn radius_at(&self, d: f64) -> f64 {
+        self.radius_at_exit - self.half_angle_deg.to_radians().tan() * d + self.curvature * d * d
+    }
+    /// The contour angle to the axis at depth d (rad).
+    pub fn half_angle_at(&self, d: f64) -> f64 {
+        (self.half_angle_deg.to_radians().tan() - 2.0 * self.curvature * d).atan()
+    }
+}
+
+/// The rim's wall as measured (m), with sources and 1-σ uncertainties.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WallMeasure {
+    /// Outer radius of the lip at the exit (m).
+    pub outer_radius: f64,
+    /// Inner radius at the exit (m).
+    pub inner_radius: f64,
+    /// Its uncertainty (m).
+    pub inner_radius_sigma: f64,
+    /// Where the inner radius came from.
+    pub radius_source: Source,
+    /// Wall thickness at the exit (m).
+    pub thickness: f64,
+    /// Its uncertainty (m); 0 when taken from the model.
+    pub thickness_sigma: f64,
+    /// Where the thickness came from.
+    pub thickness_source: Source,
+    /// Edge points on the lip's outer and inner edge.
+    pub edge_points: [usize; 2],
+    /// The inner wall's contour near the exit, when enough of it is seen.
+    pub contour: Option<ContourFit>,
+    /// Where the contour (half-angle) used for the contacts came from.
+    pub contour_source: Source,
+}
+
+impl WallMeasure {
+    /// A wall entirely from a model.
+    pub fn from_model(inner_radius: f64, thickness: f64) -> Self {
+        Self {
+            outer_radius: inner_radius + thickness,
+            inner_radius,
+            inner_radius_sigma: 0.0,
+            radius_source: Source::Model,
+            thickness,
+            thickness_sigma: 0.0,
+            thickness_source: Source::Model,
+            edge_points: [0, 0],
+            contour: None,
+            contour_source: Source::Model,
+        }
+    }
+}
+
+fn median_sigma(v: &mut [f64]) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let m = v[v.len() / 2];
+    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    // 1.4826 MAD / √n, times 1.25 for the median's efficiency.
+    (m, 1.25 * 1.4826 * dev[dev.len() / 2] / (v.len() as f64).sqrt())
+}
+
+/// Edge-pixel radii of the lip, corrected by a pixel toward the true boundary: (outer, inner) lists (m).
+pub fn lip_radii(edges: &[EdgePoint], fit: &CircleFit, axis: &Vector3<f64>, sensor: &Sensor) -> (Vec<f64>, Vec<f64>) {
+    let (mut outer, mut inner) = (Vec::new(), Vec::new());
+    for &i in &fit.inliers {
+        let e = &edges[i];
+        let d = e.p - fit.centre;
+        let radial = d - axis * d.dot(axis);
+        let rho = radial.norm();
+        if rho < 1e-9 || e.p.z <= 0.0 {
+            continue;
+        }
+        let e_r = radial / rho;
+        // Image motion (px per m) of the point moved along e_r: J e_r, J = f/z [[1, 0, −x/z], [0, 1, −y/z]].
+        let (x, y, z) = (e.p.x, e.p.y, e.p.z);
+        let g = [sensor.fx / z * (e_r.x - x / z * e_r.z), sensor.fx / z * (e_r.y - y / z * e_r.z)];
+        let g2 = g[0] * g[0] + g[1] * g[1];
+        if g2 < 1e-9 {
+            continue;
+        }
+        let t = [e.toward_far[0] as f64, e.toward_far[1] as f64];
+        let along = t[0] * g[0] + t[1] * g[1];
+        // Only jumps that run mostly radially in the image say which edge this is.
+        if along.abs() < 0.5 * g2.sqrt() {
+            continue;
+        }
+        let shift = along / g2; // m along e_r for one pixel toward the far side
+        if along > 0.0 {
+            outer.push(rho + shift);
+        } else {
+            inner.push(rho + shift);
+        }
+    }
+    (outer, inner)
+}
+
+/// Fits the inner wall's contour behind the exit: points `d0..d1` below the plane, radially between half the radius
+/// and the edge radius plus a band, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
+pub fn fit_contour(
+    cloud: &PointCloud,
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    edge_radius: f64,
+    sensor: &Sensor,
+) -> Option<ContourFit> {
+    let z = centre.z.max(0.1);
+    let d0 = 0.005f64.max(2.0 * sensor.sigma(z));
+    let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
+    let mut pts = Vec::new();
+    for p in cloud.positions.iter().filter(|p| is_finite(p)) {
+        let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre;
+        let depth = -q.dot(axis);
+        if !(d0..=d1).contains(&depth) {
+            continue;
+        }
+        let radial = q + axis * depth;
+        let rho = radial.norm();
+        if rho > 0.5 * edge_radius && rho < edge_radius + super::band(&(centre + q)) {
+            pts.push((depth, rho, radial));
+        }
+    }
+    let region_points = pts.len();
+    if pts.len() < 30 {
+        return None;
+    }
+    let mut keep = vec![true; pts.len()];
+    let mut sol = Vector3::zeros();
+    let mut ata = Matrix3::zeros();
+    let mut rms = 0.0;
+    for pass in 0..3 {
+        ata.fill(0.0);
+        let mut atb = Vector3::zeros();
+        for (&(d, rho, _), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
+            let row = Vector3::new(1.0, -d, d * d);
+            ata += row * row.transpose();
+            atb += row * rho;
+        }
+        sol = ata.cholesky()?.solve(&atb);
+        let res: Vec<f64> = pts.iter().map(|&(d, rho, _)| rho - (sol.x - sol.y * d + sol.z * d * d)).collect();
+        let used: Vec<f64> = res.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
+        rms = (used.iter().map(|e| e * e).sum::<f64>() / used.len().max(1) as f64).sqrt();
+        if pass < 2 {
+            let floor = 3.0 * sensor.sigma(z);
+            for (k, e) in keep.iter_mut().zip(&res) {
+                *k = e.abs() <= (2.5 * rms).max(floor);
+            }
+        }
+    }
+    let n = keep.iter().filter(|k| **k).count();
+    if n < 30 {
+        return None;
+    }
+    let (u, v) = crate::geometry::tangent_basis(axis);
+    let mut bins = [false; 36];
+    for ((_, _, r), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
+        let ang = r.dot(&v).atan2(r.dot(&u)).to_degrees().rem_euclid(360.0);
+        bins[(ang / 10.0) as usize % 36] = true;
+    }
+    let cov = ata.try_inverse()? * (rms * rms);
+    let b = sol.y;
+    Some(ContourFit {
+        radius_at_exit: sol.x,
+        radius_sigma: cov[(0, 0)].max(0.0).sqrt(),
+        half_angle_deg: b.atan().to_degrees(),
+        half_angle_sigma_deg: (cov[(1, 1)].max(0.0).sqrt() / (1.0 + b * b)).to_degrees(),
+        curvature: sol.z,
+        depth_range: [d0, d1],
+        points: n,
+        region_points,
+        rms,
+        coverage_deg: bins.iter().filter(|b| **b).count() as f64 * 10.0,
+    })
+}
+
+/// The wall at the exit from the lip's edges and the contour, falling back to the model's thickness `t_model` (m)
+/// and exit half-angle `alpha_model` (rad).
+pub fn wall(
+    outer: &mut [f64],
+    inner: &mut [f64],
+    contour: Option<ContourFit>,
+    edge_radius: f64,
+    t_model: f64,
+    alpha_model: f64,
+) -> WallMeasure {
+    const MIN_EDGE: usize = 12;
+    let out = (outer.len() >= MIN_EDGE).then(|| median_sigma(outer));
+    let lip_in = (inner.len() >= MIN_EDGE).then(|| median_sigma(inner));
+    // The inner radius: the contour at the exit (a fit to the whole inner wall seen) where it is known to 2 mm,
+    // else the lip's inner edge (on synthetic frames its pixels sit ~1 px inside the bore; the contour does not).
+    let from_contour =
+        contour.filter(|c| c.radius_sigma <= 0.002).map(|c| (c.radius_at_exit, c.radius_sigma.max(2e-4)));
+    let inner_m = from_contour.or(lip_in);
+    // Radial extent to normal thickness: the wall meets the exit plane at the contour angle.
+    let cos_a =
+        contour.filter(|c| c.half_angle_sigma_deg < 2.0).map_or(alpha_model, |c| c.half_angle_deg.to_radians()).cos();
+    let outer_radius = out.map_or(edge_radius + 0.5 * t_model, |o| o.0);
+    let measured_t = match (out, inner_m) {
+        (Some(o), Some(i)) => {
+            let t = (o.0 - i.0) * cos_a;
+            let s = (o.1 * o.1 + i.1 * i.1).sqrt() * cos_a;
+            // Resolved: positive, below a third of the radius, and known to 1 mm (1 σ) and to half its value.
+            (t > 0.0 && t < edge_radius / 3.0 && s <= 0.001 && s < 0.5 * t).then_some((t, s))
+        }
+        _ => None,
+    };
+    let (inner_radius, inner_sigma, radius_source) = match (inner_m, measured_t) {
+        (Some(i), Some(_)) => (i.0, i.1, Source::Measured),
+        // An inner edge or contour without a resolved outer edge: still a measured radius.
+        (Some(i), None) if out.is_none() => (i.0, i.1, Source::Measured),
+        _ => (outer_radius - t_model / alpha_model.cos(), out.map_or(0.0, |o| o.1), Source::Model),
+    };
+    let (thickness, thickness_sigma, thickness_source) = match measured_t {
+        Some((t, s)) => (t, s, Source::Measured),
+        None => (t_model, 0.0, Source::Model),
+    };
+    let contour_source =
+        if contour.is_some_and(|c| c.half_angle_sigma_deg < 2.0) { Source::Measured } else { Source::Model };
+    WallMeasure {
+        outer_radius,
+        inner_radius,
+        inner_radius_sigma: inner_sigma,
+        radius_source,
+        thickness,
+        thickness_sigma,
+        thickness_source,
+        edge_points: [outer.len(), inner.len()],
+        contour,
+        contour_source,
+    }
+}

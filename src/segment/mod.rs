@@ -1,0 +1,516 @@
+//! Rim segmentation: the nozzle's exit rim as a 3-D circle fitted by seeded RANSAC and refined by least squares, to
+//! the depth-edge (occluding boundary) points of the frame; then the wall measured at the rim ([`measure`]) and the
+//! hypothesis verified on positive evidence ([`verify`]) before anything is planned on it.
+//!
+//! The rim's outer edge is a depth edge almost everywhere around the exit (against the background, the case or the
+//! bell's own far wall), and so is its inner edge on the near side. Points on the near side of a depth jump are
+//! taken as candidates. An unorganized cloud is first re-projected through its intrinsics, or through nominal D435
+//! ones, so that both kinds of input go the same way. The radius prior comes from the target model. RANSAC keeps
+//! the best few distinct circles; each is refined, measured and verified in turn, and the first that passes is the
+//! rim. Not done: curvature-based candidates.
+
+pub mod measure;
+pub mod verify;
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use std::borrow::Cow;
+
+use crate::cloud::{Intrinsics, PointCloud, is_finite};
+use crate::geometry::tangent_basis;
+use crate::synth::SensorModel;
+
+pub use measure::{ContourFit, Source, WallMeasure};
+pub use verify::{Evidence, TestOutcome, VerifyTest};
+// measure_half_angle moved into measure::fit_contour.
+
+/// What the segmentation may assume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RimPrior {
+    /// Inner radius of the rim at the exit (m).
+    pub inner_radius: f64,
+    /// Wall thickness (m).
+    pub wall_thickness: f64,
+    /// Accepted radius range as a factor of the prior.
+    pub radius_tolerance: f64,
+    /// The model's exit half-angle (rad), for the wall's radial extent when the contour is not measured.
+    pub exit_half_angle: f64,
+    /// Confidence in [0, 1] a hypothesis needs ([`verify`]); 0.5 means every test passes at its threshold.
+    pub min_confidence: f64,
+}
+
+impl RimPrior {
+    /// A prior from a target's exit radius and wall, ±20 % on the radius, the default confidence.
+    pub fn of(nozzle: &crate::models::target::Nozzle) -> Self {
+        Self {
+            inner_radius: nozzle.exit_radius,
+            wall_thickness: nozzle.wall_thickness,
+            radius_tolerance: 0.2,
+            exit_half_angle: nozzle.half_angle(0.0),
+            min_confidence: verify::DEFAULT_MIN_CONFIDENCE,
+        }
+    }
+}
+
+/// The fitted rim (camera frame, metres).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rim {
+    /// Centre of the exit plane.
+    pub center: [f64; 3],
+    /// Unit axis out of the exit.
+    pub axis: [f64; 3],
+    /// Inner radius at the exit (m): measured from the lip's inner edge or the inner wall where seen, else the
+    /// outer edge less the model's wall (`wall.radius_source`).
+    pub radius: f64,
+    /// Wall thickness at the exit used for planning (m): measured where the lip is resolved, else the model's
+    /// (`wall.thickness_source`).
+    pub wall_thickness: f64,
+    /// The wall and contour as measured, with sources and uncertainties.
+    pub wall: WallMeasure,
+    /// Inlier count.
+    pub inliers: usize,
+    /// Angular coverage of the inliers around the circle (degrees).
+    pub arc_coverage_deg: f64,
+    /// RMS distance of the inliers to the circle (m).
+    pub fit_rms: f64,
+    /// Exit half-angle of the inner wall near the rim, measured from the bell points behind the exit (degrees);
+    /// `None` when too little of the inner wall near the rim is seen.
+    pub exit_half_angle_deg: Option<f64>,
+    /// The verdict on the fit.
+    pub quality: RimQuality,
+    /// Every verification test with its measured value and threshold.
+    pub evidence: Evidence,
+    /// Confidence in [0, 1]: the smallest test score (0.5 at a test's threshold).
+    pub confidence: f64,
+    /// Which 10° bins of azimuth (from the x of [`crate::grasp::rim_frame`]) hold inliers: the observed arc.
+    #[serde(skip)]
+    pub arc_bins: [bool; 36],
+}
+
+/// The verdict on a rim fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RimQuality {
+    /// At least half the rim seen, and the fit within the depth noise.
+    Good,
+    /// At least a quarter of the rim seen.
+    Fair,
+    /// A short arc (60°–90°): centre and radius are weakly determined along the chord.
+    Poor,
+}
+
+impl Rim {
+    /// A rim known from elsewhere (a model, ground truth, another detector): seen all round, no fit statistics.
+    pub fn known(center: [f64; 3], axis: [f64; 3], radius: f64, wall_thickness: f64) -> Self {
+        Self {
+            center,
+            axis,
+            radius,
+            wall_thickness,
+            wall: WallMeasure::from_model(radius, wall_thickness),
+            inliers: 0,
+            arc_coverage_deg: 360.0,
+            fit_rms: 0.0,
+            exit_half_angle_deg: None,
+            quality: RimQuality::Good,
+            evidence: Evidence::default(),
+            confidence: 1.0,
+            arc_bins: [true; 36],
+        }
+    }
+
+    /// The point at `azimuth` (rad, from the rim frame's x) on the circle through the middle of the rim annulus.
+    pub fn mid_point(&self, azimuth: f64) -> Vector3<f64> {
+        let (u, v) = tangent_basis(&Vector3::from(self.axis));
+        Vector3::from(self.center) + (u * azimuth.cos() + v * azimuth.sin()) * (self.radius + 0.5 * self.wall_thickness)
+    }
+
+    /// Whether the rim is seen at `azimuth` (rad, from the rim frame's x).
+    pub fn observed_at(&self, azimuth: f64) -> bool {
+        self.arc_bins[(azimuth.to_degrees().rem_euclid(360.0) / 10.0) as usize % 36]
+    }
+}
+
+/// Why no rim was found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoRim {
+    /// Too few valid points.
+    #[error("too few points ({0}) to look for a rim")]
+    TooFewPoints(usize),
+    /// No circle of the expected radius among the edge points.
+    #[error("no circular edge of radius {expected_mm:.0} mm ±{tol_pct:.0} % among {candidates} edge points")]
+    NoCircularEdge {
+        /// Prior radius (mm).
+        expected_mm: f64,
+        /// Tolerance (%).
+        tol_pct: f64,
+        /// Edge points tried.
+        candidates: usize,
+    },
+    /// The best circle covers too short an arc.
+    #[error("the best circle covers only {0:.0}° of arc (60° needed)")]
+    ArcTooShort(f64),
+    /// A circle was found but failed verification: the test that failed, with its numbers.
+    #[error("{}", verify::describe_failure(.radius_m, .depth_m, .failed, .confidence, .hint.as_deref()))]
+    Unverified {
+        /// Inner radius of the best hypothesis (m).
+        radius_m: f64,
+        /// Its centre's distance from the camera (m).
+        depth_m: f64,
+        /// The test that failed (the lowest score).
+        failed: TestOutcome,
+        /// The hypothesis' confidence.
+        confidence: f64,
+        /// Every test of that hypothesis.
+        evidence: Box<Evidence>,
+        /// A known target whose radius the measured rim matches, when one does ("star13b?").
+        hint: Option<String>,
+    },
+}
+
+impl NoRim {
+    /// A short name of the reason, for summaries.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            NoRim::TooFewPoints(_) => "too few points",
+            NoRim::NoCircularEdge { .. } => "no circular edge",
+            NoRim::ArcTooShort(_) => "arc too short",
+            NoRim::Unverified { failed, .. } => failed.test.name(),
+        }
+    }
+}
+
+/// Fewest RANSAC hypotheses.
+pub const RANSAC_MIN: usize = 400;
+/// Most RANSAC hypotheses.
+pub const RANSAC_MAX: usize = 3000;
+
+/// Edge points each RANSAC hypothesis is scored on.
+pub const PROBE_POINTS: usize = 1500;
+
+/// Distinct RANSAC circles refined and verified, best first.
+pub const HYPOTHESES_VERIFIED: usize = 4;
+
+/// Nominal D435 intrinsics for re-projecting an unorganized cloud: 848×480, 90° horizontal field of view.
+fn nominal_intrinsics() -> Intrinsics {
+    crate::synth::d435_intrinsics(848, 480)
+}
+
+/// The frame's sensor: the depth noise model at its focal length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensor {
+    /// Focal length (px): the cloud's intrinsics, or estimated from an organized cloud, or the nominal D435's.
+    pub fx: f64,
+    /// The noise model (D435: σ(z) = z² s / (f B)).
+    pub model: SensorModel,
+}
+
+impl Sensor {
+    /// The sensor of a cloud.
+    pub fn of(cloud: &PointCloud) -> Self {
+        let fx = cloud.intrinsics.map(|i| i.fx).or_else(|| estimate_fx(cloud)).unwrap_or(nominal_intrinsics().fx);
+        Self { fx, model: SensorModel::default() }
+    }
+    /// Depth noise σ (m) at depth z (m).
+    pub fn sigma(&self, z: f64) -> f64 {
+        self.model.depth_sigma(z, self.fx)
+    }
+    /// Lateral size of one pixel (m) at depth z (m).
+    pub fn pixel(&self, z: f64) -> f64 {
+        z / self.fx
+    }
+}
+
+/// Focal length of an organized cloud without intrinsics: least squares of u = fx·x/z + cx over its valid points.
+fn estimate_fx(cloud: &PointCloud) -> Option<f64> {
+    let (w, h) = cloud.organized?;
+    let (mut s, mut sx, mut sxx, mut su, mut sxu) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for v in (0..h).step_by(7) {
+        for u in (0..w).step_by(7) {
+            let p = cloud.positions.get(v * w + u)?;
+            if is_finite(p) && p[2] > 0.0 {
+                let x = p[0] as f64 / p[2] as f64;
+                s += 1.0;
+                sx += x;
+                sxx += x * x;
+                su += u as f64;
+                sxu += x * u as f64;
+            }
+        }
+    }
+    let det = s * sxx - sx * sx;
+    if s < 100.0 || det.abs() < 1e-12 {
+        return None;
+    }
+    let fx = (s * sxu - sx * su) / det;
+    (fx.is_finite() && fx > 50.0 && fx < 5000.0).then_some(fx)
+}
+
+/// An organized view of the cloud: the cloud itself when organized, else a z-buffer re-projection.
+pub(crate) fn organized(cloud: &PointCloud) -> (Cow<'_, [[f32; 3]]>, usize, usize) {
+    if let Some((w, h)) = cloud.organized {
+        return (Cow::Borrowed(&cloud.positions), w, h);
+    }
+    let i = cloud.intrinsics.unwrap_or_else(nominal_intrinsics);
+    let (w, h) = (i.width.max(1), i.height.max(1));
+    let mut img = vec![[f32::NAN; 3]; w * h];
+    for p in &cloud.positions {
+        if !is_finite(p) || p[2] <= 0.0 {
+            continue;
+        }
+        let u = (i.fx * p[0] as f64 / p[2] as f64 + i.cx).round();
+        let v = (i.fy * p[1] as f64 / p[2] as f64 + i.cy).round();
+        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+            continue;
+        }
+        let k = v as usize * w + u as usize;
+        if !is_finite(&img[k]) || img[k][2] > p[2] {
+            img[k] = *p;
+        }
+    }
+    (Cow::Owned(img), w, h)
+}
+
+/// A near-side depth-edge point: its position and the image direction (du, dv) toward the far side of the jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgePoint {
+    /// Position (m, camera frame).
+    pub p: Vector3<f64>,
+    /// Image step toward the farther (or missing) neighbour: one of (±1, 0), (0, ±1).
+    pub toward_far: [i8; 2],
+}
+
+/// Near-side points of depth edges: a neighbour 2 px away is missing (with the one between), or farther by more
+/// than 3 % of the depth and 5 σ of the depth noise there.
+pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
+    let (img, w, h) = organized(cloud);
+    let mut out = Vec::new();
+    let jump = 0.03f32;
+    let sensor = Sensor::of(cloud);
+    for v in 2..h.saturating_sub(2) {
+        for u in 2..w.saturating_sub(2) {
+            let p = img[v * w + u];
+            if !is_finite(&p) {
+                continue;
+            }
+            // The jump must stand out of the depth noise at this depth (5 σ).
+            let sigma = sensor.sigma(p[2] as f64) as f32;
+            for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
+                let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
+                // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
+                let q1 = img[(v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize];
+                if (!is_finite(&q) && !is_finite(&q1))
+                    || (is_finite(&q) && q[2] - p[2] > (jump * p[2]).max(5.0 * sigma))
+                {
+                    out.push(EdgePoint {
+                        p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
+                        toward_far: [(du / 2) as i8, (dv / 2) as i8],
+                    });
+                    break;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The circle through three points: (centre, unit normal, radius), or None when they are nearly collinear.
+fn circle3(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+    let (ab, ac) = (b - a, c - a);
+    let n = ab.cross(&ac);
+    let n2 = n.norm_squared();
+    if n2 < 1e-12 {
+        return None;
+    }
+    let centre = a + (n.cross(&ab) * ac.norm_squared() + ac.cross(&n) * ab.norm_squared()) / (2.0 * n2);
+    Some((centre, n / n2.sqrt(), (a - centre).norm()))
+}
+
+/// Distance from p to the circle (centre c, unit normal n, radius r).
+pub(crate) fn circle_distance(p: &Vector3<f64>, c: &Vector3<f64>, n: &Vector3<f64>, r: f64) -> f64 {
+    let d = p - c;
+    let h = d.dot(n);
+    let radial = (d - n * h).norm();
+    ((radial - r).powi(2) + h * h).sqrt()
+}
+
+/// Inlier band of the circle fit at a point: a few mm, growing with depth as the D435 noise does.
+pub(crate) fn band(p: &Vector3<f64>) -> f64 {
+    0.002 + 0.004 * p.z * p.z
+}
+
+/// A refined circle on the edge points, before orientation and verification.
+#[derive(Debug, Clone)]
+pub struct CircleFit {
+    /// Centre (m).
+    pub centre: Vector3<f64>,
+    /// Unit plane normal (sign not yet meaningful).
+    pub normal: Vector3<f64>,
+    /// Radius of the edge circle (m): between the lip's inner and outer edges.
+    pub radius: f64,
+    /// Indices of the inlier edge points.
+    pub inliers: Vec<usize>,
+    /// RMS distance of the inliers (m).
+    pub rms: f64,
+    /// RANSAC hypotheses drawn (the number of tests, for the a-contrario count).
+    pub hypotheses: usize,
+}
+
+/// Seeded adaptive RANSAC over the edge points: the best few distinct circles in the prior's radius window,
+/// each refined by PCA of its plane and a Kåsa fit, best first.
+pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<CircleFit> {
+    let pts: Vec<Vector3<f64>> = edges.iter().map(|e| e.p).collect();
+    let r_lo = prior.inner_radius * (1.0 - prior.radius_tolerance);
+    let r_hi = (prior.inner_radius + prior.wall_thickness) * (1.0 + prior.radius_tolerance);
+    if pts.len() < 20 {
+        return Vec::new();
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    // The best hypotheses so far, by count, distinct in centre (> r/4 apart) or radius (> 10 %).
+    let mut best: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)> = Vec::new();
+    let tree: kiddo::ImmutableKdTree<f64, 3> =
+        kiddo::ImmutableKdTree::new_from_slice(&pts.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>());
+    // Hypotheses are scored on at most PROBE_POINTS edge points spread evenly through the list (the refinement
+    // below uses them all): the count ratios between hypotheses are what matters.
+    let stride = pts.len().div_ceil(PROBE_POINTS).max(1);
+    let probe: Vec<Vector3<f64>> = pts.iter().step_by(stride).copied().collect();
+    // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
+    // RANSAC_MIN and at most RANSAC_MAX hypotheses.
+    let mut needed = RANSAC_MAX;
+    let mut it = 0;
+    while it < needed {
+        it += 1;
+        // Local sampling: the second and third points within a rim diameter of the first.
+        let a = pts[rng.random_range(0..pts.len())];
+        let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&[a.x, a.y, a.z], (2.0 * r_hi).powi(2));
+        if near.len() < 3 {
+            continue;
+        }
+        let b = pts[near[rng.random_range(0..near.len())].item as usize];
+        let c = pts[near[rng.random_range(0..near.len())].item as usize];
+        let Some((centre, n, r)) = circle3(&a, &b, &c) else { continue };
+        if r < r_lo || r > r_hi || (b - a).norm() < 0.3 * r || (c - a).norm() < 0.3 * r || (c - b).norm() < 0.3 * r {
+            continue;
+        }
+        let count = probe.iter().filter(|p| circle_distance(p, &centre, &n, r) < band(p)).count();
+        if best.len() == HYPOTHESES_VERIFIED && count <= best[HYPOTHESES_VERIFIED - 1].0 {
+            continue;
+        }
+        let same = best.iter().position(|h| (h.1 - centre).norm() < 0.25 * r && (h.3 - r).abs() < 0.1 * r);
+        match same {
+            Some(k) if best[k].0 >= count => continue,
+            Some(k) => best[k] = (count, centre, n, r),
+            None => best.push((count, centre, n, r)),
+        }
+        best.sort_by(|x, y| y.0.cmp(&x.0));
+        best.truncate(HYPOTHESES_VERIFIED);
+        if best[0].0 == count {
+            let w = (count as f64 / probe.len() as f64).min(0.999);
+            let n_req = ((1.0 - 0.999f64).ln() / (1.0 - w.powi(3)).ln()).ceil();
+            needed = (n_req as usize).clamp(RANSAC_MIN, RANSAC_MAX);
+        }
+    }
+    best.into_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
+}
+
+/// Refines a circle: plane by PCA of the inliers, then the circle in that plane by algebraic least squares; 5 times.
+fn refine(
+    pts: &[Vector3<f64>],
+    mut centre: Vector3<f64>,
+    mut n: Vector3<f64>,
+    mut r: f64,
+    it: usize,
+) -> Option<CircleFit> {
+    let mut inliers: Vec<usize> = Vec::new();
+    for _ in 0..5 {
+        inliers = (0..pts.len()).filter(|&i| circle_distance(&pts[i], &centre, &n, r) < band(&pts[i])).collect();
+        if inliers.len() < 10 {
+            return None;
+        }
+        let m = inliers.iter().map(|&i| pts[i]).sum::<Vector3<f64>>() / inliers.len() as f64;
+        let cov = inliers.iter().fold(Matrix3::zeros(), |acc, &i| acc + (pts[i] - m) * (pts[i] - m).transpose());
+        let se = SymmetricEigen::new(cov);
+        let k = (0..3).min_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j])).unwrap_or(0);
+        let nn = se.eigenvectors.column(k).into_owned();
+        n = if nn.dot(&n) < 0.0 { -nn } else { nn };
+        let (u, v) = tangent_basis(&n);
+        // Kåsa fit: x² + y² + D x + E y + F = 0.
+        let mut ata = Matrix3::zeros();
+        let mut atb = Vector3::zeros();
+        for &i in &inliers {
+            let d = pts[i] - m;
+            let (x, y) = (d.dot(&u), d.dot(&v));
+            let row = Vector3::new(x, y, 1.0);
+            ata += row * row.transpose();
+            atb += row * -(x * x + y * y);
+        }
+        let sol = ata.cholesky()?.solve(&atb);
+        let (cx, cy) = (-sol.x / 2.0, -sol.y / 2.0);
+        r = (cx * cx + cy * cy - sol.z).max(0.0).sqrt();
+        centre = m + u * cx + v * cy;
+    }
+    let rms = (inliers.iter().map(|&i| circle_distance(&pts[i], &centre, &n, r).powi(2)).sum::<f64>()
+        / inliers.len() as f64)
+        .sqrt();
+    Some(CircleFit { centre, normal: n, radius: r, inliers, rms, hypotheses: it })
+}
+
+/// Arc coverage of points about a circle in 10° bins from the x of [`tangent_basis`] of the axis.
+pub(crate) fn arc_bins<'a>(
+    pts: impl IntoIterator<Item = &'a Vector3<f64>>,
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+) -> [bool; 36] {
+    let (u, v) = tangent_basis(axis);
+    let mut bins = [false; 36];
+    for p in pts {
+        let d = p - centre;
+        let ang = d.dot(&v).atan2(d.dot(&u)).to_degrees().rem_euclid(360.0);
+        bins[(ang / 10.0) as usize % 36] = true;
+    }
+    bins
+}
+
+/// Finds the rim: circles by RANSAC, each measured and verified, best first; the first that passes is the rim.
+/// `seed` makes RANSAC deterministic. On failure the best hypothesis' failed test is named.
+pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, NoRim> {
+    let valid = cloud.valid_count();
+    if valid < 200 {
+        return Err(NoRim::TooFewPoints(valid));
+    }
+    let edges = edge_points(cloud);
+    let no_edge = || NoRim::NoCircularEdge {
+        expected_mm: prior.inner_radius * 1e3,
+        tol_pct: prior.radius_tolerance * 100.0,
+        candidates: edges.len(),
+    };
+    let circles = find_circles(&edges, prior, seed);
+    if circles.is_empty() {
+        return Err(no_edge());
+    }
+    let sensor = Sensor::of(cloud);
+    let view = verify::View::new(cloud);
+    let mut first_failure: Option<NoRim> = None;
+    for fit in &circles {
+        let pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
+        let bins0 = arc_bins(pts.iter().copied(), &fit.centre, &fit.normal);
+        let arc = bins0.iter().filter(|b| **b).count() as f64 * 10.0;
+        if arc < 60.0 {
+            first_failure.get_or_insert(NoRim::ArcTooShort(arc));
+            continue;
+        }
+        match verify::verify(&view, &edges, fit, prior, &sensor) {
+            Ok(rim) => return Ok(rim),
+            Err(e) => {
+                // Keep the failure of the best-supported hypothesis.
+                if first_failure.as_ref().is_none_or(|f| matches!(f, NoRim::ArcTooShort(_))) {
+                    first_failure = Some(e);
+                }
+            }
+        }
+    }
+    Err(first_failure.unwrap_or_else(no_edge))
+}

@@ -1,0 +1,472 @@
+//! Verification: a circle on depth edges becomes a rim only on positive, measured evidence. Each test gives a
+//! number, a threshold with a meaning and a score in [0, 1] that is 0.5 at the threshold; the hypothesis'
+//! confidence is the smallest score of the tests that apply, so the default `min_confidence` of 0.5 means "every
+//! test passes".
+//!
+//! - **range**: the depth noise σ(z) at the rim is at most 5 % of its radius (beyond that no circle of that size,
+//!   let alone a lip, is resolved);
+//! - **support**: the a-contrario number of false alarms NFA = N_hypotheses · P[Bin(n, p₀) ≥ k] < 1, with k the
+//!   inliers, n the edge points in the image disk of twice the projected radius and p₀ the share of that disk the
+//!   inlier band covers (Desolneux–Moisan–Morel; the ELSD circle test); and the inliers per pixel of observed arc
+//!   at least 0.5 (a real lip gives 1–4: the outer and the inner edge, two pixels each);
+//! - **fit**: the fit RMS at most 2 σ_e, σ_e² = σ(z)² + pixel² + (t/2)²;
+//! - **interior**: the inner wall behind the exit is a surface of revolution about the fitted axis: a contour ρ(d)
+//!   fits at least half the points in the region, within 3 σ + 1 mm, over at least 40 % of the observed arc (30°
+//!   minimum) in azimuth, with its angle known to 10° (1 σ);
+//! - **free space**: of the camera rays that cross the exit plane inside 0.7 r, at most 20 % stop in the bore
+//!   (inside the wall, from in front of the exit plane down to max(0.25 r, 15 mm) behind it): a lid, a disk, the
+//!   end of a solid cylinder fail;
+//! - **exterior**: of the rays that cross the exit plane just outside the lip (up to 0.3 r beyond it), at most 20 %
+//!   stop on a surface in that plane: a hole in a wall or a flange fails;
+//! - **geometry**: the measured inner radius inside the prior's window; the exit facing the camera (the axis within
+//!   80° of the line of sight; an axis pointing away is a silhouette); the wall not widening with depth (half-angle
+//!   ≥ −5°) and not a floor (≤ 75°).
+//!
+//! Free space and exterior apply only when at least 30 rays cross their region.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use super::measure::{self, ContourFit};
+use super::{CircleFit, EdgePoint, NoRim, Rim, RimPrior, RimQuality, Sensor, arc_bins, band};
+use crate::cloud::{PointCloud, is_finite};
+use crate::geometry::tangent_basis;
+
+/// Default `min_confidence`: every test at or past its threshold.
+pub const DEFAULT_MIN_CONFIDENCE: f64 = 0.5;
+
+/// The verification tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VerifyTest {
+    /// σ(z) / radius.
+    Range,
+    /// log10 of the number of false alarms.
+    SupportNfa,
+    /// Inliers per pixel of observed arc.
+    SupportDensity,
+    /// Fit RMS / σ_e.
+    FitRms,
+    /// Azimuth of the inner wall seen (degrees).
+    InteriorCoverage,
+    /// Share of the region's points on the fitted contour.
+    InteriorFit,
+    /// 1-σ uncertainty of the inner wall's half-angle (degrees).
+    ContourDetermined,
+    /// Share of the rays through the opening that stop in the bore.
+    FreeSpace,
+    /// Share of the rays just outside the lip that stop in the exit plane.
+    Exterior,
+    /// |r / r_prior − 1|.
+    RadiusWindow,
+    /// Cosine between the axis and the line of sight to the camera.
+    FacesCamera,
+    /// Exit half-angle plus 2σ (degrees): the wall must not widen with depth.
+    Contracts,
+    /// Exit half-angle less 2σ (degrees): a wall, not a floor.
+    NotAFloor,
+}
+
+impl VerifyTest {
+    /// Name in messages and summaries.
+    pub fn name(&self) -> &'static str {
+        match self {
+            VerifyTest::Range => "range",
+            VerifyTest::SupportNfa => "support (NFA)",
+            VerifyTest::SupportDensity => "support density",
+            VerifyTest::FitRms => "fit RMS",
+            VerifyTest::InteriorCoverage => "interior coverage",
+            VerifyTest::InteriorFit => "interior fit",
+            VerifyTest::ContourDetermined => "contour determined",
+            VerifyTest::FreeSpace => "free space",
+            VerifyTest::Exterior => "exterior",
+            VerifyTest::RadiusWindow => "radius window",
+            VerifyTest::FacesCamera => "faces the camera",
+            VerifyTest::Contracts => "wall contracts",
+            VerifyTest::NotAFloor => "not a floor",
+        }
+    }
+
+    fn meaning(&self) -> &'static str {
+        match self {
+            VerifyTest::Range => "depth noise / radius",
+            VerifyTest::SupportNfa => "log10 false alarms",
+            VerifyTest::SupportDensity => "inliers per px of arc",
+            VerifyTest::FitRms => "RMS / expected spread",
+            VerifyTest::InteriorCoverage => "degrees of inner wall seen",
+            VerifyTest::InteriorFit => "share of points on a surface of revolution",
+            VerifyTest::ContourDetermined => "1-σ uncertainty of the wall angle (°)",
+            VerifyTest::FreeSpace => "share of rays through the opening blocked",
+            VerifyTest::Exterior => "share of rays outside the lip stopped in the exit plane",
+            VerifyTest::RadiusWindow => "relative radius error to the prior",
+            VerifyTest::FacesCamera => "cos(axis, line of sight)",
+            VerifyTest::Contracts => "exit half-angle + 2σ (°)",
+            VerifyTest::NotAFloor => "exit half-angle − 2σ (°)",
+        }
+    }
+}
+
+/// One test: the measured value against its threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TestOutcome {
+    /// Which test.
+    pub test: VerifyTest,
+    /// Measured value (units in [`VerifyTest`]).
+    pub value: f64,
+    /// Threshold.
+    pub threshold: f64,
+    /// Passes when the value is at most (`true`) or at least (`false`) the threshold.
+    pub at_most: bool,
+    /// Score in [0, 1], 0.5 at the threshold.
+    pub score: f64,
+    /// Whether the test applies to this view (enough rays); a test that does not apply does not count.
+    pub applies: bool,
+}
+
+impl TestOutcome {
+    fn new(test: VerifyTest, value: f64, threshold: f64, scale: f64, at_most: bool) -> Self {
+        let x = if at_most { threshold - value } else { value - threshold };
+        let score = if value.is_finite() { (0.5 + 0.5 * x / scale).clamp(0.0, 1.0) } else { 0.0 };
+        Self { test, value, threshold, at_most, score, applies: true }
+    }
+    /// Whether it passes.
+    pub fn passed(&self) -> bool {
+        self.score >= 0.5
+    }
+}
+
+/// The evidence for a rim: every test and the numbers behind them.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Evidence {
+    /// The tests in order.
+    pub tests: Vec<TestOutcome>,
+    /// RANSAC hypotheses drawn.
+    pub hypotheses: usize,
+    /// Edge points in the image disk of twice the projected radius (n of the NFA).
+    pub edge_points_near: usize,
+    /// Share of that disk the inlier band covers (p₀ of the NFA).
+    pub band_share: f64,
+    /// Rays through the opening, and how many stop in the bore.
+    pub free_space_rays: [usize; 2],
+    /// Rays just outside the lip, and how many stop in the exit plane.
+    pub exterior_rays: [usize; 2],
+}
+
+impl Evidence {
+    /// The smallest score of the tests that apply.
+    pub fn confidence(&self) -> f64 {
+        self.tests.iter().filter(|t| t.applies).map(|t| t.score).fold(1.0, f64::min)
+    }
+    /// The lowest-scoring test that applies.
+    pub fn weakest(&self) -> Option<TestOutcome> {
+        self.tests.iter().filter(|t| t.applies).min_by(|a, b| a.score.total_cmp(&b.score)).copied()
+    }
+}
+
+/// The message of [`NoRim::Unverified`].
+pub fn describe_failure(
+    radius_m: &f64,
+    depth_m: &f64,
+    t: &TestOutcome,
+    confidence: &f64,
+    hint: Option<&str>,
+) -> String {
+    format!(
+        "a circle of radius {:.0} mm at {:.2} m fails the {} test: {} {:.3} where {} {:.3} is needed (confidence {:.2}){}",
+        radius_m * 1e3,
+        depth_m,
+        t.test.name(),
+        t.test.meaning(),
+        t.value,
+        if t.at_most { "≤" } else { "≥" },
+        t.threshold,
+        confidence,
+        hint.map(|h| format!("; {h}")).unwrap_or_default()
+    )
+}
+
+/// The cloud as the verifier reads it.
+pub struct View<'a> {
+    cloud: &'a PointCloud,
+    eye: Vector3<f64>,
+}
+
+impl<'a> View<'a> {
+    /// A view of `cloud` from its viewpoint.
+    pub fn new(cloud: &'a PointCloud) -> Self {
+        Self { cloud, eye: Vector3::from(cloud.viewpoint.map(f64::from)) }
+    }
+    fn points(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        self.cloud
+            .positions
+            .iter()
+            .filter(|p| is_finite(p))
+            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+    }
+}
+
+/// ln P[Bin(n, p) ≥ k].
+fn ln_binomial_tail(n: usize, k: usize, p: f64) -> f64 {
+    if k == 0 || p >= 1.0 {
+        return 0.0;
+    }
+    if k > n || p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if (k as f64) <= n as f64 * p {
+        return 0.0;
+    }
+    let ln_c: f64 = (0..k).map(|j| ((n - j) as f64).ln() - ((j + 1) as f64).ln()).sum();
+    let mut ln_term = ln_c + k as f64 * p.ln() + (n - k) as f64 * (1.0 - p).ln();
+    let (mut acc, first) = (0.0f64, ln_term);
+    let ratio = (p / (1.0 - p)).ln();
+    for j in k..n {
+        acc += (ln_term - first).exp();
+        ln_term += ((n - j) as f64).ln() - ((j + 1) as f64).ln() + ratio;
+        if ln_term - first < -40.0 {
+            break;
+        }
+    }
+    (first + acc.ln()).min(0.0)
+}
+
+/// Support numbers in the image: (n edge points near, band share p₀, expected edge pixels on the observed arc).
+fn image_support(
+    edges: &[EdgePoint],
+    c: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    r: f64,
+    bins: &[bool; 36],
+    fx: f64,
+) -> (usize, f64, f64) {
+    let proj = |p: &Vector3<f64>| [fx * p.x / p.z, fx * p.y / p.z];
+    let (u, v) = tangent_basis(axis);
+    let pc = proj(c);
+    let samples: Vec<Vector3<f64>> =
+        (0..=72).map(|i| (i as f64 * 5f64).to_radians()).map(|a| c + (u * a.cos() + v * a.sin()) * r).collect();
+    let (mut area, mut arc_px, mut rmax) = (0.0, 0.0, 0.0f64);
+    for w in samples.windows(2) {
+        if w[0].z <= 0.0 || w[1].z <= 0.0 {
+            continue;
+        }
+        let (a, b) = (proj(&w[0]), proj(&w[1]));
+        let len = (a[0] - b[0]).hypot(a[1] - b[1]);
+        area += len * 2.0 * band(&w[0]) * fx / w[0].z;
+        let d = w[0] - c;
+        let ang = d.dot(&v).atan2(d.dot(&u)).to_degrees().rem_euclid(360.0);
+        if bins[(ang / 10.0) as usize % 36] {
+            arc_px += len;
+        }
+        rmax = rmax.max((a[0] - pc[0]).hypot(a[1] - pc[1]));
+    }
+    let big = 2.0 * rmax;
+    let n = edges
+        .iter()
+        .filter(|e| e.p.z > 0.0)
+        .filter(|e| {
+            let q = proj(&e.p);
+            (q[0] - pc[0]).hypot(q[1] - pc[1]) < big
+        })
+        .count();
+    let disk = std::f64::consts::PI * big * big;
+    (n, if disk > 0.0 { (area / disk).min(1.0) } else { 1.0 }, arc_px)
+}
+
+/// Verifies a circle: orients it, measures the wall, runs every test. The rim on success, else the weakest test.
+pub fn verify(
+    view: &View,
+    edges: &[EdgePoint],
+    fit: &CircleFit,
+    prior: &RimPrior,
+    sensor: &Sensor,
+) -> Result<Rim, NoRim> {
+    let c = fit.centre;
+    let r_edge = fit.radius;
+    let z = c.z.max(1e-3);
+    let sigma = sensor.sigma(z);
+    let pix = sensor.pixel(z);
+    // Axis out of the exit: the bell lies behind the exit plane, so more points sit inside the circle on that side.
+    let mut n = fit.normal;
+    let (mut ahead, mut behind) = (0usize, 0usize);
+    for p in view.points() {
+        let d = p - c;
+        let h = d.dot(&n);
+        if h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge {
+            if h > 0.0 {
+                ahead += 1;
+            } else {
+                behind += 1;
+            }
+        }
+    }
+    if ahead > behind {
+        n = -n;
+    }
+    // The lip: edge points near the circle's plane within a wall's reach of it, classified inner or outer.
+    let reach = (0.012 + band(&c)).min(0.15 * r_edge);
+    let lip: Vec<usize> = (0..edges.len())
+        .filter(|&i| {
+            let d = edges[i].p - c;
+            let h = d.dot(&n);
+            h.abs() < band(&edges[i].p) && ((d - n * h).norm() - r_edge).abs() < reach
+        })
+        .collect();
+    let lip_fit = CircleFit { inliers: lip, ..fit.clone() };
+    let (mut outer, mut inner) = measure::lip_radii(edges, &lip_fit, &n, sensor);
+    let contour = measure::fit_contour(view.cloud, &c, &n, r_edge, sensor);
+    let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle);
+    let r_in = wall.inner_radius;
+
+    let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
+    let bins = arc_bins(inlier_pts.iter().copied(), &c, &n);
+    let arc = bins.iter().filter(|b| **b).count() as f64 * 10.0;
+    let (n_near, p0, arc_px) = image_support(edges, &c, &n, r_edge, &bins, sensor.fx);
+    let k = fit.inliers.len();
+    let log10_nfa = (fit.hypotheses.max(1) as f64).log10() + ln_binomial_tail(n_near, k, p0) / std::f64::consts::LN_10;
+
+    let mut tests = Vec::new();
+    use VerifyTest as T;
+    tests.push(TestOutcome::new(T::Range, sigma / r_edge, 0.05, 0.05, true));
+    tests.push(TestOutcome::new(T::SupportNfa, log10_nfa, 0.0, 10.0, true));
+    tests.push(TestOutcome::new(T::SupportDensity, k as f64 / arc_px.max(1.0), 0.5, 0.5, false));
+    let sigma_e = (sigma * sigma + pix * pix + (0.5 * wall.thickness).powi(2)).sqrt();
+    tests.push(TestOutcome::new(T::FitRms, fit.rms / sigma_e, 2.0, 2.0, true));
+    let needed = (0.4 * arc).max(30.0);
+    let (coverage, fit_share) =
+        contour.map_or((0.0, 0.0), |k| (k.coverage_deg, k.points as f64 / k.region_points as f64));
+    tests.push(TestOutcome::new(T::InteriorCoverage, coverage, needed, needed, false));
+    let mut interior_fit = TestOutcome::new(T::InteriorFit, fit_share, 0.5, 0.5, false);
+    if let Some(k) = &contour
+        && k.rms > 3.0 * (sigma * sigma + pix * pix).sqrt() + 0.001
+    {
+        interior_fit.score = interior_fit.score.min(0.49);
+    }
+    tests.push(interior_fit);
+    // A surface of revolution must be determined: its angle known to 10° (1 σ), or the wall tests below say nothing.
+    let sa = contour.map_or(f64::INFINITY, |k| k.half_angle_sigma_deg);
+    tests.push(TestOutcome::new(T::ContourDetermined, sa, 10.0, 10.0, true));
+
+    // Free space and exterior along the camera rays.
+    let eye = view.eye;
+    let wall_at = |d: f64| contour.as_ref().map_or(r_in, |k: &ContourFit| k.radius_at(d.clamp(0.0, k.depth_range[1])));
+    let d_free = (0.25 * r_in).max(0.015);
+    let margin = (3.0 * (sigma * sigma + pix * pix).sqrt()).max(0.05 * r_in);
+    let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
+    let (ext_lo, ext_hi) = (wall.outer_radius + m_ext, wall.outer_radius + m_ext + 0.3 * r_in);
+    let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
+    let (mut rays_in, mut blocked, mut rays_out, mut stopped) = (0usize, 0usize, 0usize, 0usize);
+    let ce = (c - eye).dot(&n);
+    for p in view.points() {
+        let dir = p - eye;
+        let den = dir.dot(&n);
+        if den.abs() < 1e-9 {
+            continue;
+        }
+        let s = ce / den;
+        if s <= 0.0 {
+            continue;
+        }
+        let q = eye + dir * s - c;
+        let rho_q = (q - n * q.dot(&n)).norm();
+        let dp = p - c;
+        let d = -dp.dot(&n);
+        let rho_p = (dp + n * d).norm();
+        if rho_q < 0.7 * r_in {
+            rays_in += 1;
+            if d < d_free && rho_p < wall_at(d.max(0.0)) - margin {
+                blocked += 1;
+            }
+        } else if rho_q > ext_lo && rho_q < ext_hi {
+            rays_out += 1;
+            if d.abs() <= plane_band && rho_p > ext_lo && rho_p < ext_hi {
+                stopped += 1;
+            }
+        }
+    }
+    let mut free = TestOutcome::new(T::FreeSpace, blocked as f64 / rays_in.max(1) as f64, 0.2, 0.2, true);
+    free.applies = rays_in >= 30;
+    tests.push(free);
+    let mut ext = TestOutcome::new(T::Exterior, stopped as f64 / rays_out.max(1) as f64, 0.2, 0.2, true);
+    ext.applies = rays_out >= 30;
+    tests.push(ext);
+
+    let tol = prior.radius_tolerance;
+    tests.push(TestOutcome::new(T::RadiusWindow, (r_in / prior.inner_radius - 1.0).abs(), tol, tol, true));
+    let facing = n.dot(&(eye - c).normalize());
+    tests.push(TestOutcome::new(T::FacesCamera, facing, 80f64.to_radians().cos(), 0.17, false));
+    // The half-angle's 2σ bounds: a wall fails only when it widens (or lies flat) beyond its uncertainty.
+    let (alpha_hi, alpha_lo) = contour.map_or((f64::NAN, f64::NAN), |k| {
+        (k.half_angle_deg + 2.0 * k.half_angle_sigma_deg, k.half_angle_deg - 2.0 * k.half_angle_sigma_deg)
+    });
+    let mut contracts = TestOutcome::new(T::Contracts, alpha_hi, -5.0, 5.0, false);
+    let mut floor = TestOutcome::new(T::NotAFloor, alpha_lo, 75.0, 15.0, true);
+    // Without a contour the interior tests have already failed; these two have nothing to say.
+    contracts.applies = contour.is_some();
+    floor.applies = contour.is_some();
+    tests.push(contracts);
+    tests.push(floor);
+
+    let evidence = Evidence {
+        tests,
+        hypotheses: fit.hypotheses,
+        edge_points_near: n_near,
+        band_share: p0,
+        free_space_rays: [rays_in, blocked],
+        exterior_rays: [rays_out, stopped],
+    };
+    let confidence = evidence.confidence();
+    if confidence < prior.min_confidence {
+        let failed = evidence.weakest().expect("tests always apply");
+        return Err(NoRim::Unverified {
+            radius_m: r_in,
+            depth_m: (c - eye).norm(),
+            failed,
+            confidence,
+            evidence: Box::new(evidence),
+            hint: None,
+        });
+    }
+    let quality = if arc >= 180.0 && fit.rms <= 0.0015 + sigma {
+        RimQuality::Good
+    } else if arc >= 90.0 {
+        RimQuality::Fair
+    } else {
+        RimQuality::Poor
+    };
+    Ok(Rim {
+        center: c.into(),
+        axis: n.into(),
+        radius: r_in,
+        wall_thickness: wall.thickness,
+        exit_half_angle_deg: contour.map(|k| k.half_angle_deg),
+        wall,
+        inliers: k,
+        arc_coverage_deg: arc,
+        fit_rms: fit.rms,
+        quality,
+        evidence,
+        confidence,
+        arc_bins: bins,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn binomial_tail_matches_small_cases() {
+        // P[Bin(3, 0.5) ≥ 2] = 0.5; P[Bin(10, 0.1) ≥ 10] = 1e-10.
+        assert!((ln_binomial_tail(3, 2, 0.5) - 0.5f64.ln()).abs() < 1e-12);
+        assert!((ln_binomial_tail(10, 10, 0.1) / std::f64::consts::LN_10 + 10.0).abs() < 1e-9);
+        assert_eq!(ln_binomial_tail(100, 5, 0.2), 0.0);
+    }
+
+    #[test]
+    fn scores_are_one_half_at_the_threshold() {
+        let t = TestOutcome::new(VerifyTest::FreeSpace, 0.2, 0.2, 0.2, true);
+        assert!((t.score - 0.5).abs() < 1e-12 && t.passed());
+        assert_eq!(TestOutcome::new(VerifyTest::FreeSpace, 0.5, 0.2, 0.2, true).score, 0.0);
+        assert_eq!(TestOutcome::new(VerifyTest::Contracts, f64::NAN, -5.0, 5.0, false).score, 0.0);
+    }
+}
