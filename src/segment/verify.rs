@@ -220,8 +220,11 @@ fn ln_binomial_tail(n: usize, k: usize, p: f64) -> f64 {
     let mut ln_term = ln_c + k as f64 * p.ln() + (n - k) as f64 * (1.0 - p).ln();
     let (mut acc, first) = (0.0f64, ln_term);
     let ratio = (p / (1.0 - p)).ln();
-    for j in k..n {
+    for j in k..=n {
         acc += (ln_term - first).exp();
+        if j == n {
+            break;
+        }
         ln_term += ((n - j) as f64).ln() - ((j + 1) as f64).ln() + ratio;
         if ln_term - first < -40.0 {
             break;
