@@ -165,6 +165,15 @@ struct SynthArgs {
     /// Nozzle contour; default: the target model's.
     #[arg(long, value_enum)]
     profile: Option<ProfileArg>,
+    /// Wall thickness of the rendered nozzle (m); default: the model's (the truth file records what was drawn).
+    #[arg(long)]
+    wall_thickness: Option<f64>,
+    /// Contour angle at the exit of the rendered nozzle (degrees): a cone's half-angle or a bell's exit angle.
+    #[arg(long)]
+    exit_angle_deg: Option<f64>,
+    /// A scene with a circular edge but no open nozzle, sized by the target's exit radius (truth: no rim).
+    #[arg(long, value_enum)]
+    scene: Option<nozzle_grasp::synth::Distractor>,
     /// Camera distance to the rim centre (or to the rim point with --closeup) (m); default: seeded, 2.5–5 exit
     /// radii (0.3–0.5 m close-up).
     #[arg(long)]
@@ -728,6 +737,12 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         };
         target = target.with_profile(profile).map_err(|e| input_failure(format!("--profile: {e}")))?;
     }
+    if a.wall_thickness.is_some_and(|w| !(w > 0.0 && w < 0.1)) {
+        return Err(input_failure("--wall-thickness must be in (0, 0.1) m".into()));
+    }
+    target = target
+        .with_contour(a.wall_thickness, a.exit_angle_deg.map(f64::to_radians))
+        .map_err(|e| input_failure(format!("--wall-thickness/--exit-angle-deg: {e}")))?;
     let resolution = match a.resolution.as_str() {
         "848x480" => (848, 480),
         "1280x720" => (1280, 720),
@@ -753,8 +768,30 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         seed: a.seed,
         sensor: SensorModel { artefacts: !a.clean, ..Default::default() },
     };
-    let scene = synth::render(&params);
     let prefix = a.output.to_string_lossy().to_string();
+    if let Some(kind) = a.scene {
+        let scene = synth::render_distractor(kind, &params);
+        let (w, h) = resolution;
+        let mut cloud = scene.cloud();
+        cloud::filter::remove_invalid(&mut cloud);
+        cloud::io::write_ply(Path::new(&format!("{prefix}.ply")), &cloud, &[])?;
+        cloud::io::write_depth_png(Path::new(&format!("{prefix}-depth.png")), &scene.depth, w, h)?;
+        let intr = serde_json::to_string_pretty(&scene.intrinsics).expect("serialisable");
+        std::fs::write(format!("{prefix}-intrinsics.json"), intr)
+            .map_err(|e| input_failure(format!("{prefix}-intrinsics.json: cannot write: {e}")))?;
+        let truth = serde_json::json!({ "negative": kind, "rim": null, "target": params.target.name,
+            "note": "a circular edge but no open nozzle: a planner must find no rim", "distance": distance,
+            "tilt_deg": tilt, "seed": a.seed, "intrinsics": scene.intrinsics });
+        std::fs::write(format!("{prefix}.negative.json"), serde_json::to_string_pretty(&truth).expect("json"))
+            .map_err(|e| input_failure(format!("{prefix}.negative.json: cannot write: {e}")))?;
+        println!(
+            "{prefix}: {kind:?} sized for {} at {distance:.3} m, tilt {tilt:.1} deg: {} points",
+            params.target.name,
+            cloud.len()
+        );
+        return Ok(());
+    }
+    let scene = synth::render(&params);
     let mut cloud = scene.cloud();
     let organized = cloud.clone();
     cloud::filter::remove_invalid(&mut cloud);

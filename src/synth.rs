@@ -524,3 +524,197 @@ fn gaussian(rng: &mut impl Rng) -> f64 {
     let u2: f64 = rng.random_range(0.0..1.0);
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
+
+/// Scenes with a circular edge but no open nozzle: what a planner that trusts circles would grasp by mistake.
+/// Each is sized by the target's exit radius r and wall t and posed like a nozzle (its "exit" facing the camera,
+/// tilted), with the same sensor artefacts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Distractor {
+    /// A 10 mm plate with a hole of radius r.
+    HoleInWall,
+    /// A closed can of radius r + t with its lid recessed 3 mm below the rim.
+    ClosedCan,
+    /// A 5 mm disk of radius r + t.
+    Disk,
+    /// A torus (ring) of inner radius r, tube radius 0.2 r: a circle with nothing behind it.
+    Torus,
+    /// An upturned bowl: a dome with a foot ring of radius r on top.
+    UpturnedBowl,
+    /// Three boxes of the rim's size.
+    Boxes,
+    /// Boxes, balls and a lying cylinder.
+    Clutter,
+}
+
+/// Every distractor.
+pub const DISTRACTORS: [Distractor; 7] = [
+    Distractor::HoleInWall,
+    Distractor::ClosedCan,
+    Distractor::Disk,
+    Distractor::Torus,
+    Distractor::UpturnedBowl,
+    Distractor::Boxes,
+    Distractor::Clutter,
+];
+
+fn sdf_box(p: &Vector3<f64>, c: Vector3<f64>, h: Vector3<f64>) -> f64 {
+    let q = (p - c).abs() - h;
+    q.map(|x| x.max(0.0)).norm() + q.max().min(0.0)
+}
+
+/// A capped cylinder about z: radius r, z in [z0, z1].
+fn sdf_cyl(p: &Vector3<f64>, r: f64, z0: f64, z1: f64) -> f64 {
+    let d = [p.xy().norm() - r, (p.z - 0.5 * (z0 + z1)).abs() - 0.5 * (z1 - z0)];
+    d[0].max(d[1]).min(0.0) + (d[0].max(0.0).hypot(d[1].max(0.0)))
+}
+
+fn distractor_sdf(kind: Distractor, r: f64, t: f64, p: &Vector3<f64>) -> f64 {
+    match kind {
+        Distractor::HoleInWall => {
+            sdf_box(p, Vector3::new(0.0, 0.0, -0.005), Vector3::new(3.0 * r, 3.0 * r, 0.005)).max(r - p.xy().norm())
+        }
+        Distractor::ClosedCan => sdf_cyl(p, r + t, -1.5 * r, 0.0).max(-sdf_cyl(p, r, -0.003, 0.01)),
+        Distractor::Disk => sdf_cyl(p, r + t, -0.005, 0.0),
+        Distractor::Torus => {
+            let a = 0.2 * r;
+            (p.xy().norm() - (r + a)).hypot(p.z + a) - a
+        }
+        Distractor::UpturnedBowl => {
+            let rs = 2.0 * r;
+            let foot = sdf_cyl(p, r + t, -0.008, 0.0).max(-sdf_cyl(p, r, -0.02, 0.01));
+            let dome = ((p - Vector3::new(0.0, 0.0, -0.008 - rs)).norm() - rs).max(-0.008 - 0.5 * rs - p.z);
+            foot.min(dome)
+        }
+        Distractor::Boxes => [(-1.2, 0.0, 0.0), (0.3, 0.8, -0.4), (0.9, -0.7, -0.2)]
+            .iter()
+            .map(|&(x, y, z)| sdf_box(p, Vector3::new(x * r, y * r, z * r - 0.4 * r), Vector3::repeat(0.4 * r)))
+            .fold(f64::INFINITY, f64::min),
+        Distractor::Clutter => {
+            let b = sdf_box(p, Vector3::new(-r, 0.3 * r, -0.5 * r), Vector3::new(0.5 * r, 0.3 * r, 0.5 * r));
+            let s1 = (p - Vector3::new(0.6 * r, -0.6 * r, -0.4 * r)).norm() - 0.4 * r;
+            let s2 = (p - Vector3::new(0.2 * r, 0.9 * r, -0.3 * r)).norm() - 0.3 * r;
+            // A cylinder lying on its side (axis along x): its round end faces sideways.
+            let q = Vector3::new(p.y - 0.0, p.z + 0.9 * r, p.x - 0.4 * r);
+            let c = sdf_cyl(&q, 0.35 * r, -0.8 * r, 0.8 * r);
+            b.min(s1).min(s2).min(c)
+        }
+    }
+}
+
+/// Renders a distractor scene posed as `p` would pose the target (its exit plane where the rim would be).
+pub fn render_distractor(kind: Distractor, p: &SynthParams) -> Scene {
+    let t = &p.target;
+    let (r, wt) = (t.nozzle.exit_radius, t.nozzle.wall_thickness);
+    let (w, h) = p.resolution;
+    let intr = d435_intrinsics(w, h);
+    let back = -Vector3::z();
+    let tilt_axis = Vector3::new(p.tilt_azimuth.cos(), p.tilt_azimuth.sin(), 0.0);
+    let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * back;
+    let (x_n, y_n) = crate::geometry::tangent_basis(&axis_cam);
+    let rot = Matrix3::from_columns(&[x_n, y_n, axis_cam]);
+    let translation = if p.closeup {
+        Vector3::new(0.0, 0.0, p.distance) - rot * Vector3::new(r + 0.5 * wt, 0.0, 0.0)
+    } else {
+        Vector3::new(0.0, 0.0, p.distance)
+    };
+    let rot_t = rot.transpose();
+    let origin = rot_t * (-translation);
+    let wall_z = translation.z + 1.0;
+    let mut depth_m = vec![f64::NAN; w * h];
+    let mut labels = vec![label::NONE; w * h];
+    let mut normals = vec![Vector3::zeros(); w * h];
+    let mut clean = vec![[f64::NAN; 3]; w * h];
+    let reach = 6.0 * r + 0.1;
+    for v in 0..h {
+        for u in 0..w {
+            let d_cam = Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0).normalize();
+            let mut best = (f64::INFINITY, label::NONE, Vector3::zeros());
+            if p.background != Background::None && d_cam.z > 0.0 {
+                best = (wall_z / d_cam.z, label::BACKGROUND, -Vector3::z());
+            }
+            if p.background == Background::Lab && d_cam.y > 0.0 && 0.6 / d_cam.y < best.0 {
+                best = (0.6 / d_cam.y, label::BACKGROUND, -Vector3::y());
+            }
+            let d_n = rot_t * d_cam;
+            // Sphere tracing from where the ray enters the ball of `reach` about the object.
+            let oc = origin.dot(&d_n);
+            let disc = oc * oc - (origin.norm_squared() - reach * reach);
+            if disc > 0.0 {
+                let (mut s, s_end) = ((-oc - disc.sqrt()).max(0.0), (-oc + disc.sqrt()).min(best.0));
+                for _ in 0..400 {
+                    if s > s_end {
+                        break;
+                    }
+                    let q = origin + d_n * s;
+                    let f = distractor_sdf(kind, r, wt, &q);
+                    if f < 1e-5 {
+                        let e = 1e-5;
+                        let g = |dx: Vector3<f64>| {
+                            distractor_sdf(kind, r, wt, &(q + dx)) - distractor_sdf(kind, r, wt, &(q - dx))
+                        };
+                        let nrm = Vector3::new(g(Vector3::x() * e), g(Vector3::y() * e), g(Vector3::z() * e));
+                        best = (s, label::CASE, rot * nrm.normalize());
+                        break;
+                    }
+                    s += f.max(2e-5);
+                }
+            }
+            if best.0.is_finite() {
+                let i = v * w + u;
+                let pt = d_cam * best.0;
+                depth_m[i] = pt.z;
+                labels[i] = best.1;
+                normals[i] = best.2;
+                clean[i] = [pt.x, pt.y, pt.z];
+            }
+        }
+    }
+    let depth = apply_sensor(&depth_m, &labels, &normals, &intr, &p.sensor, p.seed, w, h);
+    let mut scene = render_truthless(p, rot, translation, intr);
+    scene.depth = depth;
+    scene.labels = labels;
+    scene.clean = clean;
+    scene
+}
+
+/// A scene shell with the pose's truth filled as for a nozzle (the caller overwrites the images).
+fn render_truthless(p: &SynthParams, rot: Matrix3<f64>, translation: Vector3<f64>, intr: Intrinsics) -> Scene {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+    let n = &p.target.nozzle;
+    Scene {
+        depth: Vec::new(),
+        labels: Vec::new(),
+        clean: Vec::new(),
+        intrinsics: intr,
+        truth: Truth {
+            target: p.target.name.clone(),
+            rim: RimTruth {
+                center: translation.into(),
+                axis: (rot * Vector3::z()).into(),
+                inner_radius: n.exit_radius,
+                outer_radius: n.exit_radius + n.wall_thickness,
+                wall_thickness: n.wall_thickness,
+                exit_half_angle_deg: 0.0,
+            },
+            nozzle_to_camera: PoseTruth {
+                rotation: std::array::from_fn(|r| std::array::from_fn(|c| rot[(r, c)])),
+                translation: translation.into(),
+                quaternion_xyzw: [q.i, q.j, q.k, q.w],
+            },
+            intrinsics: intr,
+            counts: Default::default(),
+            params: ParamsTruth {
+                profile: n.profile,
+                distance: p.distance,
+                tilt_deg: p.tilt.to_degrees(),
+                closeup: p.closeup,
+                background: p.background,
+                seed: p.seed,
+                sensor: p.sensor,
+            },
+        },
+        rotation: rot,
+        translation,
+    }
+}

@@ -329,6 +329,24 @@ impl Target {
         Ok(t)
     }
 
+    /// The target with another wall thickness (m) and contour angle at the exit (rad): for a cone the throat moves to
+    /// give that half-angle, for a bell the exit angle changes. Mass properties are kept. For scenes whose nozzle
+    /// departs from its model file.
+    pub fn with_contour(&self, wall_thickness: Option<f64>, exit_angle: Option<f64>) -> Result<Self, String> {
+        let mut t = self.clone();
+        if let Some(w) = wall_thickness {
+            t.nozzle.wall_thickness = w;
+        }
+        if let Some(a) = exit_angle {
+            t.nozzle.exit_half_angle = a;
+            if t.nozzle.profile == NozzleProfile::Cone {
+                t.nozzle.throat_radius = t.nozzle.exit_radius - t.nozzle.length * a.tan();
+            }
+        }
+        t.nozzle.validate()?;
+        Ok(t)
+    }
+
     /// The target with its exit geometry replaced by measured values: inner radius `exit_radius` (m), wall
     /// `wall_thickness` (m) and the contour near the exit, ρ(d) = r − tan(α)·d + c·d² (α = `half_angle` in rad, c =
     /// `curvature` in 1/m). A bell of that exit angle and curvature when one fits the model's length (shortened if

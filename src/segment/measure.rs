@@ -35,6 +35,8 @@ pub struct ContourFit {
     pub half_angle_sigma_deg: f64,
     /// c (1/m): the contour's curvature term (0 for a cone).
     pub curvature: f64,
+    /// The wall's angle at the deepest fitted depth (degrees), and its 1-σ uncertainty.
+    pub deep_half_angle_deg: [f64; 2],
     /// Depth range of the points used, below the exit plane (m).
     pub depth_range: [f64; 2],
     /// Points used (after outlier removal).
@@ -209,12 +211,16 @@ pub fn fit_contour(
     }
     let cov = ata.try_inverse()? * (rms * rms);
     let b = sol.y;
+    // tan α(d1) = b − 2 c d1; its variance from the fit's covariance (b and c).
+    let slope = b - 2.0 * sol.z * d1;
+    let var = cov[(1, 1)] + 4.0 * d1 * d1 * cov[(2, 2)] - 4.0 * d1 * cov[(1, 2)];
     Some(ContourFit {
         radius_at_exit: sol.x,
         radius_sigma: cov[(0, 0)].max(0.0).sqrt(),
         half_angle_deg: b.atan().to_degrees(),
         half_angle_sigma_deg: (cov[(1, 1)].max(0.0).sqrt() / (1.0 + b * b)).to_degrees(),
         curvature: sol.z,
+        deep_half_angle_deg: [slope.atan().to_degrees(), (var.max(0.0).sqrt() / (1.0 + slope * slope)).to_degrees()],
         depth_range: [d0, d1],
         points: n,
         region_points,

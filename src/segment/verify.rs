@@ -20,7 +20,7 @@
 //!   stop on a surface in that plane: a hole in a wall or a flange fails;
 //! - **geometry**: the measured inner radius inside the prior's window; the exit facing the camera (the axis within
 //!   80° of the line of sight; an axis pointing away is a silhouette); the wall not widening with depth (half-angle
-//!   ≥ −5°) and not a floor (≤ 75°).
+//!   + 2σ ≥ −5° at the exit, ≥ −10° at the deepest fitted depth: real pots bulge a little, a torus turns −20°) and not a floor (half-angle − 2σ ≤ 75°).
 //!
 //! Free space and exterior apply only when at least 30 rays cross their region.
 
@@ -398,8 +398,14 @@ pub fn verify(
     let facing = n.dot(&(eye - c).normalize());
     tests.push(TestOutcome::new(T::FacesCamera, facing, 80f64.to_radians().cos(), 0.17, false));
     // The half-angle's 2σ bounds: a wall fails only when it widens (or lies flat) beyond its uncertainty.
+    // "Contracts" holds at the exit and (5° more loosely) at the deepest fitted depth: a ring (torus) turns outward
+    // below its waist.
     let (alpha_hi, alpha_lo) = contour.map_or((f64::NAN, f64::NAN), |k| {
-        (k.half_angle_deg + 2.0 * k.half_angle_sigma_deg, k.half_angle_deg - 2.0 * k.half_angle_sigma_deg)
+        let [deep, deep_s] = k.deep_half_angle_deg;
+        (
+            (k.half_angle_deg + 2.0 * k.half_angle_sigma_deg).min(deep + 2.0 * deep_s + 5.0),
+            k.half_angle_deg - 2.0 * k.half_angle_sigma_deg,
+        )
     });
     let mut contracts = TestOutcome::new(T::Contracts, alpha_hi, -5.0, 5.0, false);
     let mut floor = TestOutcome::new(T::NotAFloor, alpha_lo, 75.0, 15.0, true);

@@ -1,0 +1,300 @@
+//! Rim verification and the measured wall (issue 12): no grasp on scenes without an open nozzle (synthetic
+//! distractors, real negatives), no rim with a wrong target, real positives found where the shared README puts them,
+//! and nozzles whose wall and contour differ from their model file measured and grasped on the true wall.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nozzle_grasp::cloud::{self, PointCloud};
+use nozzle_grasp::eval::grasp_error;
+use nozzle_grasp::gripper::Gripper;
+use nozzle_grasp::models::{self, NozzleProfile, Target};
+use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
+use nozzle_grasp::segment::{NoRim, Source};
+use nozzle_grasp::synth::{self, Background, DISTRACTORS, SensorModel, SynthParams};
+
+const REAL: &str = "../shared/real";
+
+fn cfg(target: &Target) -> PlanConfig {
+    PlanConfig::new(target.clone(), Gripper::load("robotiq-2f85").unwrap())
+}
+
+fn params(target: Target, distance: f64, tilt_deg: f64, closeup: bool, bg: Background, seed: u64) -> SynthParams {
+    SynthParams {
+        target,
+        distance,
+        tilt: tilt_deg.to_radians(),
+        tilt_azimuth: 0.4 + seed as f64,
+        closeup,
+        background: bg,
+        resolution: (848, 480),
+        seed,
+        sensor: SensorModel::default(),
+    }
+}
+
+fn targets() -> Vec<Target> {
+    ["star13b", "star24c", "star48b"].iter().map(|n| models::target(n).unwrap()).collect()
+}
+
+/// Plans every distractor for every built-in target; returns how many got a grasp (should be none).
+fn distractors(tilt: f64, bg: Background, closeup: bool, seed: u64) -> usize {
+    let mut grasps = 0;
+    for t in targets() {
+        for kind in DISTRACTORS {
+            let d = if closeup { 0.4 } else { 4.0 * t.nozzle.exit_radius };
+            let scene = synth::render_distractor(kind, &params(t.clone(), d, tilt, closeup, bg, seed));
+            match plan(&scene.cloud(), &cfg(&t)) {
+                Ok(p) => {
+                    grasps += 1;
+                    eprintln!("{kind:?} as {}: a rim of {:.1} mm and a grasp", t.name, p.rim.radius * 1e3)
+                }
+                Err(e) => eprintln!("{kind:?} as {}: {e}", t.name),
+            }
+        }
+    }
+    grasps
+}
+
+#[test]
+fn no_distractor_gets_a_grasp() {
+    assert_eq!(distractors(30.0, Background::Lab, false, 3), 0);
+}
+
+#[test]
+#[ignore = "slow: 42 more distractor scenes (cargo test --release -- --ignored)"]
+fn no_distractor_gets_a_grasp_in_other_views() {
+    assert_eq!(distractors(12.0, Background::None, false, 8) + distractors(40.0, Background::Wall, true, 9), 0);
+}
+
+#[test]
+fn every_sample_with_a_wrong_target_has_no_rim() {
+    for entry in std::fs::read_dir("data").unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        if !name.ends_with("-depth.png") {
+            continue;
+        }
+        let cloud = cloud::io::read(&path, None).unwrap();
+        let right = name.split('-').next().unwrap();
+        for t in ["star13b", "star24c", "star48b"] {
+            let r = plan(&cloud, &cfg(&models::target(t).unwrap()));
+            if t == right {
+                assert!(r.is_ok(), "{name} as {t}: {}", r.unwrap_err());
+            } else {
+                assert!(
+                    matches!(r, Err(PlanError::NoRim(_))),
+                    "{name} as {t}: expected no rim, got {:?}",
+                    r.map(|p| p.rim.radius)
+                );
+            }
+        }
+    }
+}
+
+fn container(name: &str) -> Target {
+    models::target(&format!("tests/targets/{name}.toml")).unwrap()
+}
+
+fn read_real(rel: &str) -> Option<PointCloud> {
+    let p = Path::new(REAL).join(rel);
+    if !p.exists() {
+        panic!("{}: the real scans must be beside the checkout (../shared/real)", p.display());
+    }
+    Some(cloud::io::read(&p, None).unwrap())
+}
+
+#[test]
+fn real_open_containers_are_found_where_the_readme_puts_them() {
+    // (file, target, README centre in m)
+    let cases = [
+        ("6dof_graspnet/red_mug-depth.png", "cup", [0.034, -0.020, 0.465]),
+        ("6dof_graspnet/green_bowl-depth.png", "bowl", [0.020, -0.011, 0.485]),
+        ("6dof_graspnet/white_bowl-depth.png", "bowl", [0.054, 0.025, 0.522]),
+        ("6dof_graspnet/white_bowl_view2-depth.png", "bowl", [0.056, 0.002, 0.528]),
+        ("mosd/learn33.pcd", "bowl", [-0.300, 0.005, 0.881]),
+        ("mosd/learn34.pcd", "bowl", [0.055, 0.144, 0.681]),
+        ("mosd/learn36.pcd", "pot", [0.041, 0.089, 0.736]),
+        ("mosd/learn37.pcd", "pot", [0.098, 0.092, 0.733]),
+        ("mosd/learn38.pcd", "pot", [0.098, 0.092, 0.733]),
+        ("mosd/learn39.pcd", "cup", [-0.076, 0.157, 0.636]),
+    ];
+    for (file, t, c) in cases {
+        let cloud = read_real(file).unwrap();
+        let rim = match plan(&cloud, &cfg(&container(t))) {
+            Ok(p) => p.rim,
+            Err(PlanError::NoGrasp { rim, .. }) => *rim,
+            Err(e) => panic!("{file} as {t}: {e}"),
+        };
+        let e =
+            ((rim.center[0] - c[0]).powi(2) + (rim.center[1] - c[1]).powi(2) + (rim.center[2] - c[2]).powi(2)).sqrt();
+        eprintln!(
+            "{file} as {t}: centre {:.1} mm from the README's, r {:.1} mm, confidence {:.2}",
+            e * 1e3,
+            rim.radius * 1e3,
+            rim.confidence
+        );
+        assert!(e < 0.010, "{file}: centre {:.1} mm off", e * 1e3);
+        assert!(rim.confidence >= 0.5 && rim.confidence <= 1.0);
+    }
+}
+
+/// Points within `r` of each centre made invalid: the scene without its open containers.
+fn mask(mut cloud: PointCloud, centres: &[([f32; 3], f32)]) -> PointCloud {
+    for p in cloud.positions.iter_mut() {
+        if centres.iter().any(|(c, r)| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2) < r * r) {
+            *p = [f32::NAN; 3];
+        }
+    }
+    cloud
+}
+
+#[test]
+fn real_negatives_get_no_grasp_with_any_plausible_target() {
+    let mut scenes: Vec<(String, PointCloud)> = Vec::new();
+    for f in [
+        "6dof_graspnet/closed_tin-depth.png",
+        "negatives/capture0001.pcd",
+        "negatives/capture0002.pcd",
+        "negatives/capture0003.pcd",
+    ] {
+        scenes.push((f.into(), read_real(f).unwrap()));
+    }
+    // mOSD scenes with their open containers cut out: tins, lidded pots, an upturned bowl, the table.
+    let open: [(&str, &[([f32; 3], f32)]); 5] = [
+        (
+            "mosd/learn33.pcd",
+            &[([-0.300, 0.005, 0.881], 0.15), ([0.110, 0.094, 0.744], 0.09), ([0.218, 0.017, 0.847], 0.09)],
+        ),
+        ("mosd/learn34.pcd", &[([0.055, 0.144, 0.681], 0.15)]),
+        ("mosd/learn37.pcd", &[([0.098, 0.092, 0.733], 0.16)]),
+        ("mosd/learn38.pcd", &[([0.098, 0.092, 0.733], 0.16)]),
+        ("mosd/learn39.pcd", &[([-0.076, 0.157, 0.636], 0.09), ([-0.079, 0.049, 0.807], 0.09)]),
+    ];
+    for (f, c) in open {
+        scenes.push((format!("{f} (open containers cut out)"), mask(read_real(f).unwrap(), c)));
+    }
+    let mut targets = vec![models::target("star13b").unwrap()];
+    targets.extend(["bowl", "pot", "cup"].map(container));
+    let mut n = 0;
+    for (name, cloud) in &scenes {
+        for t in &targets {
+            n += 1;
+            let r = plan(cloud, &cfg(t));
+            eprintln!(
+                "{name} as {}: {}",
+                t.name,
+                r.as_ref().map_or_else(|e| e.to_string(), |p| format!("GRASP on r {:.1} mm", p.rim.radius * 1e3))
+            );
+            assert!(r.is_err(), "{name} as {}: a grasp on a scene with no open container", t.name);
+        }
+    }
+    assert_eq!(n, 36);
+}
+
+/// A nozzle that departs from its model file: the rendered target, and the model the planner is given.
+fn mismatched(name: &str, wall: f64, bell: bool, angle_deg: Option<f64>) -> (Target, Target) {
+    let model = models::target(name).unwrap();
+    let mut truth = model.clone();
+    if bell {
+        truth = truth.with_profile(NozzleProfile::Bell).unwrap();
+    }
+    let truth = truth.with_contour(Some(wall), angle_deg.map(f64::to_radians)).unwrap();
+    (truth, model)
+}
+
+struct Outcome {
+    radius_pct: f64,
+    wall_err: Option<f64>,
+    closing_deg: f64,
+    tcp_mm: f64,
+}
+
+fn run_positive(truth: &Target, model: &Target, closeup: bool, bg: Background, seed: u64) -> Result<Outcome, String> {
+    let d = if closeup { 0.4 } else { 3.0 * truth.nozzle.exit_radius + 0.2 };
+    let scene = synth::render(&params(truth.clone(), d, 25.0 + (seed % 3) as f64 * 8.0, closeup, bg, seed));
+    let p = plan(&scene.cloud(), &cfg(model)).map_err(|e| e.to_string())?;
+    let pose =
+        Isometry3::from_parts(Translation3::from(scene.translation), UnitQuaternion::from_matrix(&scene.rotation));
+    let e = grasp_error(&p.grasps[0].pose.isometry(), truth, &pose);
+    let w = &p.rim.wall;
+    Ok(Outcome {
+        radius_pct: (p.rim.radius / truth.nozzle.exit_radius - 1.0) * 100.0,
+        wall_err: (w.thickness_source == Source::Measured).then(|| w.thickness - truth.nozzle.wall_thickness),
+        closing_deg: e.closing_deg,
+        tcp_mm: e.tcp_to_wall * 1e3,
+    })
+}
+
+fn positives(scenes: &[(&str, f64, bool, Option<f64>, bool, Background)]) -> Vec<Outcome> {
+    let mut out = Vec::new();
+    for (i, &(name, wall, bell, angle, closeup, bg)) in scenes.iter().enumerate() {
+        let (truth, model) = mismatched(name, wall, bell, angle);
+        let label = format!("{name} wall {:.0} mm bell={bell} angle={angle:?} closeup={closeup} {bg:?}", wall * 1e3);
+        match run_positive(&truth, &model, closeup, bg, 40 + i as u64) {
+            Ok(o) => {
+                eprintln!(
+                    "{label}: radius {:+.2} %, wall {}, closing {:.2}°, TCP {:.2} mm",
+                    o.radius_pct,
+                    o.wall_err.map_or("model".into(), |e| format!("{:+.2} mm", e * 1e3)),
+                    o.closing_deg,
+                    o.tcp_mm
+                );
+                // Per scene: the bounds the issue sets for the worst case.
+                assert!(o.closing_deg < 3.0, "{label}: closing {:.2}°", o.closing_deg);
+                assert!(o.tcp_mm < 2.5, "{label}: TCP {:.2} mm off the true mid-wall", o.tcp_mm);
+                if let Some(e) = o.wall_err {
+                    assert!(e.abs() < 0.001, "{label}: wall off by {:.2} mm", e * 1e3);
+                }
+                out.push(o);
+            }
+            Err(e) => panic!("{label}: {e}"),
+        }
+    }
+    out
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn thick_walls_and_other_contours_are_measured_and_grasped() {
+    let o = positives(&[
+        ("star13b", 0.006, false, Some(15.0), false, Background::Lab),
+        ("star24c", 0.008, false, None, true, Background::None),
+        ("star48b", 0.005, true, Some(12.0), true, Background::Lab),
+        ("star24c", 0.004, true, None, false, Background::Wall),
+    ]);
+    assert!(median(o.iter().map(|o| o.radius_pct.abs()).collect()) < 0.3);
+}
+
+#[test]
+#[ignore = "slow: the issue's 48-scene set (cargo test --release -- --ignored)"]
+fn the_48_scene_set_meets_the_targets() {
+    let mut scenes = Vec::new();
+    let walls = [0.002, 0.004, 0.006, 0.010];
+    for name in ["star13b", "star24c", "star48b"] {
+        for (k, &wall) in walls.iter().enumerate() {
+            for (closeup, bg) in [(false, Background::Lab), (true, Background::None)] {
+                let bell = k % 2 == 1;
+                let angle = [None, Some(14.0), Some(12.0), Some(26.0)][k];
+                scenes.push((name, wall, bell, angle, closeup, bg));
+                scenes.push((
+                    name,
+                    wall,
+                    !bell,
+                    None,
+                    closeup,
+                    if closeup { Background::Wall } else { Background::None },
+                ));
+            }
+        }
+    }
+    assert_eq!(scenes.len(), 48);
+    let o = positives(&scenes);
+    assert!(median(o.iter().map(|o| o.radius_pct.abs()).collect()) < 0.3);
+    assert!(median(o.iter().map(|o| o.closing_deg).collect()) < 1.0);
+    assert!(median(o.iter().map(|o| o.tcp_mm).collect()) < 1.0);
+}
