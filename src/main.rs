@@ -106,6 +106,9 @@ struct ModelArgs {
     /// Grip force per finger (N); default: the gripper's.
     #[arg(long)]
     force: Option<f64>,
+    /// Confidence a rim needs, in [0, 1] (default 0.5: every verification test passes; see rim.evidence).
+    #[arg(long)]
+    min_confidence: Option<f64>,
 }
 
 #[derive(Args)]
@@ -1088,6 +1091,12 @@ fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure>
             return Err(input_failure("--psi-range-deg: expected MIN MAX within [-90, 90]".into()));
         }
         cfg.candidates.psi_range = [r[0].to_radians(), r[1].to_radians()];
+    }
+    if let Some(c) = m.min_confidence {
+        if !(0.0..=1.0).contains(&c) {
+            return Err(input_failure(format!("--min-confidence must be in [0, 1], got {c}")));
+        }
+        cfg.min_confidence = c;
     }
     if let Some(f) = m.force {
         if !(f.is_finite() && f > 0.0) {

@@ -10,10 +10,16 @@ use nozzle_grasp::eval::grasp_error;
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models::{self, NozzleProfile, Target};
 use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
-use nozzle_grasp::segment::{NoRim, Source};
+use nozzle_grasp::segment::Source;
 use nozzle_grasp::synth::{self, Background, DISTRACTORS, SensorModel, SynthParams};
 
 const REAL: &str = "../shared/real";
+
+/// Centres (m) and radii (m) of regions cut out of a scene.
+type Cuts = &'static [([f32; 3], f32)];
+
+/// A positive scene: target, wall (m), bell, exit angle (degrees), close-up, background.
+type PositiveScene = (&'static str, f64, bool, Option<f64>, bool, Background);
 
 fn cfg(target: &Target) -> PlanConfig {
     PlanConfig::new(target.clone(), Gripper::load("robotiq-2f85").unwrap())
@@ -161,7 +167,7 @@ fn real_negatives_get_no_grasp_with_any_plausible_target() {
         scenes.push((f.into(), read_real(f).unwrap()));
     }
     // mOSD scenes with their open containers cut out: tins, lidded pots, an upturned bowl, the table.
-    let open: [(&str, &[([f32; 3], f32)]); 5] = [
+    let open: [(&str, Cuts); 5] = [
         (
             "mosd/learn33.pcd",
             &[([-0.300, 0.005, 0.881], 0.15), ([0.110, 0.094, 0.744], 0.09), ([0.218, 0.017, 0.847], 0.09)],
@@ -220,13 +226,13 @@ fn run_positive(truth: &Target, model: &Target, closeup: bool, bg: Background, s
     let w = &p.rim.wall;
     Ok(Outcome {
         radius_pct: (p.rim.radius / truth.nozzle.exit_radius - 1.0) * 100.0,
-        wall_err: (w.thickness_source == Source::Measured).then(|| w.thickness - truth.nozzle.wall_thickness),
+        wall_err: (w.thickness_source == Source::Measured).then_some(w.thickness - truth.nozzle.wall_thickness),
         closing_deg: e.closing_deg,
         tcp_mm: e.tcp_to_wall * 1e3,
     })
 }
 
-fn positives(scenes: &[(&str, f64, bool, Option<f64>, bool, Background)]) -> Vec<Outcome> {
+fn positives(scenes: &[PositiveScene]) -> Vec<Outcome> {
     let mut out = Vec::new();
     for (i, &(name, wall, bell, angle, closeup, bg)) in scenes.iter().enumerate() {
         let (truth, model) = mismatched(name, wall, bell, angle);

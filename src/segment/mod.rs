@@ -405,7 +405,7 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
             Some(k) => best[k] = (count, centre, n, r),
             None => best.push((count, centre, n, r)),
         }
-        best.sort_by(|x, y| y.0.cmp(&x.0));
+        best.sort_by_key(|h| std::cmp::Reverse(h.0));
         best.truncate(HYPOTHESES_VERIFIED);
         if best[0].0 == count {
             let w = (count as f64 / probe.len() as f64).min(0.999);
