@@ -727,6 +727,21 @@ fn run_features(a: FeaturesArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// PREFIX-depth.png and PREFIX-intrinsics.json of a rendered scene.
+fn write_depth(prefix: &str, scene: &nozzle_grasp::synth::Scene) -> Result<(), Failure> {
+    let i = &scene.intrinsics;
+    nozzle_grasp::cloud::io::write_depth_png(
+        Path::new(&format!("{prefix}-depth.png")),
+        &scene.depth,
+        i.width,
+        i.height,
+    )?;
+    let path = format!("{prefix}-intrinsics.json");
+    let intr = serde_json::to_string_pretty(i).expect("serialisable");
+    std::fs::write(&path, intr).map_err(|e| input_failure(format!("{path}: cannot write: {e}")))?;
+    Ok(())
+}
+
 fn run_synth(a: SynthArgs) -> Result<(), Failure> {
     use nozzle_grasp::cloud;
     use nozzle_grasp::models::NozzleProfile;
@@ -774,14 +789,10 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
     let prefix = a.output.to_string_lossy().to_string();
     if let Some(kind) = a.scene {
         let scene = synth::render_distractor(kind, &params);
-        let (w, h) = resolution;
         let mut cloud = scene.cloud();
         cloud::filter::remove_invalid(&mut cloud);
         cloud::io::write_ply(Path::new(&format!("{prefix}.ply")), &cloud, &[])?;
-        cloud::io::write_depth_png(Path::new(&format!("{prefix}-depth.png")), &scene.depth, w, h)?;
-        let intr = serde_json::to_string_pretty(&scene.intrinsics).expect("serialisable");
-        std::fs::write(format!("{prefix}-intrinsics.json"), intr)
-            .map_err(|e| input_failure(format!("{prefix}-intrinsics.json: cannot write: {e}")))?;
+        write_depth(&prefix, &scene)?;
         let truth = serde_json::json!({ "negative": kind, "rim": null, "target": params.target.name,
             "note": "a circular edge but no open nozzle: a planner must find no rim", "distance": distance,
             "tilt_deg": tilt, "seed": a.seed, "intrinsics": scene.intrinsics });
@@ -804,11 +815,7 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         cloud::io::write_pcd(Path::new(&format!("{prefix}.pcd")), &organized)?;
     }
     if a.png {
-        let (w, h) = resolution;
-        cloud::io::write_depth_png(Path::new(&format!("{prefix}-depth.png")), &scene.depth, w, h)?;
-        let intr = serde_json::to_string_pretty(&scene.intrinsics).expect("serialisable");
-        let path = format!("{prefix}-intrinsics.json");
-        std::fs::write(&path, intr).map_err(|e| input_failure(format!("{path}: cannot write: {e}")))?;
+        write_depth(&prefix, &scene)?;
     }
     let truth_path = format!("{prefix}.truth.json");
     std::fs::write(&truth_path, serde_json::to_string_pretty(&scene.truth).expect("serialisable"))
@@ -956,7 +963,7 @@ fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
                 worst = Some(worst.map_or(code, |w| if rank(code) < rank(w) { code } else { w }));
                 let kind = match f {
                     batch::Failure::Input(_) => "bad input".to_string(),
-                    batch::Failure::Plan(PlanError::NoRim(r)) => format!("no rim ({})", no_rim_kind(r)),
+                    batch::Failure::Plan(PlanError::NoRim(r)) => format!("no rim ({})", r.kind()),
                     batch::Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".to_string(),
                 };
                 *reasons.entry(kind).or_default() += 1;
@@ -1105,10 +1112,6 @@ fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure>
         cfg.force = Some(f);
     }
     Ok(cfg)
-}
-
-fn no_rim_kind(r: &nozzle_grasp::segment::NoRim) -> &'static str {
-    r.kind()
 }
 
 fn run_eval(a: EvalArgs) -> Result<(), Failure> {

@@ -366,11 +366,9 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
 
     let t = Instant::now();
     let prior = RimPrior {
-        inner_radius: cfg.target.nozzle.exit_radius,
-        wall_thickness: cfg.target.nozzle.wall_thickness,
         radius_tolerance: cfg.radius_tolerance,
-        exit_half_angle: cfg.target.nozzle.half_angle(0.0),
         min_confidence: cfg.min_confidence,
+        ..RimPrior::of(&cfg.target.nozzle)
     };
     let rim = segment::find_rim(cloud, &prior, cfg.seed).map_err(PlanError::NoRim)?;
     timing.segment = ms(t);

@@ -288,8 +288,6 @@ impl Geometry<'_> {
 /// Renders a scene.
 pub fn render(p: &SynthParams) -> Scene {
     let t = &p.target;
-    let (w, h) = p.resolution;
-    let intr = d435_intrinsics(w, h);
     let case = t.case.unwrap_or(crate::models::target::Case {
         diameter: 2.2 * t.nozzle.exit_radius,
         overall_length: t.nozzle.length + 3.0 * t.nozzle.exit_radius,
@@ -302,24 +300,47 @@ pub fn render(p: &SynthParams) -> Scene {
         case_radius: case.diameter / 2.0,
         case_z: [-t.nozzle.length, -t.nozzle.length - case_len],
     };
-    // Pose: the axis points back toward the camera, tilted by `tilt` about a direction at `tilt_azimuth`.
-    let back = -Vector3::z();
+    // One rim point (on the side of +x_n, mid-wall) on the optical axis for a close-up.
+    let (rot, translation) = pose(p, 0.5 * (t.nozzle.exit_radius + g.r_out_exit));
+    let origin_n = rot.transpose() * (-translation);
+    let rim = RimTruth {
+        center: translation.into(),
+        axis: (rot * Vector3::z()).into(),
+        inner_radius: t.nozzle.exit_radius,
+        outer_radius: g.r_out_exit,
+        wall_thickness: t.nozzle.wall_thickness,
+        exit_half_angle_deg: t.nozzle.exit_half_angle.to_degrees(),
+    };
+    trace(p, rot, translation, rim, |d_n, t_max| cast_target(&g, &origin_n, d_n, t_max))
+}
+
+/// The target's pose: its axis points back toward the camera, tilted by `tilt` about a direction at
+/// `tilt_azimuth`; the exit centre (or, for a close-up, the rim point at `closeup_radius` on +x) at `distance` on
+/// the optical axis. Returns the nozzle-to-camera rotation and translation.
+fn pose(p: &SynthParams, closeup_radius: f64) -> (Matrix3<f64>, Vector3<f64>) {
     let tilt_axis = Vector3::new(p.tilt_azimuth.cos(), p.tilt_azimuth.sin(), 0.0);
-    let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * back;
+    let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * -Vector3::z();
     let (x_n, y_n) = crate::geometry::tangent_basis(&axis_cam);
     let rot = Matrix3::from_columns(&[x_n, y_n, axis_cam]);
-    let translation = if p.closeup {
-        // One rim point (on the side of +x_n, mid-wall) on the optical axis at `distance`.
-        let rim_point_n = Vector3::new(0.5 * (t.nozzle.exit_radius + g.r_out_exit), 0.0, 0.0);
-        Vector3::new(0.0, 0.0, p.distance) - rot * rim_point_n
-    } else {
-        Vector3::new(0.0, 0.0, p.distance)
-    };
+    let on_axis = Vector3::new(0.0, 0.0, p.distance);
+    let translation = if p.closeup { on_axis - rot * Vector3::new(closeup_radius, 0.0, 0.0) } else { on_axis };
+    (rot, translation)
+}
+
+/// Ray-casts every pixel against the background and `hit(ray in the nozzle frame, nearest t so far)` (which
+/// returns t, label and the normal in the nozzle frame), applies the sensor and fills the truth.
+fn trace(
+    p: &SynthParams,
+    rot: Matrix3<f64>,
+    translation: Vector3<f64>,
+    rim: RimTruth,
+    hit: impl Fn(&Vector3<f64>, f64) -> Option<(f64, u8, Vector3<f64>)>,
+) -> Scene {
+    let (w, h) = p.resolution;
+    let intr = d435_intrinsics(w, h);
     let rot_t = rot.transpose();
-    let origin_n = rot_t * (-translation);
     let wall_z = translation.z + 1.0;
     let floor_y = 0.6;
-
     let mut depth_m = vec![f64::NAN; w * h];
     let mut labels = vec![label::NONE; w * h];
     let mut normals = vec![Vector3::zeros(); w * h];
@@ -327,22 +348,16 @@ pub fn render(p: &SynthParams) -> Scene {
     for v in 0..h {
         for u in 0..w {
             let d_cam = Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0).normalize();
-            let d_n = rot_t * d_cam;
             let mut best = (f64::INFINITY, label::NONE, Vector3::zeros());
             // Background planes (camera frame).
             if p.background != Background::None && d_cam.z > 0.0 {
-                let tw = wall_z / d_cam.z;
-                best = (tw, label::BACKGROUND, -Vector3::z());
+                best = (wall_z / d_cam.z, label::BACKGROUND, -Vector3::z());
             }
-            if p.background == Background::Lab && d_cam.y > 0.0 {
-                let tf = floor_y / d_cam.y;
-                if tf < best.0 {
-                    best = (tf, label::BACKGROUND, -Vector3::y());
-                }
+            if p.background == Background::Lab && d_cam.y > 0.0 && floor_y / d_cam.y < best.0 {
+                best = (floor_y / d_cam.y, label::BACKGROUND, -Vector3::y());
             }
-            // Bounding test: does the ray pass near the target at all?
-            if let Some(hit) = cast_target(&g, &origin_n, &d_n, best.0) {
-                best = (hit.0, hit.1, rot * hit.2);
+            if let Some(x) = hit(&(rot_t * d_cam), best.0) {
+                best = (x.0, x.1, rot * x.2);
             }
             if best.0.is_finite() {
                 let i = v * w + u;
@@ -363,15 +378,8 @@ pub fn render(p: &SynthParams) -> Scene {
     }
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
     let truth = Truth {
-        target: t.name.clone(),
-        rim: RimTruth {
-            center: translation.into(),
-            axis: axis_cam.into(),
-            inner_radius: t.nozzle.exit_radius,
-            outer_radius: g.r_out_exit,
-            wall_thickness: t.nozzle.wall_thickness,
-            exit_half_angle_deg: t.nozzle.exit_half_angle.to_degrees(),
-        },
+        target: p.target.name.clone(),
+        rim,
         nozzle_to_camera: PoseTruth {
             rotation: std::array::from_fn(|r| std::array::from_fn(|c| rot[(r, c)])),
             translation: translation.into(),
@@ -380,7 +388,7 @@ pub fn render(p: &SynthParams) -> Scene {
         intrinsics: intr,
         counts,
         params: ParamsTruth {
-            profile: t.nozzle.profile,
+            profile: p.target.nozzle.profile,
             distance: p.distance,
             tilt_deg: p.tilt.to_degrees(),
             closeup: p.closeup,
@@ -602,119 +610,46 @@ fn distractor_sdf(kind: Distractor, r: f64, t: f64, p: &Vector3<f64>) -> f64 {
     }
 }
 
-/// Renders a distractor scene posed as `p` would pose the target (its exit plane where the rim would be).
+/// Renders a distractor scene posed as `p` would pose the target (its exit plane where the rim would be). The
+/// truth's `rim` records where a rim of the target's size would be; there is none.
 pub fn render_distractor(kind: Distractor, p: &SynthParams) -> Scene {
-    let t = &p.target;
-    let (r, wt) = (t.nozzle.exit_radius, t.nozzle.wall_thickness);
-    let (w, h) = p.resolution;
-    let intr = d435_intrinsics(w, h);
-    let back = -Vector3::z();
-    let tilt_axis = Vector3::new(p.tilt_azimuth.cos(), p.tilt_azimuth.sin(), 0.0);
-    let axis_cam = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(tilt_axis), p.tilt) * back;
-    let (x_n, y_n) = crate::geometry::tangent_basis(&axis_cam);
-    let rot = Matrix3::from_columns(&[x_n, y_n, axis_cam]);
-    let translation = if p.closeup {
-        Vector3::new(0.0, 0.0, p.distance) - rot * Vector3::new(r + 0.5 * wt, 0.0, 0.0)
-    } else {
-        Vector3::new(0.0, 0.0, p.distance)
-    };
-    let rot_t = rot.transpose();
-    let origin = rot_t * (-translation);
-    let wall_z = translation.z + 1.0;
-    let mut depth_m = vec![f64::NAN; w * h];
-    let mut labels = vec![label::NONE; w * h];
-    let mut normals = vec![Vector3::zeros(); w * h];
-    let mut clean = vec![[f64::NAN; 3]; w * h];
+    let (r, wt) = (p.target.nozzle.exit_radius, p.target.nozzle.wall_thickness);
+    let (rot, translation) = pose(p, r + 0.5 * wt);
+    let origin = rot.transpose() * (-translation);
     let reach = 6.0 * r + 0.1;
-    for v in 0..h {
-        for u in 0..w {
-            let d_cam = Vector3::new((u as f64 - intr.cx) / intr.fx, (v as f64 - intr.cy) / intr.fy, 1.0).normalize();
-            let mut best = (f64::INFINITY, label::NONE, Vector3::zeros());
-            if p.background != Background::None && d_cam.z > 0.0 {
-                best = (wall_z / d_cam.z, label::BACKGROUND, -Vector3::z());
-            }
-            if p.background == Background::Lab && d_cam.y > 0.0 && 0.6 / d_cam.y < best.0 {
-                best = (0.6 / d_cam.y, label::BACKGROUND, -Vector3::y());
-            }
-            let d_n = rot_t * d_cam;
-            // Sphere tracing from where the ray enters the ball of `reach` about the object.
-            let oc = origin.dot(&d_n);
-            let disc = oc * oc - (origin.norm_squared() - reach * reach);
-            if disc > 0.0 {
-                let (mut s, s_end) = ((-oc - disc.sqrt()).max(0.0), (-oc + disc.sqrt()).min(best.0));
-                for _ in 0..400 {
-                    if s > s_end {
-                        break;
-                    }
-                    let q = origin + d_n * s;
-                    let f = distractor_sdf(kind, r, wt, &q);
-                    if f < 1e-5 {
-                        let e = 1e-5;
-                        let g = |dx: Vector3<f64>| {
-                            distractor_sdf(kind, r, wt, &(q + dx)) - distractor_sdf(kind, r, wt, &(q - dx))
-                        };
-                        let nrm = Vector3::new(g(Vector3::x() * e), g(Vector3::y() * e), g(Vector3::z() * e));
-                        best = (s, label::CASE, rot * nrm.normalize());
-                        break;
-                    }
-                    s += f.max(2e-5);
-                }
-            }
-            if best.0.is_finite() {
-                let i = v * w + u;
-                let pt = d_cam * best.0;
-                depth_m[i] = pt.z;
-                labels[i] = best.1;
-                normals[i] = best.2;
-                clean[i] = [pt.x, pt.y, pt.z];
-            }
+    let sdf = |q: &Vector3<f64>| distractor_sdf(kind, r, wt, q);
+    let rim = RimTruth {
+        center: translation.into(),
+        axis: (rot * Vector3::z()).into(),
+        inner_radius: r,
+        outer_radius: r + wt,
+        wall_thickness: wt,
+        exit_half_angle_deg: 0.0,
+    };
+    trace(p, rot, translation, rim, |d_n, t_max| {
+        // Sphere tracing from where the ray enters the ball of `reach` about the object.
+        let oc = origin.dot(d_n);
+        let disc = oc * oc - (origin.norm_squared() - reach * reach);
+        if disc <= 0.0 {
+            return None;
         }
-    }
-    let depth = apply_sensor(&depth_m, &labels, &normals, &intr, &p.sensor, p.seed, w, h);
-    let mut scene = render_truthless(p, rot, translation, intr);
-    scene.depth = depth;
-    scene.labels = labels;
-    scene.clean = clean;
-    scene
-}
-
-/// A scene shell with the pose's truth filled as for a nozzle (the caller overwrites the images).
-fn render_truthless(p: &SynthParams, rot: Matrix3<f64>, translation: Vector3<f64>, intr: Intrinsics) -> Scene {
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
-    let n = &p.target.nozzle;
-    Scene {
-        depth: Vec::new(),
-        labels: Vec::new(),
-        clean: Vec::new(),
-        intrinsics: intr,
-        truth: Truth {
-            target: p.target.name.clone(),
-            rim: RimTruth {
-                center: translation.into(),
-                axis: (rot * Vector3::z()).into(),
-                inner_radius: n.exit_radius,
-                outer_radius: n.exit_radius + n.wall_thickness,
-                wall_thickness: n.wall_thickness,
-                exit_half_angle_deg: 0.0,
-            },
-            nozzle_to_camera: PoseTruth {
-                rotation: std::array::from_fn(|r| std::array::from_fn(|c| rot[(r, c)])),
-                translation: translation.into(),
-                quaternion_xyzw: [q.i, q.j, q.k, q.w],
-            },
-            intrinsics: intr,
-            counts: Default::default(),
-            params: ParamsTruth {
-                profile: n.profile,
-                distance: p.distance,
-                tilt_deg: p.tilt.to_degrees(),
-                closeup: p.closeup,
-                background: p.background,
-                seed: p.seed,
-                sensor: p.sensor,
-            },
-        },
-        rotation: rot,
-        translation,
-    }
+        let (mut s, s_end) = ((-oc - disc.sqrt()).max(0.0), (-oc + disc.sqrt()).min(t_max));
+        for _ in 0..400 {
+            if s > s_end {
+                return None;
+            }
+            let q = origin + d_n * s;
+            let f = sdf(&q);
+            if f < 1e-5 {
+                let g = |dx: Vector3<f64>| sdf(&(q + dx * 1e-5)) - sdf(&(q - dx * 1e-5));
+                return Some((
+                    s,
+                    label::CASE,
+                    Vector3::new(g(Vector3::x()), g(Vector3::y()), g(Vector3::z())).normalize(),
+                ));
+            }
+            s += f.max(2e-5);
+        }
+        None
+    })
 }

@@ -9,7 +9,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
-use super::{CircleFit, EdgePoint, Sensor};
+use super::{EdgePoint, Sensor};
 use crate::cloud::{PointCloud, is_finite};
 
 /// Where a quantity came from.
@@ -112,12 +112,19 @@ fn median_sigma(v: &mut [f64]) -> (f64, f64) {
     (m, 1.25 * 1.4826 * dev[dev.len() / 2] / (v.len() as f64).sqrt())
 }
 
-/// Edge-pixel radii of the lip, corrected by a pixel toward the true boundary: (outer, inner) lists (m).
-pub fn lip_radii(edges: &[EdgePoint], fit: &CircleFit, axis: &Vector3<f64>, sensor: &Sensor) -> (Vec<f64>, Vec<f64>) {
+/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), corrected by a pixel
+/// toward the true boundary: (outer, inner) lists (m).
+pub fn lip_radii(
+    edges: &[EdgePoint],
+    lip: &[usize],
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    sensor: &Sensor,
+) -> (Vec<f64>, Vec<f64>) {
     let (mut outer, mut inner) = (Vec::new(), Vec::new());
-    for &i in &fit.inliers {
+    for &i in lip {
         let e = &edges[i];
-        let d = e.p - fit.centre;
+        let d = e.p - centre;
         let radial = d - axis * d.dot(axis);
         let rho = radial.norm();
         if rho < 1e-9 || e.p.z <= 0.0 {

@@ -288,6 +288,8 @@ pub fn verify(
     let z = c.z.max(1e-3);
     let sigma = sensor.sigma(z);
     let pix = sensor.pixel(z);
+    // A point's scatter about a surface it lies on: depth noise and the pixel footprint.
+    let scatter = (sigma * sigma + pix * pix).sqrt();
     // Axis out of the exit: the bell lies behind the exit plane, so more points sit inside the circle on that side.
     let mut n = fit.normal;
     let (mut ahead, mut behind) = (0usize, 0usize);
@@ -314,8 +316,7 @@ pub fn verify(
             h.abs() < band(&edges[i].p) && ((d - n * h).norm() - r_edge).abs() < reach
         })
         .collect();
-    let lip_fit = CircleFit { inliers: lip, ..fit.clone() };
-    let (mut outer, mut inner) = measure::lip_radii(edges, &lip_fit, &n, sensor);
+    let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
     let contour = measure::fit_contour(view.cloud, &c, &n, r_edge, sensor);
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle);
     let r_in = wall.inner_radius;
@@ -332,7 +333,7 @@ pub fn verify(
     tests.push(TestOutcome::new(T::Range, sigma / r_edge, 0.05, 0.05, true));
     tests.push(TestOutcome::new(T::SupportNfa, log10_nfa, 0.0, 10.0, true));
     tests.push(TestOutcome::new(T::SupportDensity, k as f64 / arc_px.max(1.0), 0.5, 0.5, false));
-    let sigma_e = (sigma * sigma + pix * pix + (0.5 * wall.thickness).powi(2)).sqrt();
+    let sigma_e = scatter.hypot(0.5 * wall.thickness);
     tests.push(TestOutcome::new(T::FitRms, fit.rms / sigma_e, 2.0, 2.0, true));
     let needed = (0.4 * arc).max(30.0);
     let (coverage, fit_share) =
@@ -340,7 +341,7 @@ pub fn verify(
     tests.push(TestOutcome::new(T::InteriorCoverage, coverage, needed, needed, false));
     let mut interior_fit = TestOutcome::new(T::InteriorFit, fit_share, 0.5, 0.5, false);
     if let Some(k) = &contour
-        && k.rms > 3.0 * (sigma * sigma + pix * pix).sqrt() + 0.001
+        && k.rms > 3.0 * scatter + 0.001
     {
         interior_fit.score = interior_fit.score.min(0.49);
     }
@@ -353,7 +354,7 @@ pub fn verify(
     let eye = view.eye;
     let wall_at = |d: f64| contour.as_ref().map_or(r_in, |k: &ContourFit| k.radius_at(d.clamp(0.0, k.depth_range[1])));
     let d_free = (0.25 * r_in).max(0.015);
-    let margin = (3.0 * (sigma * sigma + pix * pix).sqrt()).max(0.05 * r_in);
+    let margin = (3.0 * scatter).max(0.05 * r_in);
     let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
     let (ext_lo, ext_hi) = (wall.outer_radius + m_ext, wall.outer_radius + m_ext + 0.3 * r_in);
     let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
