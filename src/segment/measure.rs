@@ -10,7 +10,6 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 use super::{EdgePoint, Sensor};
-use crate::cloud::{PointCloud, is_finite};
 
 /// Where a quantity came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -157,7 +156,7 @@ pub fn lip_radii(
 /// Fits the inner wall's contour behind the exit: points `d0..d1` below the plane, radially between half the radius
 /// and the edge radius plus a band, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
 pub fn fit_contour(
-    cloud: &PointCloud,
+    view: &super::verify::View,
     centre: &Vector3<f64>,
     axis: &Vector3<f64>,
     edge_radius: f64,
@@ -167,8 +166,9 @@ pub fn fit_contour(
     let d0 = 0.005f64.max(2.0 * sensor.sigma(z));
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
     let mut pts = Vec::new();
-    for p in cloud.positions.iter().filter(|p| is_finite(p)) {
-        let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre;
+    let reach = (edge_radius + super::band(centre) + 0.05).hypot(d1);
+    for p in view.points_near(centre, reach) {
+        let q = p - centre;
         let depth = -q.dot(axis);
         if !(d0..=d1).contains(&depth) {
             continue;

@@ -196,6 +196,16 @@ impl<'a> View<'a> {
     pub fn new(cloud: &'a PointCloud) -> Self {
         Self { cloud, eye: Vector3::from(cloud.viewpoint.map(f64::from)) }
     }
+    /// The valid points within `radius` of `centre` (a cheap f32 test before the conversion).
+    pub(crate) fn points_near(&self, centre: &Vector3<f64>, radius: f64) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        let c = [centre.x as f32, centre.y as f32, centre.z as f32];
+        let r2 = (radius * radius) as f32;
+        self.cloud
+            .positions
+            .iter()
+            .filter(move |p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2) < r2)
+            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+    }
     fn points(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
         self.cloud
             .positions
@@ -293,7 +303,8 @@ pub fn verify(
     // Axis out of the exit: the bell lies behind the exit plane, so more points sit inside the circle on that side.
     let mut n = fit.normal;
     let (mut ahead, mut behind) = (0usize, 0usize);
-    for p in view.points() {
+    // Only points within √(1.5² + 1) r of the centre can count.
+    for p in view.points_near(&c, 1.81 * r_edge) {
         let d = p - c;
         let h = d.dot(&n);
         if h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge {
@@ -317,7 +328,7 @@ pub fn verify(
         })
         .collect();
     let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
-    let contour = measure::fit_contour(view.cloud, &c, &n, r_edge, sensor);
+    let contour = measure::fit_contour(view, &c, &n, r_edge, sensor);
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle);
     let r_in = wall.inner_radius;
 
