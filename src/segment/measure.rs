@@ -2,9 +2,9 @@
 //! points (classified by the side of the jump), the inner wall's contour ρ(d) just behind the exit, and from these
 //! the inner radius, the wall thickness and the local half-angle, each with its source and uncertainty.
 //!
-//! Edge pixels lie on the near side of a jump, on average one pixel inside the true boundary (the rule in
-//! [`super::edge_points`] marks the two pixels before it); each edge point is moved by that pixel's footprint along
-//! the rim plane's radial direction before the radii are taken as medians.
+//! Edge pixels lie on the near side of a jump, half a pixel (the last one before it) or one and a half (the one
+//! before that) inside the true boundary, as [`super::edge_points`] records; each edge point is moved by that many
+//! pixel footprints along the rim plane's radial direction before the radii are taken as medians.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -111,8 +111,8 @@ fn median_sigma(v: &mut [f64]) -> (f64, f64) {
     (m, 1.25 * 1.4826 * dev[dev.len() / 2] / (v.len() as f64).sqrt())
 }
 
-/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), corrected by a pixel
-/// toward the true boundary: (outer, inner) lists (m).
+/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), moved to the expected
+/// boundary ([`EdgePoint::to_boundary_px`]): (outer, inner) lists (m).
 pub fn lip_radii(
     edges: &[EdgePoint],
     lip: &[usize],
@@ -143,7 +143,7 @@ pub fn lip_radii(
         if along.abs() < 0.5 * g2.sqrt() {
             continue;
         }
-        let shift = along / g2; // m along e_r for one pixel toward the far side
+        let shift = e.to_boundary_px as f64 * along / g2; // m along e_r to the boundary on the far side
         if along > 0.0 {
             outer.push(rho + shift);
         } else {
@@ -237,7 +237,9 @@ pub fn fit_contour(
 }
 
 /// The wall at the exit from the lip's edges and the contour, falling back to the model's thickness `t_model` (m)
-/// and exit half-angle `alpha_model` (rad).
+/// and exit half-angle `alpha_model` (rad). `pixel` (m) is the pixel footprint at the rim: an edge's median keeps
+/// a systematic error of about a quarter of it (the boundary's place within its pixel, flying pixels beside it)
+/// that more edge points do not average away, so it is added to each edge's σ.
 pub fn wall(
     outer: &mut [f64],
     inner: &mut [f64],
@@ -245,10 +247,15 @@ pub fn wall(
     edge_radius: f64,
     t_model: f64,
     alpha_model: f64,
+    pixel: f64,
 ) -> WallMeasure {
     const MIN_EDGE: usize = 12;
-    let out = (outer.len() >= MIN_EDGE).then(|| median_sigma(outer));
-    let lip_in = (inner.len() >= MIN_EDGE).then(|| median_sigma(inner));
+    let edge = |v: &mut [f64]| {
+        let (m, s) = median_sigma(v);
+        (m, s.hypot(0.25 * pixel))
+    };
+    let out = (outer.len() >= MIN_EDGE).then(|| edge(outer));
+    let lip_in = (inner.len() >= MIN_EDGE).then(|| edge(inner));
     // The inner radius: the contour at the exit (a fit to the whole inner wall seen) where it is known to 2 mm,
     // else the lip's inner edge (on synthetic frames its pixels sit ~1 px inside the bore; the contour does not).
     let from_contour =

@@ -281,10 +281,15 @@ pub struct EdgePoint {
     pub p: Vector3<f64>,
     /// Image step toward the farther (or missing) neighbour: one of (±1, 0), (0, ±1).
     pub toward_far: [i8; 2],
+    /// Expected distance (px) from this pixel's centre to the boundary along `toward_far`: 0.5 when the next pixel
+    /// is already on the far side (or missing), 1.5 when the next is near and the one after far, 1.0 when the next is
+    /// missing but the one after is far (a drop-out at the boundary).
+    pub to_boundary_px: f32,
 }
 
 /// Near-side points of depth edges: a neighbour 2 px away is missing (with the one between), or farther by more
-/// than 3 % of the depth and 5 σ of the depth noise there.
+/// than 3 % of the depth and 5 σ of the depth noise there. So a jump to a farther surface marks the two pixels
+/// before it, a jump to missing data only the last one; [`EdgePoint::to_boundary_px`] records which.
 pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
     let (img, w, h) = organized(cloud);
     let mut out = Vec::new();
@@ -302,15 +307,22 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
                 let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
                 // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
                 let q1 = img[(v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize];
-                if (!is_finite(&q) && !is_finite(&q1))
-                    || (is_finite(&q) && q[2] - p[2] > (jump * p[2]).max(5.0 * sigma))
-                {
-                    out.push(EdgePoint {
-                        p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
-                        toward_far: [(du / 2) as i8, (dv / 2) as i8],
-                    });
-                    break;
+                let thresh = (jump * p[2]).max(5.0 * sigma);
+                let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
+                if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
+                    continue;
                 }
+                let to_boundary_px = match (is_finite(&q1), far(&q1)) {
+                    (false, _) if is_finite(&q) => 1.0,
+                    (false, _) | (true, true) => 0.5,
+                    (true, false) => 1.5,
+                };
+                out.push(EdgePoint {
+                    p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
+                    toward_far: [(du / 2) as i8, (dv / 2) as i8],
+                    to_boundary_px,
+                });
+                break;
             }
         }
     }

@@ -329,7 +329,7 @@ pub fn verify(
         .collect();
     let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
     let contour = measure::fit_contour(view, &c, &n, r_edge, sensor);
-    let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle);
+    let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle, pix);
     let r_in = wall.inner_radius;
 
     let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
