@@ -101,7 +101,7 @@ pub fn run_one(input: &Path, intrinsics: Option<&Path>, cfg: &PlanConfig, out: &
             p.timing_ms.total += read_ms;
             let r = report::Report {
                 input: name,
-                target: cfg.target.name.clone(),
+                target: p.target_selection.chosen.clone(),
                 gripper: cfg.gripper.name.clone(),
                 plan: &p,
             };

@@ -1,6 +1,7 @@
 //! Accuracy against synthetic ground truth: for each scene with a `*.truth.json`, run the planner and compare the
-//! rim and the top grasp with the truth (closing direction against the true wall normal, TCP against the true wall
-//! mid-surface).
+//! rim, the measured wall and the top grasp with the truth (closing direction against the true wall normal, TCP
+//! against the true wall mid-surface); for each negative scene (`*.negative.json`: a circular edge but no open
+//! nozzle), count a verified rim or a grasp as a false positive.
 
 use std::path::{Path, PathBuf};
 
@@ -35,6 +36,12 @@ struct TruthRim {
     center: [f64; 3],
     axis: [f64; 3],
     inner_radius: f64,
+    wall_thickness: f64,
+}
+
+#[derive(Deserialize)]
+struct NegativeFile {
+    target: String,
 }
 
 /// One scene's result.
@@ -44,8 +51,14 @@ pub struct SceneResult {
     pub scene: PathBuf,
     /// The cloud read.
     pub cloud: PathBuf,
+    /// A negative scene (no open nozzle): `found` or `grasp_found` is then a false positive.
+    pub negative: bool,
     /// Rim found.
     pub found: bool,
+    /// The rim's verification confidence.
+    pub confidence: Option<f64>,
+    /// Measured wall thickness minus the true one (mm); `None` when the thickness was taken from the model.
+    pub wall_error_mm: Option<f64>,
     /// Why not, when not.
     pub reason: Option<String>,
     /// Rim centre error (mm).
@@ -68,11 +81,21 @@ pub struct SceneResult {
     pub time_ms: f64,
 }
 
-/// Medians, 95th percentiles and the found rate.
+/// Medians, 95th percentiles and the found rate over the positive scenes; false positives over the negatives.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
-    /// Scenes evaluated.
+    /// Positive scenes evaluated.
     pub scenes: usize,
+    /// Negative scenes evaluated.
+    pub negatives: usize,
+    /// Negative scenes with a verified rim.
+    pub false_rims: usize,
+    /// Negative scenes with a grasp: the count that must be 0.
+    pub false_positives: usize,
+    /// Fraction of rims found whose wall thickness was measured (not taken from the model).
+    pub wall_measured_rate: f64,
+    /// Median and 95th percentile of |measured − true wall thickness| (mm).
+    pub wall_error_mm: [f64; 2],
     /// Fraction with a rim found.
     pub found_rate: f64,
     /// Median and 95th percentile of the centre error (mm).
@@ -117,32 +140,36 @@ pub fn grasp_error(
     GraspError { closing_deg, tcp_to_wall }
 }
 
-/// The cloud file of a scene: `PREFIX.ply`, else `PREFIX-depth.png`, else `PREFIX.pcd`.
+/// The cloud file of a scene (`PREFIX.truth.json` or `PREFIX.negative.json`): `PREFIX.ply`, else
+/// `PREFIX-depth.png`, else `PREFIX.pcd`.
 pub fn cloud_for(truth: &Path) -> Option<PathBuf> {
     let name = truth.file_name()?.to_str()?;
-    let prefix = name.strip_suffix(".truth.json")?;
+    let prefix = name.strip_suffix(".truth.json").or_else(|| name.strip_suffix(".negative.json"))?;
     ["{}.ply", "{}-depth.png", "{}.pcd"]
         .iter()
         .map(|pat| truth.with_file_name(pat.replace("{}", prefix)))
         .find(|p| p.exists())
 }
 
-/// The truth files named by `inputs`: directories are searched (not recursively) for `*.truth.json`.
+fn is_scene(p: &Path) -> bool {
+    let s = p.to_string_lossy();
+    s.ends_with(".truth.json") || s.ends_with(".negative.json")
+}
+
+/// The scene files named by `inputs`: directories are searched (not recursively) for `*.truth.json` and
+/// `*.negative.json`.
 pub fn collect(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
     let mut out = Vec::new();
     for i in inputs {
         if i.is_dir() {
             let rd = std::fs::read_dir(i).map_err(|source| InputError::Io { path: i.clone(), source })?;
-            let mut v: Vec<PathBuf> = rd
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.to_string_lossy().ends_with(".truth.json"))
-                .collect();
+            let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| is_scene(p)).collect();
             v.sort();
             out.extend(v);
-        } else if i.to_string_lossy().ends_with(".truth.json") {
+        } else if is_scene(i) {
             out.push(i.clone());
         } else {
-            return Err(InputError::invalid(i, "expected a folder or a *.truth.json file"));
+            return Err(InputError::invalid(i, "expected a folder, a *.truth.json or a *.negative.json file"));
         }
     }
     Ok(out)
@@ -157,11 +184,22 @@ fn target_key(name: &str) -> String {
 pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) -> Result<SceneResult, InputError> {
     let text =
         std::fs::read_to_string(truth_path).map_err(|source| InputError::Io { path: truth_path.into(), source })?;
-    let truth: TruthFile = serde_json::from_str(&text).map_err(|e| InputError::invalid(truth_path, e.to_string()))?;
+    let bad = |e: serde_json::Error| InputError::invalid(truth_path, e.to_string());
+    let negative = truth_path.to_string_lossy().ends_with(".negative.json");
+    let (truth, target_name) = if negative {
+        let n: NegativeFile = serde_json::from_str(&text).map_err(bad)?;
+        (None, n.target)
+    } else {
+        let t: TruthFile = serde_json::from_str(&text).map_err(bad)?;
+        let name = t.target.clone();
+        (Some(t), name)
+    };
     let cloud_path = cloud_for(truth_path)
         .ok_or_else(|| InputError::invalid(truth_path, "no PREFIX.ply, PREFIX-depth.png or PREFIX.pcd beside it"))?;
-    let t = models::target(target.unwrap_or(&target_key(&truth.target)))?;
-    let t = t.with_profile(truth.params.profile).map_err(|e| InputError::invalid(truth_path, e))?;
+    let mut t = models::target(target.unwrap_or(&target_key(&target_name)))?;
+    if let Some(truth) = &truth {
+        t = t.with_profile(truth.params.profile).map_err(|e| InputError::invalid(truth_path, e))?;
+    }
     let g = crate::gripper::Gripper::load(gripper)?;
     let cloud = crate::cloud::io::read(&cloud_path, None)?;
     let cfg = crate::plan::PlanConfig::new(t.clone(), g);
@@ -171,7 +209,10 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
     let mut result = SceneResult {
         scene: truth_path.into(),
         cloud: cloud_path,
+        negative,
         found: false,
+        confidence: None,
+        wall_error_mm: None,
         reason: None,
         center_error_mm: None,
         axis_error_deg: None,
@@ -186,17 +227,29 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
     let rim = match &r {
         Ok(p) => Some(&p.rim),
         Err(PlanError::NoGrasp { rim, .. }) => Some(rim.as_ref()),
-        Err(PlanError::NoRim(_)) => None,
+        Err(_) => None,
     };
     if let Some(rim) = rim {
+        result.found = true;
+        result.confidence = Some(rim.confidence);
+        result.arc_coverage_deg = Some(rim.arc_coverage_deg);
+        result.grasp_found = Some(r.is_ok());
+    }
+    let Some(truth) = truth else {
+        if let Err(e) = r {
+            result.reason = Some(e.to_string());
+        }
+        return Ok(result);
+    };
+    if let Some(rim) = rim {
+        if rim.wall.thickness_source == crate::segment::measure::Source::Measured {
+            result.wall_error_mm = Some((rim.wall.thickness - truth.rim.wall_thickness) * 1e3);
+        }
         let dc = (Vector3::from(rim.center) - Vector3::from(truth.rim.center)).norm();
         let da = Vector3::from(rim.axis).dot(&Vector3::from(truth.rim.axis)).clamp(-1.0, 1.0).acos();
-        result.found = true;
         result.center_error_mm = Some(dc * 1e3);
         result.axis_error_deg = Some(da.to_degrees());
         result.radius_error_pct = Some((rim.radius - truth.rim.inner_radius) / truth.rim.inner_radius * 100.0);
-        result.arc_coverage_deg = Some(rim.arc_coverage_deg);
-        result.grasp_found = Some(r.is_ok());
     }
     match r {
         Ok(p) => {
@@ -225,21 +278,24 @@ fn median_p95(mut v: Vec<f64>) -> [f64; 2] {
     [q(0.5), q(0.95)]
 }
 
-/// Summarises results.
+/// Summarises results: accuracy over the positive scenes, false positives over the negative ones.
 pub fn summarise(results: &[SceneResult]) -> Summary {
-    let found = results.iter().filter(|r| r.found).count();
+    let (neg, pos): (Vec<&SceneResult>, Vec<&SceneResult>) = results.iter().partition(|r| r.negative);
+    let found: Vec<&SceneResult> = pos.iter().copied().filter(|r| r.found).collect();
+    let rate = |n: usize, of: usize| if of == 0 { 0.0 } else { n as f64 / of as f64 };
     Summary {
-        scenes: results.len(),
-        found_rate: if results.is_empty() { 0.0 } else { found as f64 / results.len() as f64 },
-        center_error_mm: median_p95(results.iter().filter_map(|r| r.center_error_mm).collect()),
-        axis_error_deg: median_p95(results.iter().filter_map(|r| r.axis_error_deg).collect()),
-        radius_error_pct: median_p95(results.iter().filter_map(|r| r.radius_error_pct.map(f64::abs)).collect()),
-        grasp_rate: if found == 0 {
-            0.0
-        } else {
-            results.iter().filter(|r| r.grasp_found == Some(true)).count() as f64 / found as f64
-        },
-        closing_error_deg: median_p95(results.iter().filter_map(|r| r.closing_error_deg).collect()),
-        tcp_wall_mm: median_p95(results.iter().filter_map(|r| r.tcp_wall_mm).collect()),
+        scenes: pos.len(),
+        negatives: neg.len(),
+        false_rims: neg.iter().filter(|r| r.found).count(),
+        false_positives: neg.iter().filter(|r| r.grasp_found == Some(true)).count(),
+        found_rate: rate(found.len(), pos.len()),
+        wall_measured_rate: rate(found.iter().filter(|r| r.wall_error_mm.is_some()).count(), found.len()),
+        wall_error_mm: median_p95(pos.iter().filter_map(|r| r.wall_error_mm.map(f64::abs)).collect()),
+        center_error_mm: median_p95(pos.iter().filter_map(|r| r.center_error_mm).collect()),
+        axis_error_deg: median_p95(pos.iter().filter_map(|r| r.axis_error_deg).collect()),
+        radius_error_pct: median_p95(pos.iter().filter_map(|r| r.radius_error_pct.map(f64::abs)).collect()),
+        grasp_rate: rate(found.iter().filter(|r| r.grasp_found == Some(true)).count(), found.len()),
+        closing_error_deg: median_p95(pos.iter().filter_map(|r| r.closing_error_deg).collect()),
+        tcp_wall_mm: median_p95(pos.iter().filter_map(|r| r.tcp_wall_mm).collect()),
     }
 }

@@ -94,9 +94,12 @@ struct ModelArgs {
     /// Without it the testbed's target, gripper, ψ range and pre-grasp offset are used, reachability is not checked.
     #[arg(long)]
     setup: Option<String>,
-    /// Target: star13b, star24c, star48b or a target .toml (default: the setup's).
+    /// Target: star13b, star24c, star48b, a target .toml, or auto (the default without --setup): the known target
+    /// whose rim the frame supports best. Repeat it to add target files to auto's choice (`--target auto --target
+    /// bowl.toml`); several targets without auto choose among those alone. With one given target, a frame whose rim
+    /// fits another built-in target names it in the error.
     #[arg(long)]
-    target: Option<String>,
+    target: Vec<String>,
     /// Gripper: robotiq-2f85, robotiq-2f85-sphere8|10|12, onrobot-rg2 or a gripper .toml (default: the setup's).
     #[arg(long)]
     gripper: Option<String>,
@@ -143,7 +146,7 @@ struct PlanArgs {
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Folders holding scenes, or *.truth.json files.
+    /// Folders holding scenes, or *.truth.json (a nozzle) and *.negative.json (no nozzle) files.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
     /// Target for every scene (default: the one each truth file names).
@@ -918,8 +921,8 @@ fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
     };
     let code_of = |f: &batch::Failure| match f {
         batch::Failure::Input(_) => EXIT_INPUT,
-        batch::Failure::Plan(PlanError::NoRim(_)) => EXIT_NO_RIM,
         batch::Failure::Plan(PlanError::NoGrasp { .. }) => EXIT_NO_GRASP,
+        batch::Failure::Plan(_) => EXIT_NO_RIM,
     };
     if !many {
         let o = &outcomes[0];
@@ -963,8 +966,13 @@ fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
                 worst = Some(worst.map_or(code, |w| if rank(code) < rank(w) { code } else { w }));
                 let kind = match f {
                     batch::Failure::Input(_) => "bad input".to_string(),
-                    batch::Failure::Plan(PlanError::NoRim(r)) => format!("no rim ({})", r.kind()),
                     batch::Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".to_string(),
+                    batch::Failure::Plan(PlanError::OtherTarget { likely, .. }) => {
+                        format!("no rim (another target's: {}?)", likely.target)
+                    }
+                    batch::Failure::Plan(e) => {
+                        format!("no rim ({})", e.no_rim().map_or("unknown", nozzle_grasp::segment::NoRim::kind))
+                    }
                 };
                 *reasons.entry(kind).or_default() += 1;
                 eprintln!("error: {}: {f}", o.input.display());
@@ -1082,12 +1090,32 @@ fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure> {
 
 fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure> {
     use nozzle_grasp::gripper::Gripper;
-    use nozzle_grasp::plan::PlanConfig;
+    use nozzle_grasp::plan::{PlanConfig, TargetChoice};
     let given = m.setup.as_deref().map(Setup::load).transpose()?;
     let base = given.clone().unwrap_or_else(Setup::default_setup);
-    let target = models::target(m.target.as_deref().unwrap_or(&base.target))?;
+    let builtins = || models::TARGETS.iter().map(|(n, _)| models::target(n)).collect::<Result<Vec<_>, _>>();
+    let auto = m.target.iter().any(|t| t.eq_ignore_ascii_case("auto"));
+    let listed: Vec<_> = m
+        .target
+        .iter()
+        .filter(|t| !t.eq_ignore_ascii_case("auto"))
+        .map(|t| models::target(t))
+        .collect::<Result<_, _>>()?;
+    let (choice, target, known) = match (auto, listed.len()) {
+        // No target: the setup's when one is given, else auto among the built-ins.
+        (false, 0) if given.is_some() => (TargetChoice::Given, models::target(&base.target)?, builtins()?),
+        (false, 1) => (TargetChoice::Given, listed[0].clone(), builtins()?),
+        (false, n) if n > 1 => (TargetChoice::Auto, listed[0].clone(), listed),
+        _ => {
+            let mut known = listed;
+            known.extend(builtins()?);
+            (TargetChoice::Auto, models::target(&base.target)?, known)
+        }
+    };
     let gripper = Gripper::load(m.gripper.as_deref().unwrap_or(&base.gripper))?;
     let mut cfg = PlanConfig::new(target, gripper);
+    cfg.target_choice = choice;
+    cfg.known_targets = known;
     cfg.candidates.psi_range = base.psi_range;
     cfg.collision.pregrasp_offset = base.pregrasp_offset;
     if let Some(s) = given {
@@ -1145,13 +1173,15 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
         println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
     } else {
         println!(
-            "{:<28} {:>5} {:>9} {:>8} {:>8} {:>7} {:>5} {:>9} {:>8} {:>5} {:>6}",
+            "{:<28} {:>5} {:>5} {:>9} {:>8} {:>8} {:>7} {:>8} {:>5} {:>9} {:>8} {:>5} {:>6}",
             "scene",
             "rim",
+            "conf",
             "centre mm",
             "axis deg",
             "radius %",
             "arc deg",
+            "wall err",
             "grasp",
             "close deg",
             "wall mm",
@@ -1160,15 +1190,25 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
         );
         let f = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
         for r in &ok {
-            let name = r.scene.file_name().map(|n| n.to_string_lossy().replace(".truth.json", "")).unwrap_or_default();
+            let name = r
+                .scene
+                .file_name()
+                .map(|n| n.to_string_lossy().replace(".truth.json", "").replace(".negative.json", " (neg)"))
+                .unwrap_or_default();
             println!(
-                "{:<28} {:>5} {:>9} {:>8} {:>8} {:>7} {:>5} {:>9} {:>8} {:>5} {:>6.0}{}",
+                "{:<28} {:>5} {:>5} {:>9} {:>8} {:>8} {:>7} {:>8} {:>5} {:>9} {:>8} {:>5} {:>6.0}{}",
                 name,
-                if r.found { "found" } else { "no" },
+                match (r.found, r.negative) {
+                    (true, true) => "FALSE",
+                    (true, false) => "found",
+                    (false, _) => "no",
+                },
+                f(r.confidence, 2),
                 f(r.center_error_mm, 2),
                 f(r.axis_error_deg, 2),
                 f(r.radius_error_pct, 2),
                 f(r.arc_coverage_deg, 0),
+                f(r.wall_error_mm, 2),
                 match r.grasp_found {
                     Some(true) => "yes",
                     _ => "no",
@@ -1201,6 +1241,15 @@ fn run_eval(a: EvalArgs) -> Result<(), Failure> {
             summary.closing_error_deg[1],
             summary.tcp_wall_mm[0],
             summary.tcp_wall_mm[1]
+        );
+        println!(
+            "wall measured on {:.0} % of the rims found, |error| median {:.2} mm (p95 {:.2}); {} negative scenes: {} with a rim, {} with a grasp (false positives)",
+            summary.wall_measured_rate * 100.0,
+            summary.wall_error_mm[0],
+            summary.wall_error_mm[1],
+            summary.negatives,
+            summary.false_rims,
+            summary.false_positives
         );
     }
     Ok(())

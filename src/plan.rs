@@ -44,6 +44,11 @@ pub struct PlanConfig {
     pub radius_tolerance: f64,
     /// Confidence a rim needs ([`segment::verify`]): 0.5, the default, means every verification test passes.
     pub min_confidence: f64,
+    /// Whether `target` is used as given or chosen from the evidence among it and `known_targets`.
+    pub target_choice: TargetChoice,
+    /// Other targets the frame may show: candidates for [`TargetChoice::Auto`], and with
+    /// [`TargetChoice::Given`] the ones tried when the given target's rim is not found, to name a likely one.
+    pub known_targets: Vec<Target>,
     /// Number of grasps reported (best of distinct clusters).
     pub top: usize,
     /// RANSAC seed.
@@ -62,6 +67,8 @@ impl PlanConfig {
             collision: CollisionParams::default(),
             radius_tolerance: 0.2,
             min_confidence: segment::verify::DEFAULT_MIN_CONFIDENCE,
+            target_choice: TargetChoice::Given,
+            known_targets: Vec::new(),
             top: 5,
             seed: 1,
         }
@@ -74,6 +81,52 @@ impl PlanConfig {
         self.setup = Some(setup);
         self
     }
+}
+
+/// How the plan picks its target model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetChoice {
+    /// The configured target; the known targets only serve to name a likely one when its rim is not found.
+    #[default]
+    Given,
+    /// The configured target or one of the known targets, whichever rim verifies with the highest confidence.
+    Auto,
+}
+
+/// A target's rim as one frame supports it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetMatch {
+    /// Target name.
+    pub target: String,
+    /// Inner radius of the verified rim (m).
+    pub radius_m: f64,
+    /// The rim's confidence ([`segment::verify`]).
+    pub confidence: f64,
+}
+
+/// One target tried for a frame: the confidence of its verified rim, or why it has none.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetTrial {
+    /// Target name.
+    pub target: String,
+    /// The model's exit radius (m).
+    pub exit_radius_m: f64,
+    /// Confidence of its verified rim; `None` when no rim was found.
+    pub confidence: Option<f64>,
+    /// Why no rim was found ([`NoRim::kind`]); `None` when one was.
+    pub rejected: Option<&'static str>,
+}
+
+/// Which target the plan used and how it was chosen.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetSelection {
+    /// Given or chosen from the evidence.
+    pub choice: TargetChoice,
+    /// The target used.
+    pub chosen: String,
+    /// Every target tried, in order (just the chosen one when it was given and found).
+    pub tried: Vec<TargetTrial>,
 }
 
 /// A pose for the report: position (m), unit quaternion [x, y, z, w], rotation matrix (rows), frame name.
@@ -237,6 +290,8 @@ pub struct Plan {
     pub points: usize,
     /// Valid points used.
     pub points_used: usize,
+    /// The target used, and how it was chosen.
+    pub target_selection: TargetSelection,
     /// The fitted rim.
     pub rim: Rim,
     /// Grasps, best first, one per cluster.
@@ -255,6 +310,27 @@ pub enum PlanError {
     /// Rim segmentation found no rim.
     #[error("no rim: {0}")]
     NoRim(NoRim),
+    /// No rim of the given target, but another known target's rim verifies in the frame.
+    #[error(
+        "no rim of {target}: {reason}; but a rim of {:.0} mm verifies as {} (confidence {:.2}): --target {}?",
+        likely.radius_m * 1e3, likely.target, likely.confidence, likely.target
+    )]
+    OtherTarget {
+        /// The given target.
+        target: String,
+        /// Why its rim was not found.
+        reason: Box<NoRim>,
+        /// The known target whose rim the frame supports best.
+        likely: TargetMatch,
+    },
+    /// With [`TargetChoice::Auto`]: no known target's rim verifies.
+    #[error("no rim of any known target: {}", describe_trials(tried))]
+    NoKnownRim {
+        /// Every target tried, with why it failed.
+        tried: Vec<TargetTrial>,
+        /// The failure of the hypothesis closest to passing (the highest confidence), or the first target's.
+        best: Box<NoRim>,
+    },
     /// A rim, but no valid grasp on it.
     #[error("no valid grasp: {reason}")]
     NoGrasp {
@@ -265,6 +341,109 @@ pub enum PlanError {
         /// Per-stage counts.
         counts: Box<Counts>,
     },
+}
+
+fn describe_trials(tried: &[TargetTrial]) -> String {
+    let parts: Vec<String> = tried
+        .iter()
+        .map(|t| format!("{} ({:.0} mm): {}", t.target, t.exit_radius_m * 1e3, t.rejected.unwrap_or("found")))
+        .collect();
+    parts.join("; ")
+}
+
+impl PlanError {
+    /// The rim-stage failure behind this error, if the plan stopped there.
+    pub fn no_rim(&self) -> Option<&NoRim> {
+        match self {
+            PlanError::NoRim(r) => Some(r),
+            PlanError::OtherTarget { reason: r, .. } | PlanError::NoKnownRim { best: r, .. } => Some(r),
+            PlanError::NoGrasp { .. } => None,
+        }
+    }
+}
+
+/// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
+fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, TargetSelection), PlanError> {
+    let prior = |t: &Target| RimPrior {
+        radius_tolerance: cfg.radius_tolerance,
+        min_confidence: cfg.min_confidence,
+        ..RimPrior::of(&t.nozzle)
+    };
+    let trial = |t: &Target, r: &Result<Rim, NoRim>| TargetTrial {
+        target: t.name.clone(),
+        exit_radius_m: t.nozzle.exit_radius,
+        confidence: r.as_ref().ok().map(|r| r.confidence),
+        rejected: r.as_ref().err().map(NoRim::kind),
+    };
+    let others: Vec<&Target> = cfg.known_targets.iter().filter(|t| t.name != cfg.target.name).collect();
+    // Highest confidence first; among equals, the rim nearest its model's radius.
+    let better = |a: (&Target, &Rim), b: (&Target, &Rim)| {
+        let err = |(t, r): (&Target, &Rim)| (r.radius / t.nozzle.exit_radius - 1.0).abs();
+        a.1.confidence > b.1.confidence || (a.1.confidence == b.1.confidence && err(a) < err(b))
+    };
+    match cfg.target_choice {
+        TargetChoice::Given => {
+            let first = segment::find_rim(cloud, &prior(&cfg.target), cfg.seed);
+            let tried = vec![trial(&cfg.target, &first)];
+            match first {
+                Ok(rim) => {
+                    let sel = TargetSelection { choice: TargetChoice::Given, chosen: cfg.target.name.clone(), tried };
+                    Ok((cfg.target.clone(), rim, sel))
+                }
+                Err(reason) if others.is_empty() => Err(PlanError::NoRim(reason)),
+                Err(reason) => {
+                    let priors: Vec<RimPrior> = others.iter().map(|t| prior(t)).collect();
+                    let found = segment::find_rims(cloud, &priors, cfg.seed);
+                    let best = others
+                        .iter()
+                        .zip(&found)
+                        .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
+                        .reduce(|a, b| if better(b, a) { b } else { a });
+                    match best {
+                        Some((t, r)) => Err(PlanError::OtherTarget {
+                            target: cfg.target.name.clone(),
+                            reason: Box::new(reason),
+                            likely: TargetMatch {
+                                target: t.name.clone(),
+                                radius_m: r.radius,
+                                confidence: r.confidence,
+                            },
+                        }),
+                        None => Err(PlanError::NoRim(reason)),
+                    }
+                }
+            }
+        }
+        TargetChoice::Auto => {
+            let all: Vec<&Target> = std::iter::once(&cfg.target).chain(others).collect();
+            let priors: Vec<RimPrior> = all.iter().map(|t| prior(t)).collect();
+            let found = segment::find_rims(cloud, &priors, cfg.seed);
+            let tried: Vec<TargetTrial> = all.iter().zip(&found).map(|(t, r)| trial(t, r)).collect();
+            let best = all
+                .iter()
+                .zip(&found)
+                .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
+                .reduce(|a, b| if better(b, a) { b } else { a });
+            match best {
+                Some((t, rim)) => {
+                    let sel = TargetSelection { choice: TargetChoice::Auto, chosen: t.name.clone(), tried };
+                    Ok((t.clone(), rim.clone(), sel))
+                }
+                None => {
+                    let confidence = |r: &NoRim| match r {
+                        NoRim::Unverified { confidence, .. } => *confidence,
+                        _ => -1.0,
+                    };
+                    let best = found
+                        .into_iter()
+                        .filter_map(Result::err)
+                        .reduce(|a, b| if confidence(&b) > confidence(&a) { b } else { a })
+                        .expect("at least the configured target was tried");
+                    Err(PlanError::NoKnownRim { tried, best: Box::new(best) })
+                }
+            }
+        }
+    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -365,15 +544,18 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     timing.filter = ms(t);
 
     let t = Instant::now();
-    let prior = RimPrior {
-        radius_tolerance: cfg.radius_tolerance,
-        min_confidence: cfg.min_confidence,
-        ..RimPrior::of(&cfg.target.nozzle)
-    };
-    let rim = segment::find_rim(cloud, &prior, cfg.seed).map_err(PlanError::NoRim)?;
+    let (model, rim, selection) = choose_target(cloud, cfg)?;
     timing.segment = ms(t);
+    if selection.choice == TargetChoice::Auto {
+        warnings.push(format!(
+            "target chosen from the frame: {} (rim confidence {:.2}; tried {})",
+            selection.chosen,
+            rim.confidence,
+            selection.tried.iter().map(|t| t.target.as_str()).collect::<Vec<_>>().join(", ")
+        ));
+    }
     // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
-    let measured = measured_target(&cfg.target, &rim, &mut warnings);
+    let measured = measured_target(&model, &rim, &mut warnings);
     let target = &measured;
     let wall = target.nozzle.wall_thickness;
 
@@ -606,7 +788,16 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     timing.select -= seen_ms;
     counts.grasps = grasps.len();
     timing.total = ms(t_all);
-    Ok(Plan { points: cloud.len(), points_used, rim, grasps, counts, timing_ms: timing, warnings })
+    Ok(Plan {
+        points: cloud.len(),
+        points_used,
+        target_selection: selection,
+        rim,
+        grasps,
+        counts,
+        timing_ms: timing,
+        warnings,
+    })
 }
 
 /// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the

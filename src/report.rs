@@ -21,15 +21,20 @@ pub struct Report<'a> {
 /// The failure report: which stage stopped, why, and what was found before.
 pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -> serde_json::Value {
     let (stage, rim, counts) = match err {
-        PlanError::NoRim(_) => ("segment", None, None),
         PlanError::NoGrasp { rim, counts, .. } => ("grasp", Some(rim), Some(counts)),
+        _ => ("segment", None, None),
     };
     // A hypothesis that failed verification: its test, confidence and evidence.
-    let (test, confidence, evidence) = match err {
-        PlanError::NoRim(crate::segment::NoRim::Unverified { failed, confidence, evidence, .. }) => {
+    let (test, confidence, evidence) = match err.no_rim() {
+        Some(crate::segment::NoRim::Unverified { failed, confidence, evidence, .. }) => {
             (Some(failed.test), Some(*confidence), Some(evidence))
         }
         _ => (None, None, None),
+    };
+    let (likely, tried) = match err {
+        PlanError::OtherTarget { likely, .. } => (Some(likely), None),
+        PlanError::NoKnownRim { tried, .. } => (None, Some(tried)),
+        _ => (None, None),
     };
     serde_json::json!({
         "input": input,
@@ -39,7 +44,7 @@ pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -
         "grasps": [],
         "counts": counts,
         "error": { "stage": stage, "reason": err.to_string(), "test": test, "confidence": confidence,
-                   "evidence": evidence },
+                   "evidence": evidence, "likely_target": likely, "targets_tried": tried },
     })
 }
 

@@ -117,6 +117,8 @@ fn eval_prints_a_table_and_json_over_a_folder() {
     for (name, extra) in [
         ("a", vec!["--target", "star13b", "--distance", "0.45", "--tilt-deg", "20"]),
         ("b", vec!["--target", "star24c", "--closeup", "--distance", "0.4", "--tilt-deg", "30", "--png"]),
+        ("c", vec!["--target", "star13b", "--scene", "closed-can", "--distance", "0.5", "--tilt-deg", "25"]),
+        ("d", vec!["--target", "star24c", "--scene", "disk", "--distance", "0.7", "--tilt-deg", "35"]),
     ] {
         let prefix = dir.path().join(name);
         let o = std::process::Command::new(bin)
@@ -130,9 +132,19 @@ fn eval_prints_a_table_and_json_over_a_folder() {
     let o = std::process::Command::new(bin).args(["eval", dir.path().to_str().unwrap()]).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success() && out.contains("2 scenes, rim found in 100 %"), "{out}");
+    assert!(out.contains("2 negative scenes: 0 with a rim, 0 with a grasp (false positives)"), "{out}");
     let o = std::process::Command::new(bin).args(["eval", dir.path().to_str().unwrap(), "--json"]).output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["summary"]["scenes"], 2);
+    assert_eq!(v["summary"]["negatives"], 2);
+    assert_eq!(v["summary"]["false_positives"], 0);
+    // Both walls are seen at these ranges: measured, and within a millimetre of the 2 mm the scenes drew.
+    assert_eq!(v["summary"]["wall_measured_rate"], 1.0);
+    assert!(v["summary"]["wall_error_mm"][1].as_f64().unwrap() < 1.0, "{}", v["summary"]);
+    for r in v["results"].as_array().unwrap() {
+        let negative = r["negative"].as_bool().unwrap();
+        assert_eq!(r["confidence"].is_null(), negative, "{r}");
+    }
     assert!(v["summary"]["center_error_mm"][0].as_f64().unwrap() < 3.0);
     let o = std::process::Command::new(bin).args(["eval", "/nonexistent"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

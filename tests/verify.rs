@@ -9,9 +9,9 @@ use nozzle_grasp::cloud::{self, PointCloud};
 use nozzle_grasp::eval::grasp_error;
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models::{self, NozzleProfile, Target};
-use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
+use nozzle_grasp::plan::{PlanConfig, PlanError, TargetChoice, plan};
 use nozzle_grasp::segment::Source;
-use nozzle_grasp::synth::{self, Background, DISTRACTORS, SensorModel, SynthParams};
+use nozzle_grasp::synth::{self, Background, DISTRACTORS, Distractor, SensorModel, SynthParams};
 
 const REAL: &str = "../shared/real";
 
@@ -74,7 +74,8 @@ fn no_distractor_gets_a_grasp_in_other_views() {
 }
 
 #[test]
-fn every_sample_with_a_wrong_target_has_no_rim() {
+fn every_sample_with_a_wrong_target_has_no_rim_and_names_the_right_one() {
+    let known = targets();
     for entry in std::fs::read_dir("data").unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
@@ -82,19 +83,58 @@ fn every_sample_with_a_wrong_target_has_no_rim() {
             continue;
         }
         let cloud = cloud::io::read(&path, None).unwrap();
-        let right = name.split('-').next().unwrap();
-        for t in ["star13b", "star24c", "star48b"] {
-            let r = plan(&cloud, &cfg(&models::target(t).unwrap()));
-            if t == right {
-                assert!(r.is_ok(), "{name} as {t}: {}", r.unwrap_err());
+        let right = models::target(name.split('-').next().unwrap()).unwrap().name;
+        for t in &known {
+            // Alone, a wrong target gets no rim; with the other known targets, the error names the right one.
+            let r = plan(&cloud, &cfg(t));
+            let mut with_known = cfg(t);
+            with_known.known_targets = known.clone();
+            let named = plan(&cloud, &with_known);
+            if t.name == right {
+                assert!(r.is_ok(), "{name} as {}: {}", t.name, r.unwrap_err());
+                assert!(named.is_ok());
             } else {
                 assert!(
                     matches!(r, Err(PlanError::NoRim(_))),
-                    "{name} as {t}: expected no rim, got {:?}",
+                    "{name} as {}: expected no rim, got {:?}",
+                    t.name,
                     r.map(|p| p.rim.radius)
                 );
+                match named {
+                    Err(PlanError::OtherTarget { likely, .. }) => {
+                        assert_eq!(likely.target, right, "{name} as {}", t.name);
+                        assert!(likely.confidence >= 0.5);
+                    }
+                    other => panic!("{name} as {}: expected the right target named, got {other:?}", t.name),
+                }
             }
         }
+        // Auto: the right target is chosen, whichever is configured first.
+        for first in &known {
+            let mut auto = cfg(first);
+            auto.known_targets = known.clone();
+            auto.target_choice = TargetChoice::Auto;
+            let p = plan(&cloud, &auto).unwrap_or_else(|e| panic!("{name} auto from {}: {e}", first.name));
+            assert_eq!(p.target_selection.chosen, right, "{name} auto from {}", first.name);
+            assert_eq!(p.target_selection.tried.len(), 3);
+        }
+    }
+}
+
+#[test]
+fn auto_on_a_negative_tries_every_target_and_finds_none() {
+    let t = models::target("star24c").unwrap();
+    let scene =
+        synth::render_distractor(Distractor::ClosedCan, &params(t.clone(), 0.7, 30.0, false, Background::Lab, 5));
+    let mut auto = cfg(&t);
+    auto.known_targets = targets();
+    auto.target_choice = TargetChoice::Auto;
+    match plan(&scene.cloud(), &auto) {
+        Err(PlanError::NoKnownRim { tried, .. }) => {
+            assert_eq!(tried.len(), 3);
+            assert!(tried.iter().all(|t| t.confidence.is_none() && t.rejected.is_some()));
+        }
+        other => panic!("expected no known rim, got {:?}", other.map(|p| p.rim.radius)),
     }
 }
 

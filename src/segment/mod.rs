@@ -154,7 +154,7 @@ pub enum NoRim {
     #[error("the best circle covers only {0:.0}° of arc (60° needed)")]
     ArcTooShort(f64),
     /// A circle was found but failed verification: the test that failed, with its numbers.
-    #[error("{}", verify::describe_failure(.radius_m, .depth_m, .failed, .confidence, .hint.as_deref()))]
+    #[error("{}", verify::describe_failure(.radius_m, .depth_m, .failed, .confidence))]
     Unverified {
         /// Inner radius of the best hypothesis (m).
         radius_m: f64,
@@ -166,8 +166,6 @@ pub enum NoRim {
         confidence: f64,
         /// Every test of that hypothesis.
         evidence: Box<Evidence>,
-        /// A known target whose radius the measured rim matches, when one does ("star13b?").
-        hint: Option<String>,
     },
 }
 
@@ -489,22 +487,38 @@ pub(crate) fn arc_bins<'a>(
 /// Finds the rim: circles by RANSAC, each measured and verified, best first; the first that passes is the rim.
 /// `seed` makes RANSAC deterministic. On failure the best hypothesis' failed test is named.
 pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, NoRim> {
+    find_rims(cloud, std::slice::from_ref(prior), seed).pop().expect("one prior, one result")
+}
+
+/// [`find_rim`] for each of several priors (one per known target), sharing the edge points and the view: one
+/// result per prior, in order.
+pub fn find_rims(cloud: &PointCloud, priors: &[RimPrior], seed: u64) -> Vec<Result<Rim, NoRim>> {
     let valid = cloud.valid_count();
     if valid < 200 {
-        return Err(NoRim::TooFewPoints(valid));
+        return priors.iter().map(|_| Err(NoRim::TooFewPoints(valid))).collect();
     }
     let edges = edge_points(cloud);
+    let sensor = Sensor::of(cloud);
+    let view = verify::View::new(cloud);
+    priors.iter().map(|prior| rim_for(&edges, &view, &sensor, prior, seed)).collect()
+}
+
+fn rim_for(
+    edges: &[EdgePoint],
+    view: &verify::View,
+    sensor: &Sensor,
+    prior: &RimPrior,
+    seed: u64,
+) -> Result<Rim, NoRim> {
     let no_edge = || NoRim::NoCircularEdge {
         expected_mm: prior.inner_radius * 1e3,
         tol_pct: prior.radius_tolerance * 100.0,
         candidates: edges.len(),
     };
-    let circles = find_circles(&edges, prior, seed);
+    let circles = find_circles(edges, prior, seed);
     if circles.is_empty() {
         return Err(no_edge());
     }
-    let sensor = Sensor::of(cloud);
-    let view = verify::View::new(cloud);
     let mut first_failure: Option<NoRim> = None;
     for fit in &circles {
         let pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
@@ -514,7 +528,7 @@ pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, 
             first_failure.get_or_insert(NoRim::ArcTooShort(arc));
             continue;
         }
-        match verify::verify(&view, &edges, fit, prior, &sensor) {
+        match verify::verify(view, edges, fit, prior, sensor) {
             Ok(rim) => return Ok(rim),
             Err(e) => {
                 // Keep the failure of the best-supported hypothesis.

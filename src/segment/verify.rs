@@ -164,15 +164,9 @@ impl Evidence {
 }
 
 /// The message of [`NoRim::Unverified`].
-pub fn describe_failure(
-    radius_m: &f64,
-    depth_m: &f64,
-    t: &TestOutcome,
-    confidence: &f64,
-    hint: Option<&str>,
-) -> String {
+pub fn describe_failure(radius_m: &f64, depth_m: &f64, t: &TestOutcome, confidence: &f64) -> String {
     format!(
-        "a circle of radius {:.0} mm at {:.2} m fails the {} test: {} {:.3} where {} {:.3} is needed (confidence {:.2}){}",
+        "a circle of radius {:.0} mm at {:.2} m fails the {} test: {} {:.3} where {} {:.3} is needed (confidence {:.2})",
         radius_m * 1e3,
         depth_m,
         t.test.name(),
@@ -181,7 +175,6 @@ pub fn describe_failure(
         if t.at_most { "≤" } else { "≥" },
         t.threshold,
         confidence,
-        hint.map(|h| format!("; {h}")).unwrap_or_default()
     )
 }
 
@@ -444,7 +437,6 @@ pub fn verify(
             failed,
             confidence,
             evidence: Box::new(evidence),
-            hint: None,
         });
     }
     let quality = if arc >= 180.0 && fit.rms <= 0.0015 + sigma {
