@@ -111,16 +111,22 @@ fn median_sigma(v: &mut [f64]) -> (f64, f64) {
     (m, 1.25 * 1.4826 * dev[dev.len() / 2] / (v.len() as f64).sqrt())
 }
 
-/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), moved to the expected
-/// boundary ([`EdgePoint::to_boundary_px`]): (outer, inner) lists (m).
-pub fn lip_radii(
+/// One lip edge point about a centre and axis: its radius moved to the boundary (m), its unit radial direction, and
+/// which edge it is on.
+struct LipPoint {
+    rho: f64,
+    e_r: Vector3<f64>,
+    outer: bool,
+}
+
+fn lip_points(
     edges: &[EdgePoint],
     lip: &[usize],
     centre: &Vector3<f64>,
     axis: &Vector3<f64>,
     sensor: &Sensor,
-) -> (Vec<f64>, Vec<f64>) {
-    let (mut outer, mut inner) = (Vec::new(), Vec::new());
+) -> Vec<LipPoint> {
+    let mut out = Vec::new();
     for &i in lip {
         let e = &edges[i];
         let d = e.p - centre;
@@ -144,17 +150,84 @@ pub fn lip_radii(
             continue;
         }
         let shift = e.to_boundary_px as f64 * along / g2; // m along e_r to the boundary on the far side
-        if along > 0.0 {
-            outer.push(rho + shift);
-        } else {
-            inner.push(rho + shift);
-        }
+        out.push(LipPoint { rho: rho + shift, e_r, outer: along > 0.0 });
     }
+    out
+}
+
+/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), moved to the expected
+/// boundary ([`EdgePoint::to_boundary_px`]): (outer, inner) lists (m).
+pub fn lip_radii(
+    edges: &[EdgePoint],
+    lip: &[usize],
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    sensor: &Sensor,
+) -> (Vec<f64>, Vec<f64>) {
+    let pts = lip_points(edges, lip, centre, axis, sensor);
+    let outer = pts.iter().filter(|p| p.outer).map(|p| p.rho).collect();
+    let inner = pts.iter().filter(|p| !p.outer).map(|p| p.rho).collect();
     (outer, inner)
 }
 
+/// The lip's centre from its two edges as concentric circles (m): the circle fit runs through both edges with one
+/// radius, so where one side of the lip shows mostly its outer edge and the other mostly its inner edge, as an
+/// oblique view of a thick wall does, its centre sits up to half a wall off the axis. Here each point's radius about
+/// the centre is R_outer or R_inner plus the centre's offset along its radial direction, solved by least squares
+/// (three passes, re-centred each pass, points beyond 4 σ of their edge dropped). `None` (keep the circle's centre)
+/// unless both edges have ≥ 12 points, one covers half a turn and the other a quarter, where the offset is
+/// determined.
+pub fn concentric_centre(
+    edges: &[EdgePoint],
+    lip: &[usize],
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    sensor: &Sensor,
+) -> Option<Vector3<f64>> {
+    let (u, v) = crate::geometry::tangent_basis(axis);
+    let coverage = |pts: &[&LipPoint]| {
+        let mut bins = [false; 36];
+        for p in pts {
+            bins[(p.e_r.dot(&v).atan2(p.e_r.dot(&u)).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36] = true;
+        }
+        bins.iter().filter(|b| **b).count() as f64 * 10.0
+    };
+    let mut c = *centre;
+    for _ in 0..3 {
+        let pts = lip_points(edges, lip, &c, axis, sensor);
+        let (outer, inner): (Vec<&LipPoint>, Vec<&LipPoint>) = pts.iter().partition(|p| p.outer);
+        let (co, ci) = (coverage(&outer), coverage(&inner));
+        if outer.len() < 12 || inner.len() < 12 || co.max(ci) < 180.0 || co.min(ci) < 90.0 {
+            return None;
+        }
+        // Each edge's median and a robust spread: points beyond 4 σ (at least 1 mm) of their edge are dropped.
+        let spread = |side: &[&LipPoint]| {
+            let mut r: Vec<f64> = side.iter().map(|p| p.rho).collect();
+            let (m, s) = median_sigma(&mut r);
+            (m, (4.0 * s * (r.len() as f64).sqrt() / 1.25).max(0.001))
+        };
+        let (so, si) = (spread(&outer), spread(&inner));
+        // Unknowns: R_outer, R_inner, δu, δv; ρ_i = R_k + δ·e_r for a true centre at c + δ.
+        let mut ata = nalgebra::Matrix4::<f64>::zeros();
+        let mut atb = nalgebra::Vector4::<f64>::zeros();
+        for p in &pts {
+            let (m, lim) = if p.outer { so } else { si };
+            if (p.rho - m).abs() > lim {
+                continue;
+            }
+            let o = if p.outer { 1.0 } else { 0.0 };
+            let row = nalgebra::Vector4::new(o, 1.0 - o, p.e_r.dot(&u), p.e_r.dot(&v));
+            ata += row * row.transpose();
+            atb += row * p.rho;
+        }
+        let sol = ata.cholesky()?.solve(&atb);
+        c += u * sol[2] + v * sol[3];
+    }
+    Some(c)
+}
+
 /// Fits the inner wall's contour behind the exit: points `d0..d1` below the plane, radially between half the radius
-/// and the edge radius plus a band, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
+/// and the edge radius plus a band, seen through the opening, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
 pub fn fit_contour(
     view: &super::verify::View,
     centre: &Vector3<f64>,
@@ -166,6 +239,7 @@ pub fn fit_contour(
     let d0 = 0.005f64.max(2.0 * sensor.sigma(z));
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
     let mut pts = Vec::new();
+    let eye = view.eye();
     let reach = (edge_radius + super::band(centre) + 0.05).hypot(d1);
     for p in view.points_near(centre, reach) {
         let q = p - centre;
@@ -175,9 +249,21 @@ pub fn fit_contour(
         }
         let radial = q + axis * depth;
         let rho = radial.norm();
-        if rho > 0.5 * edge_radius && rho < edge_radius + super::band(&(centre + q)) {
-            pts.push((depth, rho, radial));
+        if !(rho > 0.5 * edge_radius && rho < edge_radius + super::band(&(centre + q))) {
+            continue;
         }
+        // The inner wall is seen through the opening: the ray from the camera crosses the exit plane inside the
+        // lip. (Deeper down a bell's outer wall comes within the lip's radius, seen from outside.)
+        let ray = p - eye;
+        let den = ray.dot(axis);
+        if den.abs() > 1e-9 {
+            let s = (centre - eye).dot(axis) / den;
+            let x = eye + ray * s - centre;
+            if s > 0.0 && s < 1.0 && (x - axis * x.dot(axis)).norm() > edge_radius {
+                continue;
+            }
+        }
+        pts.push((depth, rho, radial));
     }
     let region_points = pts.len();
     if pts.len() < 30 {
@@ -260,7 +346,14 @@ pub fn wall(
     // else the lip's inner edge (on synthetic frames its pixels sit ~1 px inside the bore; the contour does not).
     let from_contour =
         contour.filter(|c| c.radius_sigma <= 0.002).map(|c| (c.radius_at_exit, c.radius_sigma.max(2e-4)));
-    let inner_m = from_contour.or(lip_in);
+    let inner_m = match (from_contour, lip_in) {
+        (Some((a, sa)), Some((b, sb))) => {
+            let sa = sa.max(0.25 * pixel);
+            let (wa, wb) = (1.0 / (sa * sa), 1.0 / (sb * sb));
+            Some(((a * wa + b * wb) / (wa + wb), (1.0 / (wa + wb)).sqrt()))
+        }
+        (c, l) => c.or(l),
+    };
     // Radial extent to normal thickness: the wall meets the exit plane at the contour angle.
     let cos_a =
         contour.filter(|c| c.half_angle_sigma_deg < 2.0).map_or(alpha_model, |c| c.half_angle_deg.to_radians()).cos();
@@ -269,8 +362,9 @@ pub fn wall(
         (Some(o), Some(i)) => {
             let t = (o.0 - i.0) * cos_a;
             let s = (o.1 * o.1 + i.1 * i.1).sqrt() * cos_a;
-            // Resolved: positive, below a third of the radius, and known to 1 mm (1 σ) and to half its value.
-            (t > 0.0 && t < edge_radius / 3.0 && s <= 0.001 && s < 0.5 * t).then_some((t, s))
+            // Resolved: at least 1.5 pixels across (a D435 at 1 m resolves 4 mm), below a third of the radius, and
+            // known to 1 mm (1 σ) and to half its value.
+            (t >= 1.5 * pixel && t < edge_radius / 3.0 && s <= 0.001 && s < 0.5 * t).then_some((t, s))
         }
         _ => None,
     };

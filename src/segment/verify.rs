@@ -189,6 +189,10 @@ impl<'a> View<'a> {
     pub fn new(cloud: &'a PointCloud) -> Self {
         Self { cloud, eye: Vector3::from(cloud.viewpoint.map(f64::from)) }
     }
+    /// The camera's centre (m).
+    pub(crate) fn eye(&self) -> Vector3<f64> {
+        self.eye
+    }
     /// The valid points within `radius` of `centre` (a cheap f32 test before the conversion).
     pub(crate) fn points_near(&self, centre: &Vector3<f64>, radius: f64) -> impl Iterator<Item = Vector3<f64>> + '_ {
         let c = [centre.x as f32, centre.y as f32, centre.z as f32];
@@ -286,7 +290,7 @@ pub fn verify(
     prior: &RimPrior,
     sensor: &Sensor,
 ) -> Result<Rim, NoRim> {
-    let c = fit.centre;
+    let mut c = fit.centre;
     let r_edge = fit.radius;
     let z = c.z.max(1e-3);
     let sigma = sensor.sigma(z);
@@ -320,6 +324,12 @@ pub fn verify(
             h.abs() < band(&edges[i].p) && ((d - n * h).norm() - r_edge).abs() < reach
         })
         .collect();
+    // Centre the lip's two edges (a thick wall seen obliquely shows one edge more on each side).
+    if let Some(cc) = measure::concentric_centre(edges, &lip, &c, &n, sensor)
+        && (cc - c).norm() < 0.05 * r_edge
+    {
+        c = cc;
+    }
     let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
     let contour = measure::fit_contour(view, &c, &n, r_edge, sensor);
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle, pix);
