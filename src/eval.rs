@@ -127,16 +127,34 @@ pub fn grasp_error(
     target: &crate::models::Target,
     nozzle_to_camera: &nalgebra::Isometry3<f64>,
 ) -> GraspError {
+    grasp_error_flawed(tcp, target, nozzle_to_camera, &crate::synth::Flaws::default())
+}
+
+/// [`grasp_error`] against a nozzle rendered with `flaws`: the true mid-wall and normal of the oval section at the
+/// TCP's azimuth (dents are left out).
+pub fn grasp_error_flawed(
+    tcp: &nalgebra::Isometry3<f64>,
+    target: &crate::models::Target,
+    nozzle_to_camera: &nalgebra::Isometry3<f64>,
+    flaws: &crate::synth::Flaws,
+) -> GraspError {
     let local = nozzle_to_camera.inverse() * tcp;
     let p = local.translation.vector;
     let depth = (-p.z).clamp(0.0, target.nozzle.length);
-    let site = target.wall_site(depth, p.y.atan2(p.x));
+    let theta = p.y.atan2(p.x);
+    let site = target.wall_site(depth, theta);
+    // The oval's outward normal in the section, tilted by the contour angle like the round wall's.
+    let e = flaws.ovality;
+    let mid = flaws.radius_at(site.point.xy().norm(), theta);
+    let q = Vector3::new(theta.cos(), theta.sin(), 0.0) * mid;
+    let e_r = Vector3::new(q.x / (1.0 + e).powi(2), q.y / (1.0 - e).powi(2), 0.0).normalize();
+    let a = site.half_angle;
+    let normal = e_r * a.cos() - Vector3::z() * a.sin();
     let y = local.rotation * Vector3::y();
-    let closing_deg = y.dot(&-site.normal).clamp(-1.0, 1.0).acos().to_degrees();
+    let closing_deg = y.dot(&-normal).clamp(-1.0, 1.0).acos().to_degrees();
     // Distance to the mid-surface, measured along the wall normal in the meridian plane.
     let rho = p.xy().norm();
-    let mid = site.point.xy().norm();
-    let tcp_to_wall = ((rho - mid) * site.half_angle.cos()).abs();
+    let tcp_to_wall = ((rho - mid) * a.cos()).abs();
     GraspError { closing_deg, tcp_to_wall }
 }
 

@@ -177,6 +177,15 @@ struct SynthArgs {
     /// Contour angle at the exit of the rendered nozzle (degrees): a cone's half-angle or a bell's exit angle.
     #[arg(long)]
     exit_angle_deg: Option<f64>,
+    /// Ovality of the rendered nozzle: semi-axes r(1 ± E) (e.g. 0.01).
+    #[arg(long)]
+    ovality: Option<f64>,
+    /// A dent in the rendered wall, AZIMUTH_DEG:BELOW_EXIT_M:DEPTH_M:WIDTH_M (repeatable).
+    #[arg(long)]
+    dent: Vec<String>,
+    /// Specular drop-out rate on metal near normal incidence, in [0, 1] (default 0).
+    #[arg(long)]
+    specular_dropout: Option<f64>,
     /// A scene with a circular edge but no open nozzle, sized by the target's exit radius (truth: no rim).
     #[arg(long, value_enum)]
     scene: Option<nozzle_grasp::synth::Distractor>,
@@ -745,6 +754,22 @@ fn write_depth(prefix: &str, scene: &nozzle_grasp::synth::Scene) -> Result<(), F
     Ok(())
 }
 
+fn parse_dents(v: &[String]) -> Result<Vec<nozzle_grasp::synth::Dent>, Failure> {
+    v.iter()
+        .map(|d| {
+            let x: Vec<f64> = d.split(':').filter_map(|x| x.trim().parse().ok()).collect();
+            match x[..] {
+                [az, below, depth, width] if below >= 0.0 && depth.abs() < 0.05 && width > 0.0 => {
+                    Ok(nozzle_grasp::synth::Dent { azimuth: az.to_radians(), below_exit: below, depth, width })
+                }
+                _ => Err(input_failure(format!(
+                    "--dent {d}: expected AZIMUTH_DEG:BELOW_EXIT_M:DEPTH_M:WIDTH_M (below ≥ 0, |depth| < 0.05 m, width > 0)"
+                ))),
+            }
+        })
+        .collect()
+}
+
 fn run_synth(a: SynthArgs) -> Result<(), Failure> {
     use nozzle_grasp::cloud;
     use nozzle_grasp::models::NozzleProfile;
@@ -775,6 +800,11 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         .distance
         .unwrap_or_else(|| if a.closeup { rng.random_range(0.3..0.5) } else { re * rng.random_range(2.5..5.0) });
     let tilt = a.tilt_deg.unwrap_or_else(|| rng.random_range(5.0..55.0));
+    if a.ovality.is_some_and(|e| !(-0.1..0.1).contains(&e))
+        || a.specular_dropout.is_some_and(|r| !(0.0..=1.0).contains(&r))
+    {
+        return Err(input_failure("--ovality must be within ±0.1 and --specular-dropout within [0, 1]".into()));
+    }
     if !(distance > 0.0 && distance.is_finite() && (0.0..=85.0).contains(&tilt)) {
         return Err(input_failure("--distance must be positive and --tilt-deg within [0, 85]".into()));
     }
@@ -787,7 +817,12 @@ fn run_synth(a: SynthArgs) -> Result<(), Failure> {
         background: a.background,
         resolution,
         seed: a.seed,
-        sensor: SensorModel { artefacts: !a.clean, ..Default::default() },
+        sensor: SensorModel {
+            artefacts: !a.clean,
+            specular_dropout: a.specular_dropout.unwrap_or(0.0),
+            ..Default::default()
+        },
+        flaws: synth::Flaws { ovality: a.ovality.unwrap_or(0.0), dents: parse_dents(&a.dent)? },
     };
     let prefix = a.output.to_string_lossy().to_string();
     if let Some(kind) = a.scene {

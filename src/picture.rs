@@ -199,17 +199,20 @@ pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &Overla
             );
         }
     }
+    let mut top_at = None;
     if let Some(top) = plan.grasps.first() {
         draw_gripper(&mut img, &cam, top, gripper, wall, true);
-        if let Some((x, y)) = project(&cam, &Vector3::from(top.pose.position)) {
+        top_at = project(&cam, &Vector3::from(top.pose.position));
+        if let Some((x, y)) = top_at {
             draw_filled_circle_mut(&mut img, (x as i32, y as i32), 3, APPROACH);
         }
     }
-    legend(&mut img, plan, &fnt);
+    legend(&mut img, plan, &fnt, top_at);
     img
 }
 
-fn legend(img: &mut RgbImage, plan: &Plan, fnt: &FontRef<'_>) {
+/// The legend, in the image corner farthest from `avoid` (the top grasp's TCP in the image) so it does not hide it.
+fn legend(img: &mut RgbImage, plan: &Plan, fnt: &FontRef<'_>, avoid: Option<(f32, f32)>) {
     let mut lines = vec![format!(
         "rim r {:.1} mm, {:.0}° seen, RMS {:.1} mm",
         plan.rim.radius * 1e3,
@@ -238,14 +241,25 @@ fn legend(img: &mut RgbImage, plan: &Plan, fnt: &FontRef<'_>) {
     let line_h: i32 = 21;
     let width = lines.iter().map(|l| text_size(scale, fnt, l).0).max().unwrap_or(0) as i64 + 16;
     let height = lines.len() as i64 * line_h as i64 + 10;
+    let (iw, ih) = (img.width() as i64, img.height() as i64);
+    let corners = [(6, 6), (iw - width - 6, 6), (6, ih - height - 6), (iw - width - 6, ih - height - 6)];
+    let (ox, oy) = avoid
+        .map(|(ax, ay)| {
+            let d = |&(x, y): &(i64, i64)| {
+                let (cx, cy) = (x as f32 + width as f32 / 2.0, y as f32 + height as f32 / 2.0);
+                (cx - ax).powi(2) + (cy - ay).powi(2)
+            };
+            *corners.iter().max_by(|a, b| d(a).total_cmp(&d(b))).expect("four corners")
+        })
+        .unwrap_or(corners[0]);
     for y in 0..height {
         for x in 0..width {
-            blend(img, 6 + x, 6 + y, Rgb([0, 0, 0]), 0.65);
+            blend(img, ox + x, oy + y, Rgb([0, 0, 0]), 0.65);
         }
     }
     for (k, l) in lines.iter().enumerate() {
         let colour = if k == 1 { FINGERS } else { Rgb([235, 235, 235]) };
-        draw_text_mut(img, colour, 14, 11 + k as i32 * line_h, scale, fnt, l);
+        draw_text_mut(img, colour, ox as i32 + 8, oy as i32 + 5 + k as i32 * line_h, scale, fnt, l);
     }
 }
 

@@ -58,6 +58,11 @@ pub struct SensorModel {
     pub dropout_metal: f64,
     /// Random drop-out rate on non-metal surfaces.
     pub dropout_other: f64,
+    /// Specular drop-outs on bare metal: within this angle (rad) of normal incidence, where the projector's pattern
+    /// is reflected away from the cameras' view of the texture, a metal pixel is lost with `specular_dropout`.
+    pub specular_cone: f64,
+    /// Drop-out rate inside the specular cone (0: none, the default).
+    pub specular_dropout: f64,
     /// Apply noise and artefacts (false: the clean ray-cast depth, still quantised).
     pub artefacts: bool,
 }
@@ -79,8 +84,59 @@ impl Default for SensorModel {
             grazing_limit: 80f64.to_radians(),
             dropout_metal: 0.02,
             dropout_other: 0.005,
+            specular_cone: 8f64.to_radians(),
+            specular_dropout: 0.0,
             artefacts: true,
         }
+    }
+}
+
+/// A dent in the nozzle wall: both faces pushed inward by a Gaussian bump.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Dent {
+    /// Azimuth about the nozzle axis, from the nozzle frame's x (rad).
+    pub azimuth: f64,
+    /// Distance of its centre below the exit plane (m).
+    pub below_exit: f64,
+    /// Radial depth at its centre (m, inward).
+    pub depth: f64,
+    /// Gaussian width along the wall (m).
+    pub width: f64,
+}
+
+/// Departures of the rendered nozzle from a surface of revolution.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct Flaws {
+    /// Ovality e: the cross-section is an ellipse with semi-axes r(1 + e) along the nozzle frame's x and r(1 − e)
+    /// along y (0.01: ±1 %).
+    pub ovality: f64,
+    /// Dents.
+    pub dents: Vec<Dent>,
+}
+
+impl Flaws {
+    /// The radius on which the rendered wall places a point at (x, y, z) (nozzle frame, z ≤ 0 below the exit): the
+    /// elliptical radius, plus the dents, which push the wall inward where they are.
+    pub fn effective_radius(&self, x: f64, y: f64, z: f64) -> f64 {
+        let e = self.ovality;
+        let base = ((x / (1.0 + e)).powi(2) + (y / (1.0 - e)).powi(2)).sqrt();
+        let theta = y.atan2(x);
+        let dents: f64 = self
+            .dents
+            .iter()
+            .map(|d| {
+                let dth =
+                    (theta - d.azimuth + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+                let s2 = (base * dth).powi(2) + (-z - d.below_exit).powi(2);
+                d.depth * (-0.5 * s2 / (d.width * d.width)).exp()
+            })
+            .sum();
+        base + dents
+    }
+    /// The true radius (m) at azimuth `theta` of a wall surface whose nominal radius is `r`, ignoring dents.
+    pub fn radius_at(&self, r: f64, theta: f64) -> f64 {
+        let e = self.ovality;
+        r / ((theta.cos() / (1.0 + e)).powi(2) + (theta.sin() / (1.0 - e)).powi(2)).sqrt()
     }
 }
 
@@ -105,6 +161,8 @@ pub struct SynthParams {
     pub seed: u64,
     /// Sensor model.
     pub sensor: SensorModel,
+    /// Ovality and dents of the rendered nozzle (none by default).
+    pub flaws: Flaws,
 }
 
 /// D435 depth intrinsics for a resolution: a ≈ 90° horizontal field of view, principal point at the centre.
@@ -183,6 +241,8 @@ pub struct ParamsTruth {
     pub seed: u64,
     /// Sensor model.
     pub sensor: SensorModel,
+    /// Ovality and dents.
+    pub flaws: Flaws,
 }
 
 /// A rendered frame.
@@ -215,6 +275,7 @@ impl Scene {
 /// Nozzle-frame geometry for ray casting.
 struct Geometry<'a> {
     t: &'a Target,
+    flaws: &'a Flaws,
     r_out_exit: f64,
     r_max: f64,
     case_radius: f64,
@@ -228,9 +289,12 @@ impl Geometry<'_> {
     fn r_out(&self, z: f64) -> f64 {
         self.r_in(z) + self.t.nozzle.wall_thickness / self.t.nozzle.half_angle(-z).cos()
     }
+    fn rho(&self, p: &Vector3<f64>) -> f64 {
+        self.flaws.effective_radius(p.x, p.y, p.z)
+    }
     /// A lower bound on the distance from p (nozzle frame) to the wall solid; 0 inside it.
     fn wall_distance(&self, p: &Vector3<f64>) -> f64 {
-        let rho = p.xy().norm();
+        let rho = self.rho(p);
         let l = self.t.nozzle.length;
         let z = p.z.clamp(-l, 0.0);
         let (ri, ro) = (self.r_in(z), self.r_out(z));
@@ -257,7 +321,7 @@ impl Geometry<'_> {
         if p.z > 0.0 || p.z < -l {
             return false;
         }
-        let rho = p.xy().norm();
+        let rho = self.rho(p);
         rho >= self.r_in(p.z) && rho <= self.r_out(p.z)
     }
     /// Signed distance to the capsule case (aft pole at z = case_z[0], forward pole at case_z[1]).
@@ -269,11 +333,13 @@ impl Geometry<'_> {
     }
     /// The wall surface at a boundary point p: label and outward normal (nozzle frame).
     fn classify(&self, p: &Vector3<f64>) -> (u8, Vector3<f64>) {
-        let rho = p.xy().norm().max(1e-12);
+        let rho = self.rho(p).max(1e-12);
         let z = p.z.clamp(-self.t.nozzle.length, 0.0);
         let (ri, ro) = (self.r_in(z), self.r_out(z));
         let a = self.t.nozzle.half_angle(-z);
-        let e_r = Vector3::new(p.x / rho, p.y / rho, 0.0);
+        // The ellipse's outward normal in the plane (the dents' slopes are left out of the normal).
+        let e = self.flaws.ovality;
+        let e_r = Vector3::new(p.x / (1.0 + e).powi(2), p.y / (1.0 - e).powi(2), 0.0).normalize();
         let radial_out = e_r * a.cos() - Vector3::z() * a.sin();
         let candidates = [
             ((rho - ri).abs() * a.cos(), label::INNER, -radial_out),
@@ -295,6 +361,7 @@ pub fn render(p: &SynthParams) -> Scene {
     let case_len = (case.overall_length - t.nozzle.length).max(case.diameter);
     let g = Geometry {
         t,
+        flaws: &p.flaws,
         r_out_exit: t.nozzle.exit_radius + t.nozzle.wall_thickness / t.nozzle.exit_half_angle.cos(),
         r_max: t.nozzle.exit_radius * 1.5 + t.nozzle.wall_thickness * 4.0,
         case_radius: case.diameter / 2.0,
@@ -395,6 +462,7 @@ fn trace(
             background: p.background,
             seed: p.seed,
             sensor: p.sensor,
+            flaws: p.flaws.clone(),
         },
     };
     Scene { depth, labels, clean, intrinsics: intr, truth, rotation: rot, translation }
@@ -485,7 +553,9 @@ fn apply_sensor(
                 let cos_inc = (-ray).dot(&normals[i]).abs();
                 let metal = matches!(labels[i], label::INNER | label::OUTER | label::RIM | label::CASE);
                 let rate = if metal { s.dropout_metal } else { s.dropout_other };
-                if cos_inc < s.grazing_limit.cos() || rng.random_range(0.0..1.0) < rate {
+                let specular =
+                    metal && cos_inc > s.specular_cone.cos() && rng.random_range(0.0..1.0) < s.specular_dropout;
+                if cos_inc < s.grazing_limit.cos() || rng.random_range(0.0..1.0) < rate || specular {
                     z[i] = f64::NAN;
                     continue;
                 }

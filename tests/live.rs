@@ -170,6 +170,7 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
                 resolution: (848, 480),
                 seed: 40 + k as u64,
                 sensor: SensorModel::default(),
+                flaws: Default::default(),
             })
         })
         .collect();

@@ -41,6 +41,7 @@ fn top_grasp_meets_the_accuracy_targets_on_every_kind_of_scene() {
             resolution: (848, 480),
             seed: 200 + i as u64,
             sensor: SensorModel::default(),
+            flaws: Default::default(),
         });
         let g = Gripper::load(gripper).unwrap();
         let cfg = PlanConfig::new(t.clone(), g.clone());

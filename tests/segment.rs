@@ -40,6 +40,7 @@ fn rim_is_found_on_every_kind_of_scene_with_small_errors() {
             resolution: (848, 480),
             seed: 100 + i as u64,
             sensor: SensorModel::default(),
+            flaws: Default::default(),
         };
         let scene = synth::render(&p);
         let rim = segment::find_rim(&scene.cloud(), &prior(&t), 1).unwrap_or_else(|e| panic!("{name} scene {i}: {e}"));

@@ -22,6 +22,7 @@ fn params(
         resolution: (424, 240),
         seed: 11,
         sensor: SensorModel { artefacts, ..Default::default() },
+        flaws: Default::default(),
     }
 }
 
@@ -131,4 +132,65 @@ fn artefacts_remove_points_near_the_camera_and_at_edges() {
     let z_min = noisy.intrinsics.fx * 0.05 / 126.0;
     let near = synth::render(&params("star13b", 0.12, 10.0, false, Background::None, true));
     assert!(near.depth.iter().all(|d| *d == 0 || *d as f64 * 0.001 >= z_min));
+}
+
+#[test]
+fn an_oval_dented_nozzle_is_drawn_where_its_flaws_put_it() {
+    // Clean ray cast of a STAR-24C with 2 % ovality and a 3 mm dent at +y: the lip face's points lie on the ellipse
+    // (x semi-axis longer than y), and the inner wall 20 mm down at +y lies 3 mm inside the round wall.
+    let mut p = params("star24c", 0.8, 10.0, false, Background::None, false);
+    p.flaws.ovality = 0.02;
+    p.flaws.dents.push(synth::Dent {
+        azimuth: std::f64::consts::FRAC_PI_2,
+        below_exit: 0.02,
+        depth: 0.003,
+        width: 0.03,
+    });
+    let s = synth::render(&p);
+    let t = &p.target.nozzle;
+    let (mut rim_x, mut rim_y) = (Vec::new(), Vec::new());
+    let mut dent_gap = Vec::new();
+    for (i, c) in s.clean.iter().enumerate() {
+        if !c[0].is_finite() {
+            continue;
+        }
+        let q = s.rotation.transpose() * (Vector3::from(*c) - s.translation);
+        let (rho, th) = (q.xy().norm(), q.y.atan2(q.x));
+        if s.labels[i] == label::RIM && q.z.abs() < 1e-4 {
+            if th.cos().abs() > 0.995 {
+                rim_x.push(rho);
+            } else if th.sin().abs() > 0.995 {
+                rim_y.push(rho);
+            }
+        }
+        if s.labels[i] == label::INNER && (th - std::f64::consts::FRAC_PI_2).abs() < 0.01 && (q.z + 0.02).abs() < 0.002
+        {
+            dent_gap.push(t.inner_radius(-q.z) * (1.0 - 0.02) - rho);
+        }
+    }
+    assert!(rim_x.len() > 3 && rim_y.len() > 3 && !dent_gap.is_empty());
+    let max = |v: &[f64]| v.iter().cloned().fold(f64::MIN, f64::max);
+    let r_out = t.exit_radius + t.wall_thickness / t.exit_half_angle.cos();
+    assert!((max(&rim_x) - r_out * 1.02).abs() < 1e-3, "x {} vs {}", max(&rim_x), r_out * 1.02);
+    assert!((max(&rim_y) - r_out * 0.98).abs() < 1e-3, "y {} vs {}", max(&rim_y), r_out * 0.98);
+    let gap = dent_gap.iter().sum::<f64>() / dent_gap.len() as f64;
+    assert!((gap - 0.003).abs() < 5e-4, "dent {gap}");
+}
+
+#[test]
+fn specular_drop_outs_take_metal_facing_the_camera_only() {
+    // A camera looking straight at the lip face from afar (its rays within 5° of the face's normal): with
+    // specular drop-outs the rim pixels go, the background does not.
+    let base = params("star13b", 1.3, 0.0, false, Background::Wall, true);
+    let mut shiny = base.clone();
+    shiny.sensor.specular_dropout = 1.0;
+    let (a, b) = (synth::render(&base), synth::render(&shiny));
+    let n = |s: &synth::Scene, l: u8| s.truth.counts.get(label::NAMES[l as usize]).copied().unwrap_or(0);
+    assert!(
+        n(&a, label::RIM) > 20 && n(&b, label::RIM) < n(&a, label::RIM) / 10,
+        "{:?} {:?}",
+        a.truth.counts,
+        b.truth.counts
+    );
+    assert!(n(&b, label::BACKGROUND) as f64 > 0.95 * n(&a, label::BACKGROUND) as f64);
 }

@@ -6,7 +6,9 @@ use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use nozzle_grasp::cloud::{self, PointCloud};
-use nozzle_grasp::eval::grasp_error;
+use std::f64::consts::FRAC_PI_2;
+
+use nozzle_grasp::eval::grasp_error_flawed;
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models::{self, NozzleProfile, Target};
 use nozzle_grasp::plan::{PlanConfig, PlanError, TargetChoice, plan};
@@ -18,8 +20,19 @@ const REAL: &str = "../shared/real";
 /// Centres (m) and radii (m) of regions cut out of a scene.
 type Cuts = &'static [([f32; 3], f32)];
 
-/// A positive scene: target, wall (m), bell, exit angle (degrees), close-up, background.
-type PositiveScene = (&'static str, f64, bool, Option<f64>, bool, Background);
+/// A positive scene: target, wall (m), bell, exit angle (degrees), close-up, background, and departures from a
+/// surface of revolution and from a matte sensor (ovality, one dent, specular drop-outs).
+type PositiveScene = (&'static str, f64, bool, Option<f64>, bool, Background, Departure);
+
+/// Ovality e (semi-axes r(1 ± e)), a 1.5 mm dent 40 mm wide at the rim's +y side, specular drop-outs on the metal.
+#[derive(Debug, Clone, Copy, Default)]
+struct Departure {
+    ovality: f64,
+    dent: bool,
+    specular: bool,
+}
+
+const ROUND: Departure = Departure { ovality: 0.0, dent: false, specular: false };
 
 fn cfg(target: &Target) -> PlanConfig {
     PlanConfig::new(target.clone(), Gripper::load("robotiq-2f85").unwrap())
@@ -36,6 +49,7 @@ fn params(target: Target, distance: f64, tilt_deg: f64, closeup: bool, bg: Backg
         resolution: (848, 480),
         seed,
         sensor: SensorModel::default(),
+        flaws: Default::default(),
     }
 }
 
@@ -256,13 +270,28 @@ struct Outcome {
     tcp_mm: f64,
 }
 
-fn run_positive(truth: &Target, model: &Target, closeup: bool, bg: Background, seed: u64) -> Result<Outcome, String> {
+fn run_positive(
+    truth: &Target,
+    model: &Target,
+    closeup: bool,
+    bg: Background,
+    seed: u64,
+    dep: Departure,
+) -> Result<Outcome, String> {
     let d = if closeup { 0.4 } else { 3.0 * truth.nozzle.exit_radius + 0.2 };
-    let scene = synth::render(&params(truth.clone(), d, 25.0 + (seed % 3) as f64 * 8.0, closeup, bg, seed));
+    let mut sp = params(truth.clone(), d, 25.0 + (seed % 3) as f64 * 8.0, closeup, bg, seed);
+    sp.flaws.ovality = dep.ovality;
+    if dep.dent {
+        sp.flaws.dents.push(synth::Dent { azimuth: FRAC_PI_2, below_exit: 0.02, depth: 0.0015, width: 0.04 });
+    }
+    if dep.specular {
+        sp.sensor.specular_dropout = 0.7;
+    }
+    let scene = synth::render(&sp);
     let p = plan(&scene.cloud(), &cfg(model)).map_err(|e| e.to_string())?;
     let pose =
         Isometry3::from_parts(Translation3::from(scene.translation), UnitQuaternion::from_matrix(&scene.rotation));
-    let e = grasp_error(&p.grasps[0].pose.isometry(), truth, &pose);
+    let e = grasp_error_flawed(&p.grasps[0].pose.isometry(), truth, &pose, &sp.flaws);
     let w = &p.rim.wall;
     if std::env::var("DEBUG_WALL").is_ok() {
         eprintln!("{w:#?}\ntrue r {} t {}", truth.nozzle.exit_radius, truth.nozzle.wall_thickness);
@@ -281,14 +310,16 @@ fn run_positive(truth: &Target, model: &Target, closeup: bool, bg: Background, s
 fn positives(scenes: &[PositiveScene]) -> Vec<Outcome> {
     let mut out = Vec::new();
     let mut failures = Vec::new();
-    for (i, &(name, wall, bell, angle, closeup, bg)) in scenes.iter().enumerate() {
+    for (i, &(name, wall, bell, angle, closeup, bg, dep)) in scenes.iter().enumerate() {
         if std::env::var("ONLY").is_ok_and(|v| !v.split(',').any(|x| x == i.to_string())) {
             continue;
         }
         let (truth, model) = mismatched(name, wall, bell, angle);
-        let label =
-            format!("{i}: {name} wall {:.0} mm bell={bell} angle={angle:?} closeup={closeup} {bg:?}", wall * 1e3);
-        match run_positive(&truth, &model, closeup, bg, 40 + i as u64) {
+        let label = format!(
+            "{i}: {name} wall {:.0} mm bell={bell} angle={angle:?} closeup={closeup} {bg:?} {dep:?}",
+            wall * 1e3
+        );
+        match run_positive(&truth, &model, closeup, bg, 40 + i as u64, dep) {
             Ok(o) => {
                 eprintln!(
                     "{label}: radius {:+.2} %, wall {}, closing {:.2}°, TCP {:.2} mm",
@@ -327,33 +358,33 @@ fn median(mut v: Vec<f64>) -> f64 {
 #[test]
 fn thick_walls_and_other_contours_are_measured_and_grasped() {
     let o = positives(&[
-        ("star13b", 0.006, false, Some(15.0), false, Background::Lab),
-        ("star24c", 0.008, false, None, true, Background::None),
-        ("star48b", 0.005, true, Some(12.0), true, Background::Lab),
-        ("star24c", 0.004, true, None, false, Background::Wall),
+        ("star13b", 0.006, false, Some(15.0), false, Background::Lab, ROUND),
+        ("star24c", 0.008, false, None, true, Background::None, Departure { ovality: 0.01, ..ROUND }),
+        ("star48b", 0.005, true, Some(12.0), true, Background::Lab, Departure { specular: true, ..ROUND }),
+        ("star24c", 0.004, true, None, false, Background::Wall, Departure { ovality: -0.008, dent: true, ..ROUND }),
     ]);
     assert!(median(o.iter().map(|o| o.radius_pct.abs()).collect()) < 0.3);
 }
 
 #[test]
-#[ignore = "slow: the issue's 48-scene set (cargo test --release -- --ignored)"]
+#[ignore = "slow: the issue's 48-scene set, with ovality, dents and specular drop-outs (cargo test --release -- --ignored)"]
 fn the_48_scene_set_meets_the_targets() {
     let mut scenes = Vec::new();
     let walls = [0.002, 0.004, 0.006, 0.010];
+    // Half the scenes oval (±1 %, ±0.6 %), a quarter dented, a quarter with specular drop-outs.
+    let departure = |n: usize| Departure {
+        ovality: [0.0, 0.01, -0.006, 0.0, -0.01, 0.006][n % 6],
+        dent: n % 4 == 1,
+        specular: n % 4 == 2,
+    };
     for name in ["star13b", "star24c", "star48b"] {
         for (k, &wall) in walls.iter().enumerate() {
             for (closeup, bg) in [(false, Background::Lab), (true, Background::None)] {
                 let bell = k % 2 == 1;
                 let angle = [None, Some(14.0), Some(12.0), Some(6.0)][k];
-                scenes.push((name, wall, bell, angle, closeup, bg));
-                scenes.push((
-                    name,
-                    wall,
-                    !bell,
-                    None,
-                    closeup,
-                    if closeup { Background::Wall } else { Background::None },
-                ));
+                scenes.push((name, wall, bell, angle, closeup, bg, departure(scenes.len())));
+                let bg2 = if closeup { Background::Wall } else { Background::None };
+                scenes.push((name, wall, !bell, None, closeup, bg2, departure(scenes.len())));
             }
         }
     }

@@ -195,8 +195,9 @@ pub fn generate(
         for &d in &depths {
             // The model wall, moved radially so that its exit edge lies on the fitted rim: on a short arc the fitted
             // centre and radius err together along the arc's bisector, but the fitted circle stays on the points.
+            // Where the lip departs from the circle (an oval or dented exit), the wall is followed there.
             let mut site = target.wall_site(d, azimuth);
-            site.point += Vector3::new(azimuth.cos(), azimuth.sin(), 0.0) * radial_shift;
+            site.point += Vector3::new(azimuth.cos(), azimuth.sin(), 0.0) * (radial_shift + rim.lip_offset_at(azimuth));
             let (r1, r2) = (site.hoop_radius + 0.5 * t, site.hoop_radius - 0.5 * t);
             let cam_point = frame * Point3::from(site.point);
             let cam_normal = frame.rotation * site.normal;

@@ -170,6 +170,43 @@ pub fn lip_radii(
     (outer, inner)
 }
 
+/// The lip's radial departure from the circle per 10° of azimuth (see [`super::Rim::lip_offset_m`]), about the
+/// final `centre` and `axis`: each edge point's radius less its edge's median, the median over the bin and its two
+/// neighbours.
+pub fn lip_offsets(
+    edges: &[EdgePoint],
+    lip: &[usize],
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    sensor: &Sensor,
+) -> Vec<Option<f64>> {
+    let pts = lip_points(edges, lip, centre, axis, sensor);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    let m_out = median(pts.iter().filter(|p| p.outer).map(|p| p.rho).collect());
+    let m_in = median(pts.iter().filter(|p| !p.outer).map(|p| p.rho).collect());
+    let (u, v) = crate::geometry::tangent_basis(axis);
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 36];
+    for p in &pts {
+        let Some(m) = (if p.outer { m_out } else { m_in }) else { continue };
+        let ang = p.e_r.dot(&v).atan2(p.e_r.dot(&u)).to_degrees().rem_euclid(360.0);
+        bins[(ang / 10.0) as usize % 36].push(p.rho - m);
+    }
+    // Each bin pools its neighbours' points (30° of arc: an oval departs as cos 2θ, slowly), where it has points of
+    // its own.
+    (0..36)
+        .map(|i| {
+            if bins[i].len() < 4 {
+                return None;
+            }
+            let pooled: Vec<f64> = [35, 0, 1].iter().flat_map(|k| bins[(i + k) % 36].iter().copied()).collect();
+            if pooled.len() >= 12 { median(pooled) } else { None }
+        })
+        .collect()
+}
+
 /// The lip's centre from its two edges as concentric circles (m): the circle fit runs through both edges with one
 /// radius, so where one side of the lip shows mostly its outer edge and the other mostly its inner edge, as an
 /// oblique view of a thick wall does, its centre sits up to half a wall off the axis. Here each point's radius about

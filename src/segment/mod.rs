@@ -88,6 +88,10 @@ pub struct Rim {
     /// Which 10° bins of azimuth (from the x of [`crate::grasp::rim_frame`]) hold inliers: the observed arc.
     #[serde(skip)]
     pub arc_bins: [bool; 36],
+    /// The lip's radial departure from the fitted circle per 10° of azimuth (m, outward positive; from the x of
+    /// [`crate::grasp::rim_frame`]): the median over both edges' points in the bin and its neighbours, where ≥ 12
+    /// show it (4 in the bin itself). An oval exit departs by millimetres where a circle cannot follow.
+    pub lip_offset_m: Vec<Option<f64>>,
 }
 
 /// The verdict on a rim fit.
@@ -119,6 +123,25 @@ impl Rim {
             evidence: Evidence::default(),
             confidence: 1.0,
             arc_bins: [true; 36],
+            lip_offset_m: vec![None; 36],
+        }
+    }
+
+    /// The lip's radial departure from the circle at `azimuth` (rad, from the rim frame's x; m): interpolated
+    /// between the centres of the neighbouring bins of [`Rim::lip_offset_m`] that know it, 0 where neither does.
+    pub fn lip_offset_at(&self, azimuth: f64) -> f64 {
+        let n = self.lip_offset_m.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let x = azimuth.to_degrees().rem_euclid(360.0) / (360.0 / n as f64) - 0.5;
+        let i0 = x.floor().rem_euclid(n as f64) as usize;
+        let i1 = (i0 + 1) % n;
+        let f = x - x.floor();
+        match (self.lip_offset_m[i0], self.lip_offset_m[i1]) {
+            (Some(a), Some(b)) => a + (b - a) * f,
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => 0.0,
         }
     }
 

@@ -331,6 +331,7 @@ pub fn verify(
         c = cc;
     }
     let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
+    let lip_offset_m = measure::lip_offsets(edges, &lip, &c, &n, sensor);
     let contour = measure::fit_contour(view, &c, &n, r_edge, sensor);
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle, pix);
     let r_in = wall.inner_radius;
@@ -470,6 +471,7 @@ pub fn verify(
         evidence,
         confidence,
         arc_bins: bins,
+        lip_offset_m,
     })
 }
 
