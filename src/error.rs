@@ -53,6 +53,9 @@ pub enum ScoreError {
     /// The grasp has no contacts.
     #[error("a grasp needs at least one contact")]
     NoContacts,
+    /// The stiffness spectrum could not be computed (a NaN in it, or a solve that did not converge).
+    #[error("stability spectrum: {0}")]
+    Spectrum(#[from] crate::score::eig::EigenError),
 }
 
 /// Errors reading a model or input file: always names the file.

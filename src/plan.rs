@@ -246,8 +246,13 @@ pub struct GraspReport {
 pub struct Counts {
     /// Candidates generated.
     pub candidates: usize,
-    /// Rejected as unstable (λ_min < 0) or not scorable.
+    /// Rejected as unstable (λ_min < 0).
     pub unstable: usize,
+    /// Rejected as marginal (λ_min within the tolerance of 0: a direction without restoring stiffness).
+    pub marginal: usize,
+    /// Rejected because the score could not be computed (no contact, a NaN spectrum, …; the reason is in the
+    /// error when none is left).
+    pub unscorable: usize,
     /// Rejected as unreachable, by reason.
     pub unreachable: BTreeMap<String, usize>,
     /// Candidates left for clustering.
@@ -450,20 +455,6 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Marginal tolerance of the class: as [`ScoreOptions::default`].
-fn class_of(lambda: &[f64]) -> StabilityClass {
-    let max = lambda.iter().filter(|l| l.is_finite()).fold(0.0f64, |m, l| m.max(l.abs()));
-    let min = lambda.iter().copied().fold(f64::INFINITY, f64::min);
-    let tol = ScoreOptions::default().marginal_tolerance * max;
-    if min < -tol {
-        StabilityClass::Unstable
-    } else if min <= tol {
-        StabilityClass::Marginal
-    } else {
-        StabilityClass::Stable
-    }
-}
-
 fn unreachable_category(reason: &str) -> &'static str {
     if reason.starts_with("grasp pose") {
         "grasp pose out of reach or joint limits"
@@ -609,13 +600,13 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         finger: finger.clone(),
         wall_material: target.nozzle.material,
     };
-    let stability: Vec<Option<StabilityReport>> = cands
+    let stability: Vec<Result<StabilityReport, crate::error::ScoreError>> = cands
         .par_iter()
         .map(|c| {
             let p = params(c);
             if planar {
-                let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default()).ok()?;
-                Some(StabilityReport {
+                let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default())?;
+                Ok(StabilityReport {
                     lambda_min: s.lambda_min,
                     eigenvalues: s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect(),
                     class: s.class,
@@ -623,9 +614,9 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
                     model: "planar line-contact limit",
                 })
             } else {
-                let l = scorer.at(&c.site).ok()?.eigenvalues(&p).ok()?;
-                let class = class_of(&l);
-                Some(StabilityReport {
+                let l = scorer.at(&c.site)?.eigenvalues(&p)?;
+                let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
+                Ok(StabilityReport {
                     lambda_min: l[0],
                     eigenvalues: l.iter().map(|x| Some(*x)).collect(),
                     class,
@@ -635,12 +626,28 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
             }
         })
         .collect();
-    let stable: Vec<usize> = (0..cands.len())
-        .filter(|&i| stability[i].as_ref().is_some_and(|s| s.class != StabilityClass::Unstable))
-        .collect();
-    counts.unstable = cands.len() - stable.len();
+    // Only stable candidates go on: a marginal one (λ_min within the tolerance of 0) has a direction with no
+    // restoring stiffness.
+    let stable: Vec<usize> =
+        (0..cands.len()).filter(|&i| stability[i].as_ref().is_ok_and(|s| s.class == StabilityClass::Stable)).collect();
+    counts.unscorable = stability.iter().filter(|s| s.is_err()).count();
+    counts.marginal =
+        stability.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Marginal)).count();
+    counts.unstable = cands.len() - stable.len() - counts.unscorable - counts.marginal;
     if stable.is_empty() {
-        return Err(no_grasp(format!("all {} candidates are unstable (λ_min < 0)", cands.len()), &counts));
+        let reason = match stability.iter().find_map(|s| s.as_ref().err()) {
+            Some(e) if counts.unscorable == cands.len() => {
+                format!("none of the {} candidates could be scored: {e}", cands.len())
+            }
+            _ => format!(
+                "no stable candidate among {}: {} unstable (λ_min < 0), {} marginal (λ_min ≈ 0), {} not scorable",
+                cands.len(),
+                counts.unstable,
+                counts.marginal,
+                counts.unscorable
+            ),
+        };
+        return Err(no_grasp(reason, &counts));
     }
 
     // Reachability, when a setup places the camera relative to a robot.

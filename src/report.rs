@@ -139,8 +139,17 @@ pub fn summary(plan: &Plan, input: &str) -> String {
     let coll: usize = c.collision.values().sum();
     let _ = writeln!(
         s,
-        "candidates {}: {} unstable, {} unreachable, {} clustered into {}; collision checked {} ({} hit); {} reported",
-        c.candidates, c.unstable, unreach, c.clustered, c.clusters, c.collision_checked, coll, c.grasps
+        "candidates {}: {} unstable, {} marginal, {} not scorable, {} unreachable, {} clustered into {}; collision checked {} ({} hit); {} reported",
+        c.candidates,
+        c.unstable,
+        c.marginal,
+        c.unscorable,
+        unreach,
+        c.clustered,
+        c.clusters,
+        c.collision_checked,
+        coll,
+        c.grasps
     );
     for (k, v) in c.unreachable.iter().chain(c.collision.iter()) {
         let _ = writeln!(s, "    {v:>5}  {k}");

@@ -338,7 +338,7 @@ fn claim8_generalised_eigenvalues_invariant_to_reference_point() {
         // the lever-arm cancellation there, so compare against the spectral scale.
         let k = Matrix6::from_fn(|i, j| s.stiffness_matrix[i][j]);
         let m = Matrix6::from_fn(|i, j| s.mass_matrix[i][j]);
-        let direct = score::Metric::new(&m).unwrap().eigenvalues(&k);
+        let direct = score::Metric::new(&m).unwrap().eigenvalues(&k).unwrap();
         for (a, b) in direct.iter().zip(&s0.eigenvalues) {
             assert!((a - b).abs() < 1e-9 * scale, "O_w {o}: {direct:?} vs {:?}", s0.eigenvalues);
         }

@@ -43,14 +43,17 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
     if size.is_nan() || size <= 0.0 {
         return 0;
     }
-    let inv = 1.0 / size;
-    let mut index: HashMap<(i32, i32, i32), usize> = HashMap::new();
+    // Voxel indices in f64 (exact integers up to 2^53, finite for any f32 point over any positive f32 size), keyed
+    // by their bits: no integer cast that could saturate and merge distant voxels.
+    let size = size as f64;
+    let key_of = |x: f32| ((x as f64 / size).floor() + 0.0).to_bits();
+    let mut index: HashMap<(u64, u64, u64), usize> = HashMap::new();
     let mut sums: Vec<VoxelSum> = Vec::new();
     for (i, p) in cloud.positions.iter().enumerate() {
         if !is_finite(p) {
             continue;
         }
-        let key = ((p[0] * inv).floor() as i32, (p[1] * inv).floor() as i32, (p[2] * inv).floor() as i32);
+        let key = (key_of(p[0]), key_of(p[1]), key_of(p[2]));
         let slot = *index.entry(key).or_insert_with(|| {
             sums.push(VoxelSum::default());
             sums.len() - 1
@@ -127,6 +130,18 @@ mod tests {
         let mut c = PointCloud::from_positions(vec![[0.001, 0.001, 0.001], [0.003, 0.003, 0.003], [0.5, 0.5, 0.5]]);
         assert_eq!(voxel_grid(&mut c, 0.01), 1);
         assert!((c.positions[0][0] - 0.002).abs() < 1e-7);
+    }
+
+    #[test]
+    fn a_tiny_voxel_merges_nothing() {
+        // 1e-10 m voxels over points a metre apart: indices near 1e10, past i32; every point keeps its own voxel.
+        let pts: Vec<[f32; 3]> = (0..1000).map(|i| [i as f32 * 0.001, 0.5, 1.0 + i as f32 * 1e-3]).collect();
+        let mut c = PointCloud::from_positions(pts);
+        assert_eq!(voxel_grid(&mut c, 1e-10), 0);
+        assert_eq!(c.len(), 1000);
+        // Either side of zero stays apart; -0.0 and 0.0 are one voxel.
+        let mut c = PointCloud::from_positions(vec![[-0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.001, 0.0, 0.0]]);
+        assert_eq!(voxel_grid(&mut c, 0.01), 1);
     }
 
     #[test]

@@ -78,9 +78,24 @@ pub fn tridiagonalize(a: &Mat6) -> ([f64; N], [f64; N]) {
     (d, e)
 }
 
+/// Why a spectrum could not be computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum EigenError {
+    /// The matrix has a NaN or infinite entry.
+    #[error("the matrix has a non-finite entry")]
+    NonFinite,
+    /// The QL iteration did not converge within its 64 sweeps per eigenvalue.
+    #[error("the eigenvalue iteration did not converge in 64 sweeps")]
+    NotConverged,
+}
+
 /// Eigenvalues of a symmetric tridiagonal matrix (diagonal `d`, sub-diagonal `e` as from [`tridiagonalize`]) by
-/// implicit QL iterations. Returns them in no particular order.
-pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
+/// implicit QL iterations, in no particular order; an error for non-finite input or when an eigenvalue does not
+/// converge in 64 sweeps (which finite symmetric input does not reach).
+pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> Result<[f64; N], EigenError> {
+    if !(d.iter().chain(&e).all(|x| x.is_finite())) {
+        return Err(EigenError::NonFinite);
+    }
     for l in 0..N {
         let mut iter = 0;
         loop {
@@ -97,8 +112,7 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
             }
             iter += 1;
             if iter > 64 {
-                // Does not happen for finite symmetric input; leave the best estimate rather than loop forever.
-                break;
+                return Err(EigenError::NotConverged);
             }
             let mut g = (d[l + 1] - d[l]) / (2.0 * e[l]);
             let mut r = (g * g + 1.0).sqrt();
@@ -135,7 +149,7 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> [f64; N] {
             e[m] = 0.0;
         }
     }
-    d
+    if d.iter().all(|x| x.is_finite()) { Ok(d) } else { Err(EigenError::NonFinite) }
 }
 
 /// The matrix with rows and columns in reverse order (same eigenvalues). Stiffness pencils put the large
@@ -144,10 +158,16 @@ fn reversed(a: &Mat6) -> Mat6 {
     std::array::from_fn(|i| std::array::from_fn(|j| a[N - 1 - i][N - 1 - j]))
 }
 
+/// Every entry finite (the whole matrix: a NaN in the triangle not read is still a broken input).
+fn finite(a: &Mat6) -> Result<(), EigenError> {
+    if a.iter().flatten().all(|x| x.is_finite()) { Ok(()) } else { Err(EigenError::NonFinite) }
+}
+
 /// All six eigenvalues of a symmetric 6×6 matrix (lower triangle read), ascending.
-pub fn sym6_eigenvalues(a: &Mat6) -> [f64; N] {
+pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; N], EigenError> {
+    finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
-    let mut w = tridiagonal_eigenvalues(d, e);
+    let mut w = tridiagonal_eigenvalues(d, e)?;
     // Insertion sort: six values, no call overhead.
     for i in 1..N {
         let x = w[i];
@@ -158,13 +178,14 @@ pub fn sym6_eigenvalues(a: &Mat6) -> [f64; N] {
         }
         w[j] = x;
     }
-    w
+    Ok(w)
 }
 
 /// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read).
-pub fn sym6_min_eigenvalue(a: &Mat6) -> f64 {
+pub fn sym6_min_eigenvalue(a: &Mat6) -> Result<f64, EigenError> {
+    finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
-    tridiagonal_eigenvalues(d, e).into_iter().fold(f64::INFINITY, f64::min)
+    Ok(tridiagonal_eigenvalues(d, e)?.into_iter().fold(f64::INFINITY, f64::min))
 }
 
 /// In-place Cholesky factorisation of a symmetric 6×6 matrix (lower triangle read, lower factor written).
@@ -210,14 +231,14 @@ mod tests {
     }
 
     fn check(a: &Mat6) {
-        let ours = sym6_eigenvalues(a);
+        let ours = sym6_eigenvalues(a).unwrap();
         let mut reference: Vec<f64> = SymmetricEigen::new(to_na(a)).eigenvalues.iter().copied().collect();
         reference.sort_by(f64::total_cmp);
         let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-300);
         for (x, y) in ours.iter().zip(&reference) {
             assert!((x - y).abs() <= 1e-12 * scale, "ours {ours:?} vs nalgebra {reference:?}");
         }
-        assert!((sym6_min_eigenvalue(a) - reference[0]).abs() <= 1e-12 * scale);
+        assert!((sym6_min_eigenvalue(a).unwrap() - reference[0]).abs() <= 1e-12 * scale);
         if reference[0] > 1e-9 * scale {
             assert!(is_positive_definite6(a));
         } else if reference[0] < -1e-9 * scale {
@@ -250,11 +271,11 @@ mod tests {
             row[i] = [3.0, 3.0, 3.0, -1.0, 0.0, 1e9][i];
         }
         check(&a);
-        assert_eq!(sym6_eigenvalues(&a), [-1.0, 0.0, 3.0, 3.0, 3.0, 1e9]);
+        assert_eq!(sym6_eigenvalues(&a), Ok([-1.0, 0.0, 3.0, 3.0, 3.0, 1e9]));
         // Rank-one matrix: five zero eigenvalues and 6.
         let b = [[1.0; 6]; 6];
         check(&b);
-        let w = sym6_eigenvalues(&b);
+        let w = sym6_eigenvalues(&b).unwrap();
         assert!((w[5] - 6.0).abs() < 1e-12 && w[0].abs() < 1e-12);
     }
 
@@ -266,7 +287,7 @@ mod tests {
         let diag = Matrix6::from_diagonal(&nalgebra::Vector6::new(2.0e7, 4.9e7, 2.1e7, 3.1, 0.7, 5.6));
         let m = q * diag * q.transpose();
         let a: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
-        let w = sym6_eigenvalues(&a);
+        let w = sym6_eigenvalues(&a).unwrap();
         assert!((w[0] - 0.7).abs() < 1e-7, "{w:?}");
         assert!((w[1] - 3.1).abs() < 1e-7);
     }
@@ -280,5 +301,20 @@ mod tests {
         assert!(is_positive_definite6(&a));
         a[4][4] = -1e-12;
         assert!(!is_positive_definite6(&a));
+    }
+
+    #[test]
+    fn a_nan_anywhere_is_an_error_not_a_spectrum() {
+        let mut a = [[0.0; 6]; 6];
+        for (i, row) in a.iter_mut().enumerate() {
+            row[i] = 1.0 + i as f64;
+        }
+        a[3][1] = f64::NAN;
+        assert_eq!(sym6_eigenvalues(&a), Err(EigenError::NonFinite));
+        assert_eq!(sym6_min_eigenvalue(&a), Err(EigenError::NonFinite));
+        a[3][1] = f64::INFINITY;
+        assert_eq!(sym6_eigenvalues(&a), Err(EigenError::NonFinite));
+        assert!(crate::score::ism::classify(&[f64::NAN, 1.0], 1e-9).is_err());
+        assert!(crate::score::ism::classify(&[1.0, f64::INFINITY], 1e-9).is_ok());
     }
 }

@@ -175,17 +175,21 @@ impl Default for ScoreOptions {
     }
 }
 
-/// Classifies ascending eigenvalues (non-finite entries are rigid modes and only count as positive).
-pub fn classify(eigenvalues: &[f64], tol: f64) -> StabilityClass {
+/// Classifies ascending eigenvalues (+∞ entries are rigid modes and only count as positive); a NaN is an error,
+/// never a class.
+pub fn classify(eigenvalues: &[f64], tol: f64) -> Result<StabilityClass, eig::EigenError> {
+    if eigenvalues.iter().any(|x| x.is_nan() || *x == f64::NEG_INFINITY) {
+        return Err(eig::EigenError::NonFinite);
+    }
     let scale = eigenvalues.iter().filter(|x| x.is_finite()).fold(0.0f64, |m, x| m.max(x.abs()));
     let min = eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
-    if min < -tol * scale {
+    Ok(if min < -tol * scale {
         StabilityClass::Unstable
     } else if min <= tol * scale {
         StabilityClass::Marginal
     } else {
         StabilityClass::Stable
-    }
+    })
 }
 
 /// Per-contact part of the stability report.
@@ -369,13 +373,16 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     let l_inv = chol.l().try_inverse().ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
     let a = &l_inv * &kq * l_inv.transpose();
     let a = (&a + a.transpose()) * 0.5;
+    if a.iter().any(|x| !x.is_finite()) {
+        return Err(eig::EigenError::NonFinite.into());
+    }
     let se = SymmetricEigen::new(a);
     let mut order: Vec<usize> = (0..se.eigenvalues.len()).collect();
     order.sort_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j]));
     let mut eigenvalues: Vec<f64> = order.iter().map(|&i| se.eigenvalues[i]).collect();
     eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
     let lambda_min = eigenvalues[0];
-    let class = classify(&eigenvalues, opts.marginal_tolerance);
+    let class = classify(&eigenvalues, opts.marginal_tolerance)?;
     // Mode as a twist about the COM, x = Q L⁻ᵀ y, then moved to the reference point: v_o = v_c + ω × (o − c).
     let y = se.eigenvectors.column(order[0]).into_owned();
     let x = &q * (l_inv.transpose() * y);
@@ -480,13 +487,13 @@ impl Metric {
         a
     }
 
-    /// All six λ, ascending.
-    pub fn eigenvalues(&self, k: &Matrix6<f64>) -> [f64; 6] {
+    /// All six λ, ascending; an error for a non-finite stiffness or a solve that does not converge.
+    pub fn eigenvalues(&self, k: &Matrix6<f64>) -> Result<[f64; 6], eig::EigenError> {
         eig::sym6_eigenvalues(&self.reduce(k).data.0)
     }
 
-    /// λ_min only.
-    pub fn lambda_min(&self, k: &Matrix6<f64>) -> f64 {
+    /// λ_min only; errors as [`Self::eigenvalues`].
+    pub fn lambda_min(&self, k: &Matrix6<f64>) -> Result<f64, eig::EigenError> {
         eig::sym6_min_eigenvalue(&self.reduce(k).data.0)
     }
 

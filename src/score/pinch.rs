@@ -221,12 +221,12 @@ impl SiteScorer {
 
     /// All six λ (s⁻²), ascending.
     pub fn eigenvalues(&self, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
-        Ok(self.metric.eigenvalues(&self.stiffness(p)?))
+        Ok(self.metric.eigenvalues(&self.stiffness(p)?)?)
     }
 
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
-        Ok(self.metric.lambda_min(&self.stiffness(p)?))
+        Ok(self.metric.lambda_min(&self.stiffness(p)?)?)
     }
 
     /// Positive definiteness only (every λ > 0): one 6×6 Cholesky of K_o.
