@@ -317,8 +317,8 @@ pub enum PlanError {
     NoRim(NoRim),
     /// No rim of the given target, but another known target's rim verifies in the frame.
     #[error(
-        "no rim of {target}: {reason}; but a rim of {:.0} mm verifies as {} (confidence {:.2}): --target {}?",
-        likely.radius_m * 1e3, likely.target, likely.confidence, likely.target
+        "no rim of {target}: {reason}; but a rim of {:.0} mm verifies as {} (confidence {:.2}): the wrong --target?",
+        likely.radius_m * 1e3, likely.target, likely.confidence
     )]
     OtherTarget {
         /// The given target.
