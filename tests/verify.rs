@@ -123,6 +123,11 @@ fn every_sample_with_a_wrong_target_has_no_rim_and_names_the_right_one() {
                 }
             }
         }
+        // Container-sized custom targets (a bowl, a pot, a cup) find no rim on a nozzle either.
+        for c in ["bowl", "pot", "cup"] {
+            let r = plan(&cloud, &cfg(&container(c)));
+            assert!(matches!(r, Err(PlanError::NoRim(_))), "{name} as {c}: {:?}", r.map(|p| p.rim.radius));
+        }
         // Auto: the right target is chosen, whichever is configured first.
         for first in &known {
             let mut auto = cfg(first);

@@ -171,107 +171,164 @@ pub fn lip_radii(
 }
 
 /// The lip's radial departure from the circle per 10° of azimuth (see [`super::Rim::lip_offset_m`]), about the
-/// final `centre` and `axis`: each edge point's radius less its edge's median, the median over the bin and its two
-/// neighbours.
+/// final `centre` and `axis`: the fitted oval where there is a [`LipFit`], plus the median over the bin and its two
+/// neighbours of each edge point's radius less its edge's radius and the oval there.
 pub fn lip_offsets(
     edges: &[EdgePoint],
     lip: &[usize],
     centre: &Vector3<f64>,
     axis: &Vector3<f64>,
     sensor: &Sensor,
+    fit: Option<&LipFit>,
 ) -> Vec<Option<f64>> {
     let pts = lip_points(edges, lip, centre, axis, sensor);
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied()
     };
-    let m_out = median(pts.iter().filter(|p| p.outer).map(|p| p.rho).collect());
-    let m_in = median(pts.iter().filter(|p| !p.outer).map(|p| p.rho).collect());
     let (u, v) = crate::geometry::tangent_basis(axis);
+    let theta = |p: &LipPoint| p.e_r.dot(&v).atan2(p.e_r.dot(&u));
+    let oval = |th: f64| fit.map_or(0.0, |f| f.oval_at(th));
+    let edge_radius = |outer: bool| match fit {
+        Some(f) => Some(f.radii[usize::from(!outer)]),
+        None => median(pts.iter().filter(|p| p.outer == outer).map(|p| p.rho).collect()),
+    };
+    let (m_out, m_in) = (edge_radius(true), edge_radius(false));
     let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 36];
     for p in &pts {
         let Some(m) = (if p.outer { m_out } else { m_in }) else { continue };
-        let ang = p.e_r.dot(&v).atan2(p.e_r.dot(&u)).to_degrees().rem_euclid(360.0);
-        bins[(ang / 10.0) as usize % 36].push(p.rho - m);
+        let th = theta(p);
+        bins[(th.to_degrees().rem_euclid(360.0) / 10.0) as usize % 36].push(p.rho - m - oval(th));
     }
-    // Each bin pools its neighbours' points (30° of arc: an oval departs as cos 2θ, slowly), where it has points of
-    // its own.
+    // Each bin pools its neighbours' points (30° of arc), where it has points of its own.
     (0..36)
         .map(|i| {
             if bins[i].len() < 4 {
                 return None;
             }
             let pooled: Vec<f64> = [35, 0, 1].iter().flat_map(|k| bins[(i + k) % 36].iter().copied()).collect();
-            if pooled.len() >= 12 { median(pooled) } else { None }
+            let centre_th = ((i as f64 + 0.5) * 10.0).to_radians();
+            if pooled.len() >= 12 { median(pooled).map(|r| r + oval(centre_th)) } else { None }
         })
         .collect()
 }
 
-/// The lip's centre from its two edges as concentric circles (m): the circle fit runs through both edges with one
-/// radius, so where one side of the lip shows mostly its outer edge and the other mostly its inner edge, as an
-/// oblique view of a thick wall does, its centre sits up to half a wall off the axis. Here each point's radius about
-/// the centre is R_outer or R_inner plus the centre's offset along its radial direction, solved by least squares
-/// (three passes, re-centred each pass, points beyond 4 σ of their edge dropped). `None` (keep the circle's centre)
-/// unless both edges have ≥ 12 points, one covers half a turn and the other a quarter, where the offset is
-/// determined.
-pub fn concentric_centre(
+/// The lip's two edges fitted together ([`fit_lip`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LipFit {
+    /// The centre (m, camera frame), in the rim plane.
+    pub centre: Vector3<f64>,
+    /// Outer and inner edge radii (m), as a circle's (the mean over the oval).
+    pub radii: [f64; 2],
+    /// Their 1-σ uncertainties from the fit (m).
+    pub radii_sigma: [f64; 2],
+    /// The oval's cos 2θ and sin 2θ terms (m), θ from the x of `tangent_basis(axis)`; zero when not fitted.
+    pub oval: [f64; 2],
+}
+
+impl LipFit {
+    /// The oval's radial departure at azimuth θ (rad) (m).
+    pub fn oval_at(&self, theta: f64) -> f64 {
+        self.oval[0] * (2.0 * theta).cos() + self.oval[1] * (2.0 * theta).sin()
+    }
+}
+
+/// The lip's two edges as concentric circles with a common oval (m): one circle through both edges, as the RANSAC
+/// fit is, sits up to half a wall off the axis where one side of the lip shows mostly its outer edge and the other
+/// mostly its inner edge (an oblique view of a thick wall); and where the two edges are seen on different sides of
+/// an oval exit, their radii differ by the oval as well as by the wall. Each point's radius about the centre is
+/// R_outer or R_inner + δ·e_r (the centre's offset) + a cos 2θ + b sin 2θ (the oval, fitted when the edges cover
+/// 240° together), solved by least squares in three passes, re-centred each pass, points beyond 3 RMS of the last
+/// pass's model (at least 1 mm) dropped. `None` (keep the circle) unless both edges have ≥ 12 points, one covers
+/// half a turn and the other a quarter.
+pub fn fit_lip(
     edges: &[EdgePoint],
     lip: &[usize],
     centre: &Vector3<f64>,
     axis: &Vector3<f64>,
     sensor: &Sensor,
-) -> Option<Vector3<f64>> {
+) -> Option<LipFit> {
+    use nalgebra::{SMatrix, SVector};
     let (u, v) = crate::geometry::tangent_basis(axis);
-    let coverage = |pts: &[&LipPoint]| {
+    let theta = |p: &LipPoint| p.e_r.dot(&v).atan2(p.e_r.dot(&u));
+    let coverage = |pts: &mut dyn Iterator<Item = &LipPoint>| {
         let mut bins = [false; 36];
         for p in pts {
-            bins[(p.e_r.dot(&v).atan2(p.e_r.dot(&u)).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36] = true;
+            bins[(theta(p).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36] = true;
         }
         bins.iter().filter(|b| **b).count() as f64 * 10.0
     };
     let mut c = *centre;
-    for _ in 0..3 {
+    let mut sol = SVector::<f64, 6>::zeros();
+    let mut limit = f64::INFINITY;
+    let mut cov = SMatrix::<f64, 6, 6>::zeros();
+    for pass in 0..3 {
         let pts = lip_points(edges, lip, &c, axis, sensor);
-        let (outer, inner): (Vec<&LipPoint>, Vec<&LipPoint>) = pts.iter().partition(|p| p.outer);
-        let (co, ci) = (coverage(&outer), coverage(&inner));
-        if outer.len() < 12 || inner.len() < 12 || co.max(ci) < 180.0 || co.min(ci) < 90.0 {
+        let n_out = pts.iter().filter(|p| p.outer).count();
+        let (co, ci) = (coverage(&mut pts.iter().filter(|p| p.outer)), coverage(&mut pts.iter().filter(|p| !p.outer)));
+        if n_out < 12 || pts.len() - n_out < 12 || co.max(ci) < 180.0 || co.min(ci) < 90.0 {
             return None;
         }
-        // Each edge's median and a robust spread: points beyond 4 σ (at least 1 mm) of their edge are dropped.
-        let spread = |side: &[&LipPoint]| {
-            let mut r: Vec<f64> = side.iter().map(|p| p.rho).collect();
-            let (m, s) = median_sigma(&mut r);
-            (m, (4.0 * s * (r.len() as f64).sqrt() / 1.25).max(0.001))
+        let free_oval = coverage(&mut pts.iter()) >= 240.0;
+        let row = |p: &LipPoint| {
+            let (o, th) = (if p.outer { 1.0 } else { 0.0 }, theta(p));
+            SVector::<f64, 6>::from([o, 1.0 - o, th.cos(), th.sin(), (2.0 * th).cos(), (2.0 * th).sin()])
         };
-        let (so, si) = (spread(&outer), spread(&inner));
-        // Unknowns: R_outer, R_inner, δu, δv; ρ_i = R_k + δ·e_r for a true centre at c + δ.
-        let mut ata = nalgebra::Matrix4::<f64>::zeros();
-        let mut atb = nalgebra::Vector4::<f64>::zeros();
-        for p in &pts {
-            let (m, lim) = if p.outer { so } else { si };
-            if (p.rho - m).abs() > lim {
-                continue;
+        // The first pass trims about each edge's median (generously: the oval is not known yet), later passes
+        // about the last model (its centre offset is now zero).
+        let median = |outer: bool| {
+            let mut r: Vec<f64> = pts.iter().filter(|p| p.outer == outer).map(|p| p.rho).collect();
+            median_sigma(&mut r).0
+        };
+        let (m_out, m_in) = (median(true), median(false));
+        let predicted = |p: &LipPoint| {
+            let r = row(p);
+            if pass == 0 {
+                if p.outer { m_out } else { m_in }
+            } else {
+                r[0] * sol[0] + r[1] * sol[1] + r[4] * sol[4] + r[5] * sol[5]
             }
-            let o = if p.outer { 1.0 } else { 0.0 };
-            let row = nalgebra::Vector4::new(o, 1.0 - o, p.e_r.dot(&u), p.e_r.dot(&v));
-            ata += row * row.transpose();
-            atb += row * p.rho;
+        };
+        let lim = if pass == 0 { 0.03 * m_in.max(0.01) } else { limit };
+        let mut ata = SMatrix::<f64, 6, 6>::zeros();
+        let mut atb = SVector::<f64, 6>::zeros();
+        let mut used = Vec::new();
+        for p in pts.iter().filter(|p| (p.rho - predicted(p)).abs() <= lim) {
+            let r = row(p);
+            ata += r * r.transpose();
+            atb += r * p.rho;
+            used.push((r, p.rho));
         }
-        let sol = ata.cholesky()?.solve(&atb);
+        if !free_oval {
+            ata[(4, 4)] += 1e12;
+            ata[(5, 5)] += 1e12;
+        }
+        sol = ata.cholesky()?.solve(&atb);
+        let rms =
+            (used.iter().map(|(r, rho)| (rho - r.dot(&sol)).powi(2)).sum::<f64>() / used.len().max(1) as f64).sqrt();
+        limit = (3.0 * rms).max(0.001);
+        cov = ata.try_inverse()? * (rms * rms);
         c += u * sol[2] + v * sol[3];
     }
-    Some(c)
+    Some(LipFit {
+        centre: c,
+        radii: [sol[0], sol[1]],
+        radii_sigma: [cov[(0, 0)].max(0.0).sqrt(), cov[(1, 1)].max(0.0).sqrt()],
+        oval: [sol[4], sol[5]],
+    })
 }
 
 /// Fits the inner wall's contour behind the exit: points `d0..d1` below the plane, radially between half the radius
-/// and the edge radius plus a band, seen through the opening, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
+/// and the edge radius plus a band, seen through the opening, less the lip's oval where `lip` has one, ρ(d) by least squares in two passes (outliers beyond 2.5 RMS dropped).
 pub fn fit_contour(
     view: &super::verify::View,
     centre: &Vector3<f64>,
     axis: &Vector3<f64>,
     edge_radius: f64,
     sensor: &Sensor,
+    lip: Option<&LipFit>,
 ) -> Option<ContourFit> {
+    let (bu, bv) = crate::geometry::tangent_basis(axis);
     let z = centre.z.max(0.1);
     let d0 = 0.005f64.max(2.0 * sensor.sigma(z));
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
@@ -300,7 +357,9 @@ pub fn fit_contour(
                 continue;
             }
         }
-        pts.push((depth, rho, radial));
+        // Less the lip's oval at this azimuth: the contour is fitted as a circle's.
+        let oval = lip.map_or(0.0, |f| f.oval_at(radial.dot(&bv).atan2(radial.dot(&bu))));
+        pts.push((depth, rho - oval, radial));
     }
     let region_points = pts.len();
     if pts.len() < 30 {
@@ -359,26 +418,30 @@ pub fn fit_contour(
     })
 }
 
-/// The wall at the exit from the lip's edges and the contour, falling back to the model's thickness `t_model` (m)
-/// and exit half-angle `alpha_model` (rad). `pixel` (m) is the pixel footprint at the rim: an edge's median keeps
-/// a systematic error of about a quarter of it (the boundary's place within its pixel, flying pixels beside it)
-/// that more edge points do not average away, so it is added to each edge's σ.
+/// The wall at the exit from the lip's edges and the contour, falling back to the model's thickness and exit
+/// half-angle (`prior`), with the edges' radii from `lip` ([`fit_lip`]) when given. `pixel` (m) is the pixel
+/// footprint at the rim: an edge's radius keeps a systematic error of about a quarter of it (the boundary's place
+/// within its pixel, flying pixels beside it) that more edge points do not average away, so it is added to each
+/// edge's σ.
 pub fn wall(
     outer: &mut [f64],
     inner: &mut [f64],
     contour: Option<ContourFit>,
     edge_radius: f64,
-    t_model: f64,
-    alpha_model: f64,
+    prior: &super::RimPrior,
     pixel: f64,
+    lip: Option<&LipFit>,
 ) -> WallMeasure {
+    let (t_model, alpha_model) = (prior.wall_thickness, prior.exit_half_angle);
     const MIN_EDGE: usize = 12;
     let edge = |v: &mut [f64]| {
         let (m, s) = median_sigma(v);
         (m, s.hypot(0.25 * pixel))
     };
-    let out = (outer.len() >= MIN_EDGE).then(|| edge(outer));
-    let lip_in = (inner.len() >= MIN_EDGE).then(|| edge(inner));
+    // The edges' radii from the joint fit where there is one (free of the oval), else each edge's median.
+    let fitted = |k: usize| lip.map(|f| (f.radii[k], f.radii_sigma[k].hypot(0.25 * pixel)));
+    let out = (outer.len() >= MIN_EDGE).then(|| fitted(0).unwrap_or_else(|| edge(outer)));
+    let lip_in = (inner.len() >= MIN_EDGE).then(|| fitted(1).unwrap_or_else(|| edge(inner)));
     // The inner radius: the contour at the exit (a fit to the whole inner wall seen) where it is known to 2 mm,
     // else the lip's inner edge (on synthetic frames its pixels sit ~1 px inside the bore; the contour does not).
     let from_contour =

@@ -308,8 +308,12 @@ pub struct EdgePoint {
     pub to_boundary_px: f32,
 }
 
-/// Near-side points of depth edges: a neighbour 2 px away is missing (with the one between), or farther by more
-/// than 3 % of the depth and 5 σ of the depth noise there. So a jump to a farther surface marks the two pixels
+/// A gap in the depth image up to this many pixels wide, with the same surface on its far side, is a hole, not an
+/// edge.
+pub const HOLE_PX: i64 = 8;
+
+/// Near-side points of depth edges: a neighbour 2 px away is missing (with the one between, and the surface does not
+/// resume within [`HOLE_PX`]), or farther by more than 3 % of the depth and 5 σ of the depth noise there. So a jump to a farther surface marks the two pixels
 /// before it, a jump to missing data only the last one; [`EdgePoint::to_boundary_px`] records which.
 pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
     let (img, w, h) = organized(cloud);
@@ -332,6 +336,23 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
                 let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
                 if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
                     continue;
+                }
+                // A gap that the same surface resumes after (within HOLE_PX pixels, at this depth) is a hole in it
+                // (specular or speckle drop-outs on metal), not its boundary.
+                if !is_finite(&q) {
+                    let (ui, vi) = (u as i64, v as i64);
+                    let resumes = (3..=HOLE_PX).any(|k| {
+                        let (x, y) = (ui + du / 2 * k, vi + dv / 2 * k);
+                        x >= 0
+                            && y >= 0
+                            && (x as usize) < w
+                            && (y as usize) < h
+                            && is_finite(&img[y as usize * w + x as usize])
+                            && (img[y as usize * w + x as usize][2] - p[2]).abs() <= thresh
+                    });
+                    if resumes {
+                        continue;
+                    }
                 }
                 let to_boundary_px = match (is_finite(&q1), far(&q1)) {
                     (false, _) if is_finite(&q) => 1.0,

@@ -325,15 +325,14 @@ pub fn verify(
         })
         .collect();
     // Centre the lip's two edges (a thick wall seen obliquely shows one edge more on each side).
-    if let Some(cc) = measure::concentric_centre(edges, &lip, &c, &n, sensor)
-        && (cc - c).norm() < 0.05 * r_edge
-    {
-        c = cc;
+    let lip_fit = measure::fit_lip(edges, &lip, &c, &n, sensor).filter(|f| (f.centre - c).norm() < 0.05 * r_edge);
+    if let Some(f) = &lip_fit {
+        c = f.centre;
     }
     let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
-    let lip_offset_m = measure::lip_offsets(edges, &lip, &c, &n, sensor);
-    let contour = measure::fit_contour(view, &c, &n, r_edge, sensor);
-    let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior.wall_thickness, prior.exit_half_angle, pix);
+    let lip_offset_m = measure::lip_offsets(edges, &lip, &c, &n, sensor, lip_fit.as_ref());
+    let contour = measure::fit_contour(view, &c, &n, r_edge, sensor, lip_fit.as_ref());
+    let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior, pix, lip_fit.as_ref());
     let r_in = wall.inner_radius;
 
     let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
