@@ -316,11 +316,13 @@ pub const HOLE_PX: i64 = 8;
 /// resume within [`HOLE_PX`]), or farther by more than 3 % of the depth and 5 σ of the depth noise there. So a jump to a farther surface marks the two pixels
 /// before it, a jump to missing data only the last one; [`EdgePoint::to_boundary_px`] records which.
 pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
+    use rayon::prelude::*;
     let (img, w, h) = organized(cloud);
-    let mut out = Vec::new();
     let jump = 0.03f32;
     let sensor = Sensor::of(cloud);
-    for v in 2..h.saturating_sub(2) {
+    // Rows in parallel, collected in row order (the same list as a serial scan).
+    let row = |v: usize| {
+        let mut out = Vec::new();
         for u in 2..w.saturating_sub(2) {
             let p = img[v * w + u];
             if !is_finite(&p) {
@@ -367,8 +369,9 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
                 break;
             }
         }
-    }
-    out
+        out
+    };
+    (2..h.saturating_sub(2)).into_par_iter().flat_map_iter(row).collect()
 }
 
 /// The circle through three points: (centre, unit normal, radius), or None when they are nearly collinear.

@@ -203,11 +203,46 @@ impl<'a> View<'a> {
             .filter(move |p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2) < r2)
             .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
     }
-    fn points(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
+    /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
+    /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
+    /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
+    /// conversion.
+    fn points_through_disk(
+        &self,
+        centre: &Vector3<f64>,
+        axis: &Vector3<f64>,
+        radius: f64,
+    ) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        let (u, v) = crate::geometry::tangent_basis(axis);
+        let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut all = true;
+        for k in 0..72 {
+            let a = k as f64 * std::f64::consts::TAU / 72.0;
+            // A 72-gon's edges sag inside the circle by 1 − cos(2.5°): pad the radius by it.
+            let q = centre + (u * a.cos() + v * a.sin()) * (radius * 1.001) - self.eye;
+            if q.z <= 1e-6 {
+                all = false;
+                break;
+            }
+            bb = [bb[0].min(q.x / q.z), bb[1].min(q.y / q.z), bb[2].max(q.x / q.z), bb[3].max(q.y / q.z)];
+        }
+        // Part of the disk behind the camera: no box bounds it.
+        if !all {
+            bb = [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY];
+        }
+        let bb = bb.map(|x| x as f32);
+        let e = self.eye.map(|x| x as f32);
         self.cloud
             .positions
             .iter()
-            .filter(|p| is_finite(p))
+            .filter(move |p| {
+                let z = p[2] - e.z;
+                if z.is_nan() || z <= 0.0 {
+                    return !all && is_finite(p);
+                }
+                let (x, y) = ((p[0] - e.x) / z, (p[1] - e.y) / z);
+                x >= bb[0] && x <= bb[2] && y >= bb[1] && y <= bb[3]
+            })
             .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
     }
 }
@@ -374,7 +409,8 @@ pub fn verify(
     let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
     let (mut rays_in, mut blocked, mut rays_out, mut stopped) = (0usize, 0usize, 0usize, 0usize);
     let ce = (c - eye).dot(&n);
-    for p in view.points() {
+    // Only rays through the disk out to the exterior band can count.
+    for p in view.points_through_disk(&c, &n, ext_hi.max(0.7 * r_in)) {
         let dir = p - eye;
         let den = dir.dot(&n);
         if den.abs() < 1e-9 {
