@@ -57,6 +57,12 @@ pub struct LocalGeometry {
     pub quality: Vec<f32>,
     /// Neighbours used per point.
     pub neighbours: Vec<u32>,
+    /// 1-σ uncertainty of the principal curvatures (1/m): the noise term 8·rms/(R²·√n) for n points with residual
+    /// rms over a patch of radius R (the variance of a quadratic coefficient of a least-squares fit over a uniform
+    /// disk, whose x² has variance R⁴/16, doubled for the curvature), and in quadrature the quadric's truncation,
+    /// |k|·(k·R)²/4 for the larger |k| (a circle of curvature k departs from its parabola by k³x⁴/8 over the
+    /// patch); NaN for no estimate.
+    pub curvature_sigma: Vec<f32>,
 }
 
 /// One point's estimate.
@@ -68,10 +74,18 @@ struct Estimate {
     d1: [f32; 3],
     quality: f32,
     count: u32,
+    k_sigma: f32,
 }
 
-const NONE: Estimate =
-    Estimate { n: [f32::NAN; 3], k1: f32::NAN, k2: f32::NAN, d1: [f32::NAN; 3], quality: 0.0, count: 0 };
+const NONE: Estimate = Estimate {
+    n: [f32::NAN; 3],
+    k1: f32::NAN,
+    k2: f32::NAN,
+    d1: [f32::NAN; 3],
+    quality: 0.0,
+    count: 0,
+    k_sigma: f32::NAN,
+};
 
 /// An orthonormal pair (u, v) with u × v = n, for a unit normal `n`.
 pub fn tangent_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
@@ -90,6 +104,8 @@ struct Quadric {
     coef: [f64; 6],
     quality: f32,
     count: u32,
+    k_sigma: f32,
+    extent: f64,
 }
 
 impl Quadric {
@@ -117,6 +133,8 @@ impl Quadric {
         let dir = if dir.norm() > 1e-12 { dir.normalize() } else { nalgebra::Vector2::new(1.0, 0.0) };
         let d3 = (self.u * dir.x + self.v * dir.y + self.n * (hx * dir.x + hy * dir.y)).normalize();
         let nf = (self.n - self.u * hx - self.v * hy) / g;
+        let k_max = k1.abs().max(k2.abs());
+        let truncation = k_max * (k_max * self.extent).powi(2) / 4.0;
         Estimate {
             n: [nf.x as f32, nf.y as f32, nf.z as f32],
             k1: k1 as f32,
@@ -124,6 +142,7 @@ impl Quadric {
             d1: [d3.x as f32, d3.y as f32, d3.z as f32],
             quality: self.quality,
             count: self.count,
+            k_sigma: (self.k_sigma as f64).hypot(truncation) as f32,
         }
     }
 }
@@ -186,6 +205,8 @@ fn fit_quadric(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -
         coef: [sol[0], sol[1], sol[2], sol[3], sol[4], sol[5]],
         quality,
         count: nbrs.len() as u32,
+        k_sigma: (8.0 * rms / (r * r * (nbrs.len() as f64).sqrt())) as f32,
+        extent: r,
     })
 }
 
@@ -197,6 +218,7 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
         d1: est.iter().map(|e| e.d1).collect(),
         quality: est.iter().map(|e| e.quality).collect(),
         neighbours: est.iter().map(|e| e.count).collect(),
+        curvature_sigma: est.iter().map(|e| e.k_sigma).collect(),
     }
 }
 

@@ -179,6 +179,21 @@ pub struct StabilityReport {
     pub softest_mode_hz: Option<f64>,
     /// The contact model used.
     pub model: &'static str,
+    /// The mid-wall hoop radius the score used (m).
+    pub hoop_radius_m: f64,
+    /// Whether that radius is the wall's (measured or modelled, see the rim) or the cloud's curvature at the seen
+    /// contacts, used where it disagrees with the wall's by more than its own error bar.
+    pub hoop_radius_source: HoopSource,
+}
+
+/// Where the hoop radius of a grasp's score came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HoopSource {
+    /// The wall at the rim (`rim.wall`: measured radius, or the model's).
+    Wall,
+    /// The curvature of the cloud at the seen contact(s).
+    ContactCurvature,
 }
 
 /// Reachability of a grasp (design.md shape).
@@ -600,32 +615,36 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         finger: finger.clone(),
         wall_material: target.nozzle.material,
     };
-    let stability: Vec<Result<StabilityReport, crate::error::ScoreError>> = cands
-        .par_iter()
-        .map(|c| {
-            let p = params(c);
-            if planar {
-                let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default())?;
-                Ok(StabilityReport {
-                    lambda_min: s.lambda_min,
-                    eigenvalues: s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect(),
-                    class: s.class,
-                    softest_mode_hz: s.softest_mode_hz,
-                    model: "planar line-contact limit",
-                })
-            } else {
-                let l = scorer.at(&c.site)?.eigenvalues(&p)?;
-                let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
-                Ok(StabilityReport {
-                    lambda_min: l[0],
-                    eigenvalues: l.iter().map(|x| Some(*x)).collect(),
-                    class,
-                    softest_mode_hz: (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU),
-                    model: "Hertz point contact (spherical tip)",
-                })
-            }
-        })
-        .collect();
+    let score_at = |c: &Candidate, hoop_radius: f64, source: HoopSource| {
+        let p = PinchParams { hoop_radius, ..params(c) };
+        if planar {
+            let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default())?;
+            Ok(StabilityReport {
+                lambda_min: s.lambda_min,
+                eigenvalues: s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect(),
+                class: s.class,
+                softest_mode_hz: s.softest_mode_hz,
+                model: "planar line-contact limit",
+                hoop_radius_m: hoop_radius,
+                hoop_radius_source: source,
+            })
+        } else {
+            let site = crate::models::WallSite { hoop_radius, ..c.site };
+            let l = scorer.at(&site)?.eigenvalues(&p)?;
+            let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
+            Ok(StabilityReport {
+                lambda_min: l[0],
+                eigenvalues: l.iter().map(|x| Some(*x)).collect(),
+                class,
+                softest_mode_hz: (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU),
+                model: "Hertz point contact (spherical tip)",
+                hoop_radius_m: hoop_radius,
+                hoop_radius_source: source,
+            })
+        }
+    };
+    let stability: Vec<Result<StabilityReport, crate::error::ScoreError>> =
+        cands.par_iter().map(|c| score_at(c, c.site.hoop_radius, HoopSource::Wall)).collect();
     // Only stable candidates go on: a marginal one (λ_min within the tolerance of 0) has a direction with no
     // restoring stiffness.
     let stable: Vec<usize> =
@@ -791,6 +810,40 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         });
     }
     seen.measure(&mut grasps, 0.3 * target.nozzle.exit_radius, cloud.viewpoint);
+    // Where the cloud's curvature at a seen contact disagrees with the wall's by more than its error bar, the
+    // wall there is not what the rim says (a dent, a local flat): score that grasp on the measured hoop radius.
+    let mut rescored = false;
+    for (g, &(j, _)) in grasps.iter_mut().zip(&chosen) {
+        let c = &cands[alive[j].0];
+        let Some(r) = measured_hoop_radius(&g.contacts, wall) else { continue };
+        let Ok(s) = score_at(c, r, HoopSource::ContactCurvature) else { continue };
+        if s.class != StabilityClass::Stable {
+            continue;
+        }
+        if g.stability.lambda_min > 0.0 {
+            g.score *= s.lambda_min / g.stability.lambda_min;
+        }
+        warnings.push(format!(
+            "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
+             wall's is {:.1} mm; scored on the measured one (λ_min {:.3e} → {:.3e} s⁻²)",
+            g.azimuth.to_degrees(),
+            r * 1e3,
+            g.stability.hoop_radius_m * 1e3,
+            g.stability.lambda_min,
+            s.lambda_min
+        ));
+        g.stability = s;
+        for k in &mut g.contacts {
+            k.source.curvature = crate::segment::Source::Measured;
+        }
+        rescored = true;
+    }
+    if rescored {
+        grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
+        for (k, g) in grasps.iter_mut().enumerate() {
+            g.rank = k + 1;
+        }
+    }
     timing.geometry = ms(t) + seen_ms;
     timing.select -= seen_ms;
     counts.grasps = grasps.len();
@@ -829,6 +882,28 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     );
     filter::voxel_grid(&mut c, 0.002);
     c.positions
+}
+
+/// The mid-wall hoop radius (m) that the seen contacts' measured curvature gives, where it disagrees with the
+/// model's hoop curvature by more than its error bar, 3 σ (at 1 σ a third of all contacts would disagree by
+/// chance), and has the model's sign: the outer face's larger
+/// principal curvature is 1/(r + t/2), the inner face's more negative one −1/(r − t/2). The mean over such
+/// contacts; `None` where none disagrees.
+fn measured_hoop_radius(contacts: &[ContactPoint], wall: f64) -> Option<f64> {
+    let r: Vec<f64> = contacts
+        .iter()
+        .filter_map(|c| {
+            let (m, s) = (c.measured_curvatures?, c.measured_curvature_sigma?);
+            let (k, offset) = match c.side {
+                crate::grasp::Side::Outer => (m[0], -0.5 * wall),
+                crate::grasp::Side::Inner => (m[1], 0.5 * wall),
+            };
+            let model = c.curvatures[0];
+            ((k - model).abs() > 3.0 * s && k * model > 0.0).then(|| 1.0 / k.abs() + offset)
+        })
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .collect();
+    (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
 }
 
 /// What the cloud sees of the wall near the rim: the support points and a kd-tree over them.
@@ -872,7 +947,49 @@ impl Seen {
         for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
             if geo.k1[k].is_finite() {
                 c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
+                c.measured_curvature_sigma = Some(geo.curvature_sigma[k] as f64);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp::Side;
+    use crate::grasp::candidates::ContactSource;
+    use crate::segment::Source;
+
+    fn contact(side: Side, model: f64, measured: Option<([f64; 2], f64)>) -> ContactPoint {
+        ContactPoint {
+            side,
+            position: [0.0; 3],
+            normal: [0.0, 0.0, 1.0],
+            curvatures: [model, 0.0],
+            observed: measured.is_some(),
+            measured_curvatures: measured.map(|m| m.0),
+            measured_curvature_sigma: measured.map(|m| m.1),
+            source: ContactSource { position: Source::Measured, normal: Source::Measured, curvature: Source::Measured },
+        }
+    }
+
+    #[test]
+    fn the_measured_hoop_radius_is_used_only_where_it_disagrees_beyond_three_sigma() {
+        let t = 0.004;
+        // Model: mid-wall 100 mm, so the outer face 1/0.102, the inner −1/0.098. Measured outer face: 1/0.092.
+        let model_out = 1.0 / 0.102;
+        let dented = contact(Side::Outer, model_out, Some(([1.0 / 0.092, 0.1], 0.2)));
+        let r = measured_hoop_radius(&[dented], t).unwrap();
+        assert!((r - 0.090).abs() < 1e-9, "{r}");
+        // The same disagreement within 3 σ: the wall's radius stands.
+        let noisy = contact(Side::Outer, model_out, Some(([1.0 / 0.092, 0.1], 0.5)));
+        assert_eq!(measured_hoop_radius(&[noisy], t), None);
+        // Unseen, or of the wrong sign: nothing.
+        assert_eq!(measured_hoop_radius(&[contact(Side::Outer, model_out, None)], t), None);
+        let flipped = contact(Side::Outer, model_out, Some(([-5.0, -9.0], 0.1)));
+        assert_eq!(measured_hoop_radius(&[flipped], t), None);
+        // The inner face reads its more negative curvature: −1/0.094 gives a mid-wall of 96 mm.
+        let inner = contact(Side::Inner, -1.0 / 0.098, Some(([0.2, -1.0 / 0.094], 0.1)));
+        assert!((measured_hoop_radius(&[inner], t).unwrap() - 0.096).abs() < 1e-9);
     }
 }

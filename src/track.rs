@@ -89,6 +89,8 @@ mod tests {
                 class: StabilityClass::Stable,
                 softest_mode_hz: None,
                 model: "",
+                hoop_radius_m: 0.2,
+                hoop_radius_source: crate::plan::HoopSource::Wall,
             },
             reachability: None,
             score,

@@ -290,3 +290,26 @@ fn one_millimetre_noise_at_twenty_millimetre_patches() {
         assert!(st.sign_ok >= 0.95, "{name}: {}", st.sign_ok);
     }
 }
+
+#[test]
+fn curvature_sigma_predicts_the_scatter_of_the_estimates() {
+    // A sphere (r = 0.1 m at 0.5 m) with 1 mm depth noise; 15 mm patches at 200 points spread over its face: the
+    // reported σ of the curvature should match the estimates' spread about the truth (10 1/m) within a factor 2.
+    let s = Sphere { z: 0.6, r: 0.1 };
+    let cloud = render(&s, 0.001, 5);
+    let support: Vec<[f32; 3]> = cloud.positions.iter().filter(|p| p[0].is_finite()).copied().collect();
+    let queries: Vec<[f32; 3]> = support.iter().step_by(support.len() / 200).copied().collect();
+    let geo = geometry::estimate_at(&support, &queries, 0.015, [0.0; 3], 20);
+    let (mut err2, mut sig, mut n) = (0.0, 0.0, 0);
+    for (k, p) in queries.iter().enumerate() {
+        if geo.k1[k].is_finite() && (p[0] as f64).hypot(p[1] as f64) < 0.05 {
+            err2 += ((geo.k1[k] + geo.k2[k]) as f64 / 2.0 - 10.0).powi(2) * 2.0;
+            sig += geo.curvature_sigma[k] as f64;
+            n += 1;
+        }
+    }
+    assert!(n > 30, "{n} estimates");
+    let (spread, predicted) = ((err2 / n as f64).sqrt(), sig / n as f64);
+    eprintln!("curvature spread {spread:.2} 1/m, predicted σ {predicted:.2} 1/m over {n} patches");
+    assert!(spread < 2.0 * predicted && predicted < 2.0 * spread, "spread {spread:.2} vs predicted {predicted:.2} 1/m");
+}

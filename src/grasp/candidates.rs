@@ -38,6 +38,8 @@ pub struct ContactPoint {
     /// Principal curvatures (k1 ≥ k2, 1/m, positive convex seen from outside the material) measured in the cloud,
     /// when observed and a surface fit succeeded.
     pub measured_curvatures: Option<[f64; 2]>,
+    /// 1-σ uncertainty of the measured curvatures (1/m).
+    pub measured_curvature_sigma: Option<f64>,
     /// Where each quantity of this contact came from (measured in the frame or the target model).
     pub source: ContactSource,
 }
@@ -209,6 +211,7 @@ pub fn generate(
                     curvatures: [1.0 / r1, 0.0],
                     observed: false,
                     measured_curvatures: None,
+                    measured_curvature_sigma: None,
                     source,
                 },
                 ContactPoint {
@@ -218,6 +221,7 @@ pub fn generate(
                     curvatures: [-1.0 / r2, 0.0],
                     observed: false,
                     measured_curvatures: None,
+                    measured_curvature_sigma: None,
                     source,
                 },
             ];
