@@ -268,16 +268,16 @@ pub struct Counts {
     /// Rejected because the score could not be computed (no contact, a NaN spectrum, …; the reason is in the
     /// error when none is left).
     pub unscorable: usize,
-    /// Rejected as unreachable, by reason.
-    pub unreachable: BTreeMap<String, usize>,
+    /// Rejected as unreachable, by kind of reason.
+    pub unreachable: BTreeMap<crate::reachability::UnreachableKind, usize>,
     /// Candidates left for clustering.
     pub clustered: usize,
     /// Clusters.
     pub clusters: usize,
     /// Collision checks run (best first in each cluster, until one is free).
     pub collision_checked: usize,
-    /// Rejected by collision, by part and phase.
-    pub collision: BTreeMap<String, usize>,
+    /// Rejected by collision, by part, phase and obstacle.
+    pub collision: BTreeMap<crate::grasp::collision::CollisionKind, usize>,
     /// Grasps reported.
     pub grasps: usize,
 }
@@ -468,18 +468,6 @@ fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, T
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
-}
-
-fn unreachable_category(reason: &str) -> &'static str {
-    if reason.starts_with("grasp pose") {
-        "grasp pose out of reach or joint limits"
-    } else if reason.contains("singular") {
-        "singularity at the grasp or on the approach"
-    } else if reason.contains("flips") {
-        "approach flips the arm configuration"
-    } else {
-        "approach out of reach or joint limits"
-    }
 }
 
 /// The target with its exit geometry as measured at `rim` (radius, wall thickness, contour), each falling back to
@@ -687,8 +675,9 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     for (&i, r) in stable.iter().zip(reach) {
         match &r {
             Some(x) if !x.reachable => {
-                let why = unreachable_category(x.reason.as_deref().unwrap_or(""));
-                *counts.unreachable.entry(why.to_string()).or_default() += 1;
+                if let Some(why) = &x.reason {
+                    *counts.unreachable.entry(why.kind()).or_default() += 1;
+                }
             }
             _ => alive.push((i, r)),
         }
@@ -749,13 +738,7 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
                     chosen.push((j, cl));
                     break;
                 }
-                Some(hit) => {
-                    let with = if hit.with.starts_with("cloud") { "cloud" } else { "nozzle model" };
-                    *counts
-                        .collision
-                        .entry(format!("{} hits the {with} at the {}", hit.part, hit.phase))
-                        .or_default() += 1
-                }
+                Some(hit) => *counts.collision.entry(hit.kind()).or_default() += 1,
             }
         }
     }

@@ -148,13 +148,105 @@ impl Setup {
     }
 }
 
+/// Why a grasp is unreachable: the last obstacle met on the best branch tried. Serialised as its message.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum UnreachableReason {
+    /// No IK solution of the grasp pose itself.
+    #[error("grasp pose: {0}")]
+    GraspPose(Unreachable),
+    /// The grasp pose is reached only near a singularity.
+    #[error("the grasp pose is singular (manipulability {manipulability:.1e})")]
+    GraspSingular {
+        /// Its manipulability.
+        manipulability: f64,
+    },
+    /// A point of the approach has no IK solution.
+    #[error("approach at {back_m:.3} m from the grasp: {ik}")]
+    Approach {
+        /// Distance back from the grasp along the approach (m).
+        back_m: f64,
+        /// Why.
+        ik: Unreachable,
+    },
+    /// The approach leaves the joint limits.
+    #[error("approach at {back_m:.3} m from the grasp leaves the joint limits")]
+    ApproachJointLimits {
+        /// Distance back from the grasp (m).
+        back_m: f64,
+    },
+    /// The approach flips the arm's configuration (a joint jumps).
+    #[error("approach at {back_m:.3} m flips the arm's configuration (joint step {jump_rad:.2} rad)")]
+    ApproachFlips {
+        /// Distance back from the grasp (m).
+        back_m: f64,
+        /// The largest joint step (rad).
+        jump_rad: f64,
+    },
+    /// The approach passes a singularity.
+    #[error("approach at {back_m:.3} m passes a singularity (manipulability {manipulability:.1e})")]
+    ApproachSingular {
+        /// Distance back from the grasp (m).
+        back_m: f64,
+        /// Its manipulability.
+        manipulability: f64,
+    },
+}
+
+/// The kinds of [`UnreachableReason`], for counting rejections.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum UnreachableKind {
+    /// Grasp pose out of reach or outside the joint limits.
+    GraspPose,
+    /// A singularity at the grasp or on the approach.
+    Singularity,
+    /// The approach flips the configuration.
+    Flips,
+    /// The approach out of reach or outside the joint limits.
+    Approach,
+}
+
+impl std::fmt::Display for UnreachableKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::GraspPose => "grasp pose out of reach or joint limits",
+            Self::Singularity => "singularity at the grasp or on the approach",
+            Self::Flips => "approach flips the arm configuration",
+            Self::Approach => "approach out of reach or joint limits",
+        })
+    }
+}
+
+impl Serialize for UnreachableKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl UnreachableReason {
+    /// Its kind.
+    pub fn kind(&self) -> UnreachableKind {
+        match self {
+            Self::GraspPose(_) => UnreachableKind::GraspPose,
+            Self::GraspSingular { .. } | Self::ApproachSingular { .. } => UnreachableKind::Singularity,
+            Self::ApproachFlips { .. } => UnreachableKind::Flips,
+            Self::Approach { .. } | Self::ApproachJointLimits { .. } => UnreachableKind::Approach,
+        }
+    }
+}
+
+impl Serialize for UnreachableReason {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// Reachability of one grasp.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Reachability {
     /// Grasp and pre-grasp reachable on one branch with a feasible straight approach.
     pub reachable: bool,
     /// Why not, when not.
-    pub reason: Option<String>,
+    pub reason: Option<UnreachableReason>,
     /// Joint angles at the grasp (rad).
     pub joints: Option<[f64; 6]>,
     /// Joint angles at the pre-grasp (rad).
@@ -189,7 +281,7 @@ pub fn reachability_score(manipulability: f64, joint_margin: f64, alignment_rad:
     (m * l * a).cbrt()
 }
 
-fn unreachable(reason: String, alignment_deg: f64) -> Reachability {
+fn unreachable(reason: UnreachableReason, alignment_deg: f64) -> Reachability {
     Reachability {
         reachable: false,
         reason: Some(reason),
@@ -221,10 +313,11 @@ pub fn grasp_reachability(setup: &Setup, tcp_in_base: &Isometry3<f64>) -> Reacha
     let flange = |tcp: &Isometry3<f64>| (tcp * robot.tool.inverse()).to_homogeneous();
     let sols: Vec<IkSolution> = match robot.ik(&flange(tcp_in_base), &[0.0; 6]) {
         Ok(s) => s,
-        Err(e) => return unreachable(format!("grasp pose: {e}"), alignment_deg),
+        Err(e) => return unreachable(UnreachableReason::GraspPose(e), alignment_deg),
     };
     let mut best: Option<Reachability> = None;
-    let mut last_reason = String::new();
+    // The IK returned solutions, so the first branch tried sets a reason before any is left unreachable.
+    let mut last_reason = UnreachableReason::GraspPose(Unreachable::JointLimits);
     'branch: for s in &sols {
         let mut prev = s.joints;
         let mut w_min = s.manipulability;
@@ -240,23 +333,21 @@ pub fn grasp_reachability(setup: &Setup, tcp_in_base: &Isometry3<f64>) -> Reacha
                 Ok(v) => v.into_iter().min_by(|a, b| dist(a).total_cmp(&dist(b))),
                 Err(Unreachable::JointLimits) => None,
                 Err(e) => {
-                    last_reason = format!("approach at {back:.3} m from the grasp: {e}");
+                    last_reason = UnreachableReason::Approach { back_m: back, ik: e };
                     continue 'branch;
                 }
             };
             let Some(c) = step else {
-                last_reason = format!("approach at {back:.3} m from the grasp leaves the joint limits");
+                last_reason = UnreachableReason::ApproachJointLimits { back_m: back };
                 continue 'branch;
             };
             let jump = c.joints.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             if jump > MAX_JOINT_STEP {
-                last_reason =
-                    format!("approach at {back:.3} m flips the arm's configuration (joint step {jump:.2} rad)");
+                last_reason = UnreachableReason::ApproachFlips { back_m: back, jump_rad: jump };
                 continue 'branch;
             }
             if c.manipulability < MANIPULABILITY_MIN {
-                last_reason =
-                    format!("approach at {back:.3} m passes a singularity (manipulability {:.1e})", c.manipulability);
+                last_reason = UnreachableReason::ApproachSingular { back_m: back, manipulability: c.manipulability };
                 continue 'branch;
             }
             w_min = w_min.min(c.manipulability);
@@ -264,7 +355,7 @@ pub fn grasp_reachability(setup: &Setup, tcp_in_base: &Isometry3<f64>) -> Reacha
             prev = c.joints;
         }
         if s.manipulability < MANIPULABILITY_MIN {
-            last_reason = format!("the grasp pose is singular (manipulability {:.1e})", s.manipulability);
+            last_reason = UnreachableReason::GraspSingular { manipulability: s.manipulability };
             continue;
         }
         let score = reachability_score(w_min, margin, alignment);

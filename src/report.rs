@@ -151,7 +151,8 @@ pub fn summary(plan: &Plan, input: &str) -> String {
         coll,
         c.grasps
     );
-    for (k, v) in c.unreachable.iter().chain(c.collision.iter()) {
+    let reasons = c.unreachable.iter().map(|(k, v)| (k.to_string(), v));
+    for (k, v) in reasons.chain(c.collision.iter().map(|(k, v)| (k.to_string(), v))) {
         let _ = writeln!(s, "    {v:>5}  {k}");
     }
     let t = &plan.timing_ms;

@@ -22,20 +22,88 @@ use crate::models::Target;
 use crate::segment::Rim;
 use crate::synth::SensorModel;
 
+/// When in the motion a collision happens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// At the grasp, fingers closed on the wall.
+    Grasp,
+    /// Along the straight approach from the pre-grasp, fingers open.
+    Approach,
+}
+
+/// What a gripper part hits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Obstacle {
+    /// Cloud points the fitted wall does not explain, this many inside the box.
+    Cloud {
+        /// Points inside the (shrunk) box.
+        points: usize,
+    },
+    /// The nozzle model's unseen side.
+    NozzleModel,
+}
+
 /// Where a gripper part collides.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Collision {
     /// "inner finger", "outer finger" or "palm".
     pub part: &'static str,
-    /// "grasp" or "approach".
-    pub phase: &'static str,
-    /// "cloud" (with the point count) or "nozzle model".
-    pub with: String,
+    /// At the grasp or on the approach.
+    pub phase: Phase,
+    /// What it hits.
+    pub with: Obstacle,
+}
+
+/// A collision without its point count: the key rejections are counted under.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct CollisionKind {
+    /// The gripper part.
+    pub part: &'static str,
+    /// The phase.
+    pub phase: Phase,
+    /// The nozzle model (`true`) or the cloud.
+    pub nozzle_model: bool,
+}
+
+impl Collision {
+    /// Its kind, for counting.
+    pub fn kind(&self) -> CollisionKind {
+        CollisionKind { part: self.part, phase: self.phase, nozzle_model: self.with == Obstacle::NozzleModel }
+    }
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Phase::Grasp => "grasp",
+            Phase::Approach => "approach",
+        })
+    }
 }
 
 impl std::fmt::Display for Collision {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{} hits the {} at the {}", self.part, self.with, self.phase)
+        match self.with {
+            Obstacle::Cloud { points } => {
+                write!(f, "{} hits the cloud ({points} points) at the {}", self.part, self.phase)
+            }
+            Obstacle::NozzleModel => write!(f, "{} hits the nozzle model at the {}", self.part, self.phase),
+        }
+    }
+}
+
+impl std::fmt::Display for CollisionKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let with = if self.nozzle_model { "nozzle model" } else { "cloud" };
+        write!(f, "{} hits the {with} at the {}", self.part, self.phase)
+    }
+}
+
+impl Serialize for CollisionKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
     }
 }
 
@@ -295,14 +363,14 @@ impl Obstacles {
         let p = &self.params;
         let grasp = gripper_boxes(g, wall, p.contact_setback, None, 0.0);
         let approach = gripper_boxes(g, wall, p.contact_setback, Some(opening), p.pregrasp_offset);
-        for (phase, boxes) in [("grasp", &grasp), ("approach", &approach)] {
+        for (phase, boxes) in [(Phase::Grasp, &grasp), (Phase::Approach, &approach)] {
             for b in boxes.iter() {
                 if self.hits_model(tcp, b) {
-                    return Some(Collision { part: b.part, phase, with: "nozzle model".into() });
+                    return Some(Collision { part: b.part, phase, with: Obstacle::NozzleModel });
                 }
                 let n = self.points_in_box(tcp, b);
                 if n >= p.min_points {
-                    return Some(Collision { part: b.part, phase, with: format!("cloud ({n} points)") });
+                    return Some(Collision { part: b.part, phase, with: Obstacle::Cloud { points: n } });
                 }
             }
         }
@@ -341,7 +409,7 @@ mod tests {
         let mut c = cands.iter().find(|c| c.psi == 0.0).unwrap().clone();
         let y = c.tcp.rotation * Vector3::y();
         c.tcp.translation.vector += y * 0.01;
-        assert!(obs.check(&c, &g, 0.002).is_some_and(|k| k.with == "nozzle model"));
+        assert!(obs.check(&c, &g, 0.002).is_some_and(|k| k.with == Obstacle::NozzleModel));
     }
 
     #[test]
@@ -366,6 +434,6 @@ mod tests {
             .collect();
         let obs = Obstacles::new(&PointCloud::from_positions(pts), &rim(), &t, &g, &cands, CollisionParams::default());
         let hit = obs.check(c, &g, 0.002).expect("collides");
-        assert_eq!((hit.part, hit.phase), ("inner finger", "approach"), "{hit}");
+        assert_eq!((hit.part, hit.phase), ("inner finger", Phase::Approach), "{hit}");
     }
 }
