@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cloud::{PointCloud, filter, is_finite};
+use crate::error::ScoreError;
 use crate::grasp::collision::{CollisionParams, Obstacles};
 use crate::grasp::{Candidate, CandidateParams, ContactPoint, candidates, rim_frame};
 use crate::gripper::Gripper;
@@ -527,310 +528,53 @@ pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) ->
 }
 
 /// Plans a grasp on `cloud` (camera optical frame). Deterministic: the same input gives the same output.
+///
+/// The stages, each its own function over one [`Scored`] record per surviving candidate: the rim and the target
+/// ([`choose_target`], then [`measured_target`]), candidates, stability, reachability, ranking, clusters and
+/// collision, the report.
 pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     let t_all = Instant::now();
     let mut timing = Timing::default();
-    let mut warnings = Vec::new();
-    let g = &cfg.gripper;
-
     let t = Instant::now();
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
-
     let t = Instant::now();
     let (model, rim, selection) = choose_target(cloud, cfg)?;
     timing.segment = ms(t);
+    let mut run = Run { cfg, rim: &rim, counts: Counts::default(), warnings: Vec::new(), timing };
     if selection.choice == TargetChoice::Auto {
-        warnings.push(format!(
+        let tried: Vec<&str> = selection.tried.iter().map(|t| t.target.as_str()).collect();
+        run.warnings.push(format!(
             "target chosen from the frame: {} (rim confidence {:.2}; tried {})",
             selection.chosen,
             rim.confidence,
-            selection.tried.iter().map(|t| t.target.as_str()).collect::<Vec<_>>().join(", ")
+            tried.join(", ")
         ));
     }
     // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
-    let measured = measured_target(&model, &rim, &mut warnings);
-    let target = &measured;
-    let wall = target.nozzle.wall_thickness;
+    let target = measured_target(&model, &rim, &mut run.warnings);
 
     let t = Instant::now();
-    let cands = candidates::generate(&rim, target, g, &cfg.candidates, |a| rim.observed_at(a));
-    let mut counts = Counts { candidates: cands.len(), ..Default::default() };
-    timing.candidates = ms(t);
-    let no_grasp = |reason: String, counts: &Counts| PlanError::NoGrasp {
-        reason,
-        rim: Box::new(rim.clone()),
-        counts: Box::new(counts.clone()),
-    };
-    if cands.is_empty() {
-        return Err(no_grasp(
-            format!(
-                "no candidates: the gripper's stroke {:.0} mm or pad ({:.1} mm long, finger {:.0} mm) does not fit a {:.1} mm wall",
-                g.stroke * 1e3,
-                g.pad.length * 1e3,
-                g.finger.length * 1e3,
-                wall * 1e3
-            ),
-            &counts,
-        ));
-    }
-
-    // Stability of every candidate (the closed form for spherical tips, ~1 µs each; the full model for flat pads).
+    let cands = run.candidates(&target)?;
+    run.timing.candidates = ms(t);
     let t = Instant::now();
-    let force = cfg.force.unwrap_or(g.force);
-    if force < g.force_range[0] || force > g.force_range[1] {
-        warnings.push(format!(
-            "grip force {force} N is outside the {}'s range [{}, {}] N",
-            g.name, g.force_range[0], g.force_range[1]
-        ));
-    }
-    let finger = g.fingertip();
-    let planar = g.pad.shape == FingerShape::Planar;
-    if planar {
-        warnings.push(
-            "flat pads on a curved wall: the paper's point-contact model calls this grasp only marginally stable; \
-             scored here by the line-contact limit (rolling about the contact line removed as a constraint), with \
-             the pad stiffness from the gripper file; on the concave inner wall a real flat pad bears on its edges"
-                .into(),
-        );
-    }
-    let scorer = PinchScorer::new(&target.mass).map_err(|e| no_grasp(format!("target mass model: {e}"), &counts))?;
-    let params = |c: &Candidate| PinchParams {
-        hoop_radius: c.site.hoop_radius,
-        wall_thickness: wall,
-        force,
-        psi: c.psi,
-        finger: finger.clone(),
-        wall_material: target.nozzle.material,
-    };
-    let score_at = |c: &Candidate, hoop_radius: f64, source: HoopSource| {
-        let p = PinchParams { hoop_radius, ..params(c) };
-        if planar {
-            let s = evaluate_pinch(&target.mass, &c.site, &p, &ScoreOptions::default())?;
-            Ok(StabilityReport {
-                lambda_min: s.lambda_min,
-                eigenvalues: s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect(),
-                class: s.class,
-                softest_mode_hz: s.softest_mode_hz,
-                model: "planar line-contact limit",
-                hoop_radius_m: hoop_radius,
-                hoop_radius_source: source,
-            })
-        } else {
-            let site = crate::models::WallSite { hoop_radius, ..c.site };
-            let l = scorer.at(&site)?.eigenvalues(&p)?;
-            let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
-            Ok(StabilityReport {
-                lambda_min: l[0],
-                eigenvalues: l.iter().map(|x| Some(*x)).collect(),
-                class,
-                softest_mode_hz: (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU),
-                model: "Hertz point contact (spherical tip)",
-                hoop_radius_m: hoop_radius,
-                hoop_radius_source: source,
-            })
-        }
-    };
-    let stability: Vec<Result<StabilityReport, crate::error::ScoreError>> =
-        cands.par_iter().map(|c| score_at(c, c.site.hoop_radius, HoopSource::Wall)).collect();
-    // Only stable candidates go on: a marginal one (λ_min within the tolerance of 0) has a direction with no
-    // restoring stiffness.
-    let stable: Vec<usize> =
-        (0..cands.len()).filter(|&i| stability[i].as_ref().is_ok_and(|s| s.class == StabilityClass::Stable)).collect();
-    counts.unscorable = stability.iter().filter(|s| s.is_err()).count();
-    counts.marginal =
-        stability.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Marginal)).count();
-    counts.unstable = cands.len() - stable.len() - counts.unscorable - counts.marginal;
-    if stable.is_empty() {
-        let reason = match stability.iter().find_map(|s| s.as_ref().err()) {
-            Some(e) if counts.unscorable == cands.len() => {
-                format!("none of the {} candidates could be scored: {e}", cands.len())
-            }
-            _ => format!(
-                "no stable candidate among {}: {} unstable (λ_min < 0), {} marginal (λ_min ≈ 0), {} not scorable",
-                cands.len(),
-                counts.unstable,
-                counts.marginal,
-                counts.unscorable
-            ),
-        };
-        return Err(no_grasp(reason, &counts));
-    }
-
-    // Reachability, when a setup places the camera relative to a robot.
-    let reach: Vec<Option<Reachability>> = match &cfg.setup {
-        Some(setup) => stable
-            .par_iter()
-            .map(|&i| Some(grasp_reachability(setup, &(setup.camera_to_base * cands[i].tcp))))
-            .collect(),
-        None => {
-            warnings.push(
-                "reachability not checked: no setup given (pass --setup with calibrated camera-to-base extrinsics)"
-                    .into(),
-            );
-            vec![None; stable.len()]
-        }
-    };
-    let mut alive: Vec<(usize, Option<Reachability>)> = Vec::new();
-    for (&i, r) in stable.iter().zip(reach) {
-        match &r {
-            Some(x) if !x.reachable => {
-                if let Some(why) = &x.reason {
-                    *counts.unreachable.entry(why.kind()).or_default() += 1;
-                }
-            }
-            _ => alive.push((i, r)),
-        }
-    }
-    timing.score = ms(t);
-    if alive.is_empty() {
-        let detail: Vec<String> = counts.unreachable.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        return Err(no_grasp(
-            format!("all {} stable candidates are unreachable ({})", stable.len(), detail.join(", ")),
-            &counts,
-        ));
-    }
-
-    // Score, cluster, then walk each cluster best first until a collision-free grasp.
+    let scoring = Scoring::new(&mut run, &target)?;
+    let stable = run.stability(&scoring, &cands)?;
+    let mut alive = run.reachability(&cands, stable)?;
+    run.timing.score = ms(t);
     let t = Instant::now();
-    let best_lambda =
-        alive.iter().map(|(i, _)| stability[*i].as_ref().map_or(0.0, |s| s.lambda_min)).fold(0.0f64, f64::max);
-    let score = |i: usize, r: &Option<Reachability>| {
-        let l = stability[i].as_ref().map_or(0.0, |s| s.lambda_min).max(0.0);
-        let s = if best_lambda > 0.0 { l / best_lambda } else { 0.0 };
-        s * r.as_ref().map_or(1.0, |r| r.score)
-    };
-    let scores: Vec<f64> = alive.iter().map(|(i, r)| score(*i, r)).collect();
-    counts.clustered = alive.len();
-    // Best first; scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the smaller
-    // |ψ| (the paper's nominal ψ = 0), then contacts the camera sees (the data backs the model there), then the
-    // candidate order.
     let t_seen = Instant::now();
-    let seen = Seen::new(cloud, &rim, target);
-    let observed: Vec<[bool; 2]> =
-        alive.par_iter().map(|(i, _)| cands[*i].contacts.each_ref().map(|c| seen.sees(c))).collect();
+    let seen = Seen::new(cloud, &rim, &target);
+    run.rank(&cands, &mut alive, &seen);
     let seen_ms = ms(t_seen);
-    let rank_key = |j: usize| {
-        let psi_mdeg = (cands[alive[j].0].psi.abs().to_degrees() * 1e3).round() as i64;
-        let unseen = observed[j].iter().filter(|o| !**o).count();
-        (std::cmp::Reverse((scores[j] * 1e6).round() as i64), psi_mdeg, unseen, j)
-    };
-    let frame = rim_frame(&rim);
-    let features: Vec<Feature> = alive
-        .iter()
-        .map(|(i, _)| Feature {
-            azimuth: cands[*i].azimuth,
-            approach: frame.rotation.inverse() * (cands[*i].tcp.rotation * Vector3::z()),
-        })
-        .collect();
-    let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
-    let labels = select::cluster(&features, k);
-    counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
-    let obstacles = Obstacles::new(cloud, &rim, target, g, &cands, cfg.collision);
-    let mut chosen: Vec<(usize, usize)> = Vec::new(); // (index into alive, cluster)
-    for cl in 0..counts.clusters {
-        let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
-        members.sort_by_key(|&j| rank_key(j));
-        for j in members {
-            counts.collision_checked += 1;
-            match obstacles.check(&cands[alive[j].0], g, wall) {
-                None => {
-                    chosen.push((j, cl));
-                    break;
-                }
-                Some(hit) => *counts.collision.entry(hit.kind()).or_default() += 1,
-            }
-        }
-    }
-    if chosen.is_empty() {
-        let detail: Vec<String> = counts.collision.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        return Err(no_grasp(
-            format!("every cluster's candidates collide ({} checked: {})", counts.collision_checked, detail.join(", ")),
-            &counts,
-        ));
-    }
-    chosen.sort_by_key(|&(j, _)| rank_key(j));
-    chosen.truncate(cfg.top.max(1));
-    timing.select = ms(t);
-
-    // Cross-check the model's curvature against the cloud at the reported contacts.
+    let chosen = run.select(cloud, &target, &cands, &alive)?;
+    run.timing.select = ms(t) - seen_ms;
     let t = Instant::now();
-    let mut grasps = Vec::new();
-    for (rank, &(j, cl)) in chosen.iter().enumerate() {
-        let (i, r) = &alive[j];
-        let c = &cands[*i];
-        let mut contacts = c.contacts.to_vec();
-        for (k, o) in contacts.iter_mut().zip(observed[j]) {
-            k.observed = o;
-        }
-        let pre = c.tcp * nalgebra::Translation3::new(0.0, 0.0, -cfg.collision.pregrasp_offset);
-        let pose = PoseReport::new(&c.tcp, "camera");
-        grasps.push(GraspReport {
-            rank: rank + 1,
-            cluster: cl,
-            pregrasp: PregraspReport {
-                position: pre.translation.vector.into(),
-                orientation_xyzw: pose.orientation_xyzw,
-            },
-            pose,
-            pose_base: cfg.setup.as_ref().map(|s| PoseReport::new(&(s.camera_to_base * c.tcp), "base")),
-            psi: c.psi,
-            insertion_depth: c.insertion_depth,
-            opening_width: c.opening_width,
-            azimuth: c.azimuth,
-            observed: c.observed,
-            contacts,
-            stability: stability[*i].clone().expect("alive candidates have a stability"),
-            reachability: r.as_ref().map(|r| ReachReport {
-                reachable: r.reachable,
-                joints: r.joints,
-                manipulability: r.manipulability,
-                joint_margin: r.joint_margin,
-                alignment_deg: r.alignment_deg,
-                score: r.score,
-            }),
-            score: scores[j],
-        });
-    }
-    seen.measure(&mut grasps, 0.3 * target.nozzle.exit_radius, cloud.viewpoint);
-    // Where the cloud's curvature at a seen contact disagrees with the wall's by more than its error bar, the
-    // wall there is not what the rim says (a dent, a local flat): score that grasp on the measured hoop radius.
-    let mut rescored = false;
-    for (g, &(j, _)) in grasps.iter_mut().zip(&chosen) {
-        let c = &cands[alive[j].0];
-        let Some(r) = measured_hoop_radius(&g.contacts, wall) else { continue };
-        let Ok(s) = score_at(c, r, HoopSource::ContactCurvature) else { continue };
-        if s.class != StabilityClass::Stable {
-            continue;
-        }
-        if g.stability.lambda_min > 0.0 {
-            g.score *= s.lambda_min / g.stability.lambda_min;
-        }
-        warnings.push(format!(
-            "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
-             wall's is {:.1} mm; scored on the measured one (λ_min {:.3e} → {:.3e} s⁻²)",
-            g.azimuth.to_degrees(),
-            r * 1e3,
-            g.stability.hoop_radius_m * 1e3,
-            g.stability.lambda_min,
-            s.lambda_min
-        ));
-        g.stability = s;
-        for k in &mut g.contacts {
-            k.source.curvature = crate::segment::Source::Measured;
-        }
-        rescored = true;
-    }
-    if rescored {
-        grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
-        for (k, g) in grasps.iter_mut().enumerate() {
-            g.rank = k + 1;
-        }
-    }
-    timing.geometry = ms(t) + seen_ms;
-    timing.select -= seen_ms;
-    counts.grasps = grasps.len();
-    timing.total = ms(t_all);
+    let grasps = run.report(&cands, &alive, &chosen, &seen, &scoring, cloud.viewpoint);
+    run.timing.geometry = ms(t) + seen_ms;
+    run.counts.grasps = grasps.len();
+    run.timing.total = ms(t_all);
+    let Run { counts, warnings, timing, .. } = run;
     Ok(Plan {
         points: cloud.len(),
         points_used,
@@ -841,6 +585,341 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         timing_ms: timing,
         warnings,
     })
+}
+
+/// A candidate that survived stability (and reachability, once checked), with what the stages found.
+#[derive(Debug, Clone)]
+struct Scored {
+    /// Index into the candidates.
+    index: usize,
+    /// Its stability.
+    stability: StabilityReport,
+    /// Its reachability, with a setup.
+    reach: Option<Reachability>,
+    /// Combined score (see the module doc).
+    score: f64,
+    /// Whether the cloud sees each contact's face (outer, inner).
+    observed: [bool; 2],
+}
+
+/// The plan in progress: the configuration, the rim, and the counts, warnings and times the stages add to.
+struct Run<'a> {
+    cfg: &'a PlanConfig,
+    rim: &'a Rim,
+    counts: Counts,
+    warnings: Vec<String>,
+    timing: Timing,
+}
+
+/// The stability score of a candidate: the target, gripper and force it is scored with.
+struct Scoring<'a> {
+    target: &'a Target,
+    scorer: PinchScorer,
+    force: f64,
+    finger: crate::score::Fingertip,
+    planar: bool,
+}
+
+impl<'a> Scoring<'a> {
+    fn new(run: &mut Run, target: &'a Target) -> Result<Self, PlanError> {
+        let g = &run.cfg.gripper;
+        let force = run.cfg.force.unwrap_or(g.force);
+        if force < g.force_range[0] || force > g.force_range[1] {
+            run.warnings.push(format!(
+                "grip force {force} N is outside the {}'s range [{}, {}] N",
+                g.name, g.force_range[0], g.force_range[1]
+            ));
+        }
+        let planar = g.pad.shape == FingerShape::Planar;
+        if planar {
+            run.warnings.push(
+                "flat pads on a curved wall: the paper's point-contact model calls this grasp only marginally stable; \
+                 scored here by the line-contact limit (rolling about the contact line removed as a constraint), with \
+                 the pad stiffness from the gripper file; on the concave inner wall a real flat pad bears on its edges"
+                    .into(),
+            );
+        }
+        let scorer = PinchScorer::new(&target.mass).map_err(|e| run.no_grasp(format!("target mass model: {e}")))?;
+        Ok(Self { target, scorer, force, finger: g.fingertip(), planar })
+    }
+
+    /// The candidate scored with the wall's mid-surface hoop radius `hoop_radius` (m).
+    fn score(&self, c: &Candidate, hoop_radius: f64, source: HoopSource) -> Result<StabilityReport, ScoreError> {
+        let p = PinchParams {
+            hoop_radius,
+            wall_thickness: self.target.nozzle.wall_thickness,
+            force: self.force,
+            psi: c.psi,
+            finger: self.finger.clone(),
+            wall_material: self.target.nozzle.material,
+        };
+        let report = |lambda_min, eigenvalues, class, softest_mode_hz, model| StabilityReport {
+            lambda_min,
+            eigenvalues,
+            class,
+            softest_mode_hz,
+            model,
+            hoop_radius_m: hoop_radius,
+            hoop_radius_source: source,
+        };
+        if self.planar {
+            let s = evaluate_pinch(&self.target.mass, &c.site, &p, &ScoreOptions::default())?;
+            let l = s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect();
+            Ok(report(s.lambda_min, l, s.class, s.softest_mode_hz, "planar line-contact limit"))
+        } else {
+            let site = crate::models::WallSite { hoop_radius, ..c.site };
+            let l = self.scorer.at(&site)?.eigenvalues(&p)?;
+            let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
+            let hz = (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU);
+            Ok(report(l[0], l.iter().map(|x| Some(*x)).collect(), class, hz, "Hertz point contact (spherical tip)"))
+        }
+    }
+}
+
+impl Run<'_> {
+    fn no_grasp(&self, reason: String) -> PlanError {
+        PlanError::NoGrasp { reason, rim: Box::new(self.rim.clone()), counts: Box::new(self.counts.clone()) }
+    }
+
+    /// Candidates on the observed arc (and the rest with `include_inferred`).
+    fn candidates(&mut self, target: &Target) -> Result<Vec<Candidate>, PlanError> {
+        let (g, rim) = (&self.cfg.gripper, self.rim);
+        let cands = candidates::generate(rim, target, g, &self.cfg.candidates, |a| rim.observed_at(a));
+        self.counts.candidates = cands.len();
+        if cands.is_empty() {
+            return Err(self.no_grasp(format!(
+                "no candidates: the gripper's stroke {:.0} mm or pad ({:.1} mm long, finger {:.0} mm) does not fit a {:.1} mm wall",
+                g.stroke * 1e3,
+                g.pad.length * 1e3,
+                g.finger.length * 1e3,
+                target.nozzle.wall_thickness * 1e3
+            )));
+        }
+        Ok(cands)
+    }
+
+    /// Stability of every candidate (the closed form for spherical tips, ~1 µs each; the full model for flat
+    /// pads): only stable ones go on; a marginal one (λ_min within the tolerance of 0) has a direction with no
+    /// restoring stiffness.
+    fn stability(&mut self, scoring: &Scoring, cands: &[Candidate]) -> Result<Vec<Scored>, PlanError> {
+        let all: Vec<Result<StabilityReport, ScoreError>> =
+            cands.par_iter().map(|c| scoring.score(c, c.site.hoop_radius, HoopSource::Wall)).collect();
+        let c = &mut self.counts;
+        c.unscorable = all.iter().filter(|s| s.is_err()).count();
+        c.marginal = all.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Marginal)).count();
+        c.unstable = all.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Unstable)).count();
+        let first_error = all.iter().find_map(|s| s.as_ref().err()).map(|e| e.to_string());
+        let stable: Vec<Scored> = all
+            .into_iter()
+            .enumerate()
+            .filter_map(|(index, s)| s.ok().filter(|s| s.class == StabilityClass::Stable).map(|s| (index, s)))
+            .map(|(index, stability)| Scored { index, stability, reach: None, score: 0.0, observed: [false; 2] })
+            .collect();
+        if stable.is_empty() {
+            let c = &self.counts;
+            let reason = match first_error {
+                Some(e) if c.unscorable == cands.len() => {
+                    format!("none of the {} candidates could be scored: {e}", cands.len())
+                }
+                _ => format!(
+                    "no stable candidate among {}: {} unstable (λ_min < 0), {} marginal (λ_min ≈ 0), {} not scorable",
+                    cands.len(),
+                    c.unstable,
+                    c.marginal,
+                    c.unscorable
+                ),
+            };
+            return Err(self.no_grasp(reason));
+        }
+        Ok(stable)
+    }
+
+    /// Reachability, when a setup places the camera relative to a robot: the unreachable are counted by kind.
+    fn reachability(&mut self, cands: &[Candidate], mut stable: Vec<Scored>) -> Result<Vec<Scored>, PlanError> {
+        let Some(setup) = &self.cfg.setup else {
+            self.warnings.push(
+                "reachability not checked: no setup given (pass --setup with calibrated camera-to-base extrinsics)"
+                    .into(),
+            );
+            return Ok(stable);
+        };
+        stable.par_iter_mut().for_each(|s| {
+            s.reach = Some(grasp_reachability(setup, &(setup.camera_to_base * cands[s.index].tcp)));
+        });
+        let n = stable.len();
+        let mut alive = Vec::with_capacity(n);
+        for s in stable {
+            match &s.reach {
+                Some(r) if !r.reachable => {
+                    if let Some(why) = &r.reason {
+                        *self.counts.unreachable.entry(why.kind()).or_default() += 1;
+                    }
+                }
+                _ => alive.push(s),
+            }
+        }
+        if alive.is_empty() {
+            let detail: Vec<String> = self.counts.unreachable.iter().map(|(k, v)| format!("{v} {k}")).collect();
+            return Err(self.no_grasp(format!("all {n} stable candidates are unreachable ({})", detail.join(", "))));
+        }
+        Ok(alive)
+    }
+
+    /// Combined scores, (λ_min / λ_best) · s_reach, and which contacts the cloud sees.
+    fn rank(&mut self, cands: &[Candidate], alive: &mut [Scored], seen: &Seen) {
+        let best = alive.iter().map(|s| s.stability.lambda_min).fold(0.0f64, f64::max);
+        alive.par_iter_mut().for_each(|s| {
+            let l = s.stability.lambda_min.max(0.0);
+            let rel = if best > 0.0 { l / best } else { 0.0 };
+            s.score = rel * s.reach.as_ref().map_or(1.0, |r| r.score);
+            s.observed = cands[s.index].contacts.each_ref().map(|c| seen.sees(c));
+        });
+        self.counts.clustered = alive.len();
+    }
+
+    /// Clusters, then each cluster best first until a collision-free grasp: (index into `alive`, cluster), best
+    /// first, at most `top`. Scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the
+    /// smaller |ψ| (the paper's nominal ψ = 0), then contacts the camera sees (the data backs the model there),
+    /// then the candidate order.
+    fn select(
+        &mut self,
+        cloud: &PointCloud,
+        target: &Target,
+        cands: &[Candidate],
+        alive: &[Scored],
+    ) -> Result<Vec<(usize, usize)>, PlanError> {
+        let rank_key = |j: usize| {
+            let s = &alive[j];
+            let psi_mdeg = (cands[s.index].psi.abs().to_degrees() * 1e3).round() as i64;
+            let unseen = s.observed.iter().filter(|o| !**o).count();
+            (std::cmp::Reverse((s.score * 1e6).round() as i64), psi_mdeg, unseen, j)
+        };
+        let frame = rim_frame(self.rim);
+        let features: Vec<Feature> = alive
+            .iter()
+            .map(|s| Feature {
+                azimuth: cands[s.index].azimuth,
+                approach: frame.rotation.inverse() * (cands[s.index].tcp.rotation * Vector3::z()),
+            })
+            .collect();
+        let labels = select::cluster(&features, select::cluster_count(self.rim.arc_coverage_deg, alive.len()));
+        self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
+        let (g, wall) = (&self.cfg.gripper, target.nozzle.wall_thickness);
+        let obstacles = Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision);
+        let mut chosen = Vec::new();
+        for cl in 0..self.counts.clusters {
+            let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
+            members.sort_by_key(|&j| rank_key(j));
+            for j in members {
+                self.counts.collision_checked += 1;
+                match obstacles.check(&cands[alive[j].index], g, wall) {
+                    None => {
+                        chosen.push((j, cl));
+                        break;
+                    }
+                    Some(hit) => *self.counts.collision.entry(hit.kind()).or_default() += 1,
+                }
+            }
+        }
+        if chosen.is_empty() {
+            let detail: Vec<String> = self.counts.collision.iter().map(|(k, v)| format!("{v} {k}")).collect();
+            let checked = self.counts.collision_checked;
+            return Err(
+                self.no_grasp(format!("every cluster's candidates collide ({checked} checked: {})", detail.join(", ")))
+            );
+        }
+        chosen.sort_by_key(|&(j, _)| rank_key(j));
+        chosen.truncate(self.cfg.top.max(1));
+        Ok(chosen)
+    }
+
+    /// The reported grasps, with the cloud's curvature at their seen contacts; where it disagrees with the wall's
+    /// by more than its error bar, the wall there is not what the rim says (a dent, a local flat), and that grasp
+    /// is scored on the measured hoop radius.
+    fn report(
+        &mut self,
+        cands: &[Candidate],
+        alive: &[Scored],
+        chosen: &[(usize, usize)],
+        seen: &Seen,
+        scoring: &Scoring,
+        view: [f32; 3],
+    ) -> Vec<GraspReport> {
+        let cfg = self.cfg;
+        let mut grasps: Vec<GraspReport> = chosen
+            .iter()
+            .enumerate()
+            .map(|(rank, &(j, cluster))| grasp_report(&cands[alive[j].index], &alive[j], rank + 1, cluster, cfg))
+            .collect();
+        seen.measure(&mut grasps, 0.3 * scoring.target.nozzle.exit_radius, view);
+        let mut rescored = false;
+        for (g, &(j, _)) in grasps.iter_mut().zip(chosen) {
+            let c = &cands[alive[j].index];
+            let Some(r) = measured_hoop_radius(&g.contacts, scoring.target.nozzle.wall_thickness) else { continue };
+            let Ok(s) = scoring.score(c, r, HoopSource::ContactCurvature) else { continue };
+            if s.class != StabilityClass::Stable {
+                continue;
+            }
+            if g.stability.lambda_min > 0.0 {
+                g.score *= s.lambda_min / g.stability.lambda_min;
+            }
+            self.warnings.push(format!(
+                "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
+                 wall's is {:.1} mm; scored on the measured one (λ_min {:.3e} → {:.3e} s⁻²)",
+                g.azimuth.to_degrees(),
+                r * 1e3,
+                g.stability.hoop_radius_m * 1e3,
+                g.stability.lambda_min,
+                s.lambda_min
+            ));
+            g.stability = s;
+            for k in &mut g.contacts {
+                k.source.curvature = crate::segment::Source::Measured;
+            }
+            rescored = true;
+        }
+        if rescored {
+            grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
+            for (k, g) in grasps.iter_mut().enumerate() {
+                g.rank = k + 1;
+            }
+        }
+        grasps
+    }
+}
+
+/// One candidate as reported: poses (camera, and base with a setup), pre-grasp, contacts with what the cloud
+/// sees, stability, reachability and score.
+fn grasp_report(c: &Candidate, s: &Scored, rank: usize, cluster: usize, cfg: &PlanConfig) -> GraspReport {
+    let mut contacts = c.contacts.to_vec();
+    for (k, o) in contacts.iter_mut().zip(s.observed) {
+        k.observed = o;
+    }
+    let pre = c.tcp * nalgebra::Translation3::new(0.0, 0.0, -cfg.collision.pregrasp_offset);
+    let pose = PoseReport::new(&c.tcp, "camera");
+    GraspReport {
+        rank,
+        cluster,
+        pregrasp: PregraspReport { position: pre.translation.vector.into(), orientation_xyzw: pose.orientation_xyzw },
+        pose,
+        pose_base: cfg.setup.as_ref().map(|st| PoseReport::new(&(st.camera_to_base * c.tcp), "base")),
+        psi: c.psi,
+        insertion_depth: c.insertion_depth,
+        opening_width: c.opening_width,
+        azimuth: c.azimuth,
+        observed: c.observed,
+        contacts,
+        stability: s.stability.clone(),
+        reachability: s.reach.as_ref().map(|r| ReachReport {
+            reachable: r.reachable,
+            joints: r.joints,
+            manipulability: r.manipulability,
+            joint_margin: r.joint_margin,
+            alignment_deg: r.alignment_deg,
+            score: r.score,
+        }),
+        score: s.score,
+    }
 }
 
 /// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the
