@@ -45,7 +45,7 @@ pub fn camera_for(cloud: &PointCloud) -> Intrinsics {
         hi = [hi[0].max(a), hi[1].max(b)];
     }
     if !(lo[0] < hi[0] && lo[1] < hi[1]) {
-        return crate::synth::d435_intrinsics(w, h);
+        return crate::cloud::sensor::d435_intrinsics(w, h);
     }
     // One focal length for both axes (square pixels), the larger extent filling 95 % of its side.
     let f = (0.95 * w as f64 / (hi[0] - lo[0])).min(0.95 * h as f64 / (hi[1] - lo[1]));

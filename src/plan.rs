@@ -24,7 +24,6 @@ use crate::reachability::{Reachability, Setup, grasp_reachability};
 use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, evaluate_pinch};
 use crate::segment::{self, NoRim, Rim, RimPrior};
 use crate::select::{self, Feature};
-use crate::synth::SensorModel;
 
 /// Everything the planner needs besides the cloud.
 #[derive(Debug, Clone)]
@@ -973,13 +972,15 @@ struct Seen {
     support: Vec<[f32; 3]>,
     tree: Option<kiddo::ImmutableKdTree<f32, 3>>,
     eye: Vector3<f64>,
+    sensor: crate::cloud::sensor::Sensor,
 }
 
 impl Seen {
     fn new(cloud: &PointCloud, rim: &Rim, target: &Target) -> Self {
         let support = rim_support(cloud, rim, target);
         let tree = (!support.is_empty()).then(|| kiddo::ImmutableKdTree::new_from_slice(&support));
-        Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)) }
+        let sensor = crate::cloud::sensor::Sensor::of(cloud);
+        Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)), sensor }
     }
 
     /// A contact's face is seen: support points within the noise band of it, and the face turned toward the camera
@@ -987,7 +988,7 @@ impl Seen {
     fn sees(&self, c: &ContactPoint) -> bool {
         let Some(tree) = &self.tree else { return false };
         let p = Vector3::from(c.position);
-        let band = 0.004 + 3.0 * SensorModel::default().depth_sigma(p.z, 424.0);
+        let band = 0.004 + 3.0 * self.sensor.sigma(p.z);
         let q = [p.x as f32, p.y as f32, p.z as f32];
         Vector3::from(c.normal).dot(&(self.eye - p)) > 0.0
             && tree.within_unsorted::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2)).len() >= 2

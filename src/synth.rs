@@ -68,9 +68,13 @@ pub struct SensorModel {
 }
 
 impl SensorModel {
+    /// Its depth noise model.
+    pub fn noise(&self) -> crate::cloud::sensor::DepthNoise {
+        crate::cloud::sensor::DepthNoise { baseline: self.baseline, subpixel: self.subpixel }
+    }
     /// Depth noise σ(z) = z² s / (f B) (m) at depth `z` (m) for focal length `f` (px).
     pub fn depth_sigma(&self, z: f64, f: f64) -> f64 {
-        z * z * self.subpixel / (f * self.baseline)
+        self.noise().sigma(z, f)
     }
 }
 
@@ -165,19 +169,7 @@ pub struct SynthParams {
     pub flaws: Flaws,
 }
 
-/// D435 depth intrinsics for a resolution: a ≈ 90° horizontal field of view, principal point at the centre.
-pub fn d435_intrinsics(width: usize, height: usize) -> Intrinsics {
-    let f = width as f64 / 2.0; // tan(45°) = 1
-    Intrinsics {
-        fx: f,
-        fy: f,
-        cx: width as f64 / 2.0 - 0.5,
-        cy: height as f64 / 2.0 - 0.5,
-        depth_scale: 0.001,
-        width,
-        height,
-    }
-}
+pub use crate::cloud::sensor::d435_intrinsics;
 
 /// Ground truth of a scene (camera optical frame, metres; axis out of the exit).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -16,11 +16,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::candidates::{Candidate, rim_frame};
+use crate::cloud::sensor::Sensor;
 use crate::cloud::{PointCloud, filter, is_finite};
 use crate::gripper::Gripper;
 use crate::models::Target;
 use crate::segment::Rim;
-use crate::synth::SensorModel;
 
 /// When in the motion a collision happens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -182,6 +182,8 @@ pub struct Obstacles {
     mesh: TriMesh,
     camera_to_target: Isometry3<f64>,
     params: CollisionParams,
+    /// The depth noise at the cloud's own focal length.
+    sensor: Sensor,
 }
 
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
@@ -265,7 +267,7 @@ impl Obstacles {
             candidates.is_empty()
                 || (q.z > reach.0 - 0.01 && q.z < reach.1 + 0.01 && q.xy().coords.norm() < reach.2 + 0.01)
         };
-        let sensor = SensorModel::default();
+        let sensor = Sensor::of(cloud);
         let n = &target.nozzle;
         // Points the fitted wall explains (within its half-thickness plus 2 mm and 3 σ of the depth noise) are the
         // nozzle itself: the mesh stands for them, so noise on the wall under the pads is not a collision.
@@ -275,7 +277,7 @@ impl Obstacles {
                 return true;
             }
             let depth = -q.z;
-            let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sensor.depth_sigma(p[2] as f64, 424.0);
+            let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sensor.sigma(p[2] as f64);
             if depth < -band || depth > n.length + band {
                 return false;
             }
@@ -292,7 +294,14 @@ impl Obstacles {
         );
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);
-        Self { points: c.positions, tree, mesh: nozzle_mesh(target, 96, 24, radial_shift), camera_to_target, params }
+        Self {
+            points: c.positions,
+            tree,
+            mesh: nozzle_mesh(target, 96, 24, radial_shift),
+            camera_to_target,
+            params,
+            sensor,
+        }
     }
 
     /// Number of obstacle points (after thinning).
@@ -308,7 +317,7 @@ impl Obstacles {
     /// Cloud points inside a box at `pose` (camera frame), shrunk by the depth noise there.
     pub fn points_in_box(&self, pose: &Isometry3<f64>, b: &GripperBox) -> usize {
         let centre = pose * Point3::from(b.centre);
-        let sigma = SensorModel::default().depth_sigma(centre.z.max(0.1), 424.0);
+        let sigma = self.sensor.sigma(centre.z.max(0.1));
         let shrink = (0.001 + sigma).min(0.4 * b.half.min());
         let half = (b.half - Vector3::repeat(shrink)).map(|h| h as f32);
         let cuboid = Cuboid::new(PVec::new(half.x, half.y, half.z));

@@ -12,7 +12,8 @@ use serde::Deserialize;
 use crate::error::InputError;
 use crate::score::Material;
 
-pub use target::{NozzleProfile, Target, WallSite};
+pub use crate::score::WallSite;
+pub use target::{NozzleProfile, Target};
 
 const MATERIALS_TOML: &str = include_str!("../../models/materials/materials.toml");
 

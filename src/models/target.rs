@@ -9,7 +9,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::InputError;
-use crate::score::{MassProperties, Material};
+use crate::score::{MassProperties, Material, WallSite};
 
 /// The nozzle's inner contour.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -63,25 +63,6 @@ pub struct Target {
     pub mass: MassProperties,
     /// `"shell mass model"` or `"given"`.
     pub mass_source: &'static str,
-}
-
-/// A point on the nozzle wall's mid-surface, with its local frame (target frame).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WallSite {
-    /// Mid-wall point (m).
-    pub point: Vector3<f64>,
-    /// Circumferential unit vector x.
-    pub circumferential: Vector3<f64>,
-    /// Unit vector y along the wall generator, toward the exit.
-    pub generator: Vector3<f64>,
-    /// Outward wall normal z (away from the axis).
-    pub normal: Vector3<f64>,
-    /// Inner-surface radius at this depth (m, from the axis).
-    pub inner_radius: f64,
-    /// Contour angle to the axis here (rad).
-    pub half_angle: f64,
-    /// Hoop (circumferential) radius of curvature of the mid-wall surface, r_mid / cos α (m).
-    pub hoop_radius: f64,
 }
 
 #[derive(Deserialize)]

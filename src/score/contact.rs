@@ -5,7 +5,7 @@ use nalgebra::{Matrix2, Matrix3, Matrix6, Vector2, Vector3};
 use serde::Serialize;
 
 use super::compliance::{self, Compliance, Material, StiffnessOverride};
-use crate::error::ContactError;
+use super::error::ContactError;
 
 /// A point contact between a fingertip (body A) and the object (body B), in world coordinates.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,7 +7,7 @@ use serde::Serialize;
 use super::compliance::ComplianceSource;
 use super::contact::{Contact, ContactModel, ContactStiffness};
 use super::eig;
-use crate::error::{ContactError, ScoreError};
+use super::error::{ContactError, ScoreError};
 
 /// Rigid-body mass properties.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -7,10 +7,12 @@
 pub mod compliance;
 pub mod contact;
 pub mod eig;
+pub mod error;
 pub mod ism;
 pub mod pinch;
 
 pub use compliance::{Compliance, ComplianceSource, Material, StiffnessOverride};
 pub use contact::{Contact, ContactModel, ContactStiffness};
+pub use error::{ContactError, ScoreError};
 pub use ism::{Grasp, MassProperties, Metric, ScoreOptions, Stability, StabilityClass, evaluate};
-pub use pinch::{FingerShape, Fingertip, PinchParams, PinchScorer, evaluate_pinch, pinch_grasp};
+pub use pinch::{FingerShape, Fingertip, PinchParams, PinchScorer, WallSite, evaluate_pinch, pinch_grasp};

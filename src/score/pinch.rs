@@ -6,9 +6,8 @@ use serde::Serialize;
 
 use super::compliance::{self, Material, StiffnessOverride};
 use super::contact::{CURVATURE_ZERO_TOL, Contact};
+use super::error::{ContactError, ScoreError};
 use super::ism::{self, Grasp, MassProperties, Metric, ScoreOptions, Stability};
-use crate::error::{ContactError, ScoreError};
-use crate::models::WallSite;
 
 /// Fingertip shape.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -51,6 +50,26 @@ pub struct Fingertip {
     pub material: Material,
     /// Overrides of k_n, k_t, k_θ (required in full for planar pads).
     pub stiffness: StiffnessOverride,
+}
+
+/// A point on the nozzle wall's mid-surface, with its local frame (target frame): where a pinch is placed. The target model (`models`) computes it from its contour; the
+/// score takes it as data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallSite {
+    /// Mid-wall point (m).
+    pub point: Vector3<f64>,
+    /// Circumferential unit vector x.
+    pub circumferential: Vector3<f64>,
+    /// Unit vector y along the wall generator, toward the exit.
+    pub generator: Vector3<f64>,
+    /// Outward wall normal z (away from the axis).
+    pub normal: Vector3<f64>,
+    /// Inner-surface radius at this depth (m, from the axis).
+    pub inner_radius: f64,
+    /// Contour angle to the axis here (rad).
+    pub half_angle: f64,
+    /// Hoop (circumferential) radius of curvature of the mid-wall surface, r_mid / cos α (m).
+    pub hoop_radius: f64,
 }
 
 /// The pinch's parameters at one wall site.

@@ -21,7 +21,6 @@ use std::borrow::Cow;
 
 use crate::cloud::{Intrinsics, PointCloud, is_finite};
 use crate::geometry::tangent_basis;
-use crate::synth::SensorModel;
 
 pub use measure::{ContourFit, Source, WallMeasure};
 pub use verify::{Evidence, TestOutcome, VerifyTest};
@@ -217,58 +216,10 @@ pub const HYPOTHESES_VERIFIED: usize = 4;
 
 /// Nominal D435 intrinsics for re-projecting an unorganized cloud: 848×480, 90° horizontal field of view.
 fn nominal_intrinsics() -> Intrinsics {
-    crate::synth::d435_intrinsics(848, 480)
+    crate::cloud::sensor::d435_intrinsics(848, 480)
 }
 
-/// The frame's sensor: the depth noise model at its focal length.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sensor {
-    /// Focal length (px): the cloud's intrinsics, or estimated from an organized cloud, or the nominal D435's.
-    pub fx: f64,
-    /// The noise model (D435: σ(z) = z² s / (f B)).
-    pub model: SensorModel,
-}
-
-impl Sensor {
-    /// The sensor of a cloud.
-    pub fn of(cloud: &PointCloud) -> Self {
-        let fx = cloud.intrinsics.map(|i| i.fx).or_else(|| estimate_fx(cloud)).unwrap_or(nominal_intrinsics().fx);
-        Self { fx, model: SensorModel::default() }
-    }
-    /// Depth noise σ (m) at depth z (m).
-    pub fn sigma(&self, z: f64) -> f64 {
-        self.model.depth_sigma(z, self.fx)
-    }
-    /// Lateral size of one pixel (m) at depth z (m).
-    pub fn pixel(&self, z: f64) -> f64 {
-        z / self.fx
-    }
-}
-
-/// Focal length of an organized cloud without intrinsics: least squares of u = fx·x/z + cx over its valid points.
-fn estimate_fx(cloud: &PointCloud) -> Option<f64> {
-    let (w, h) = cloud.organized?;
-    let (mut s, mut sx, mut sxx, mut su, mut sxu) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for v in (0..h).step_by(7) {
-        for u in (0..w).step_by(7) {
-            let p = cloud.positions.get(v * w + u)?;
-            if is_finite(p) && p[2] > 0.0 {
-                let x = p[0] as f64 / p[2] as f64;
-                s += 1.0;
-                sx += x;
-                sxx += x * x;
-                su += u as f64;
-                sxu += x * u as f64;
-            }
-        }
-    }
-    let det = s * sxx - sx * sx;
-    if s < 100.0 || det.abs() < 1e-12 {
-        return None;
-    }
-    let fx = (s * sxu - sx * su) / det;
-    (fx.is_finite() && fx > 50.0 && fx < 5000.0).then_some(fx)
-}
+pub use crate::cloud::sensor::Sensor;
 
 /// An organized view of the cloud: the cloud itself when organized, else a z-buffer re-projection.
 pub(crate) fn organized(cloud: &PointCloud) -> (Cow<'_, [[f32; 3]]>, usize, usize) {
