@@ -509,6 +509,13 @@ fn print_stability(header: &str, s: &Stability) {
             w[0], w[1], w[2], w[3], w[4], w[5], s.asymmetry
         );
     }
+    if s.nonconservative > 0.0 {
+        println!(
+            "non-conservative part (follower tangential/torsional preloads, ism.md §4): {:.3e} of K_o, beside the \
+             imbalance's {:.3e}; eigenvalues are of K_o's symmetric part",
+            s.nonconservative, s.imbalance_asymmetry
+        );
+    }
     if s.rigid_modes > 0 {
         println!(
             "planar pads: {} rolling mode(s) rigid (line-contact limit) and removed from the eigenproblem",

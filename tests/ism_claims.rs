@@ -303,9 +303,8 @@ fn claim7_symmetric_at_equilibrium_only() {
     assert!(((k - k.transpose())[(0, 4)].abs() - (f1 - f2)).abs() < 1e-9);
 }
 
-/// The antisymmetric part follows the net wrench under gravity and unequal forces, about any reference point.
-/// (The tangential-force and torsional-preload blocks of Eq. 4 as decoded in ism.md §2 do not satisfy this
-/// identity; they are implemented as specified and the mismatch is reported in the README's limitations.)
+/// The antisymmetric part follows the net wrench under gravity and unequal forces, about any reference point (normal
+/// forces only: no follower part).
 #[test]
 fn asymmetry_matches_net_wrench_with_gravity() {
     let mut g = closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, F, 170.0);
@@ -322,6 +321,39 @@ fn asymmetry_matches_net_wrench_with_gravity() {
     expect.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&f));
     expect.fixed_view_mut::<3, 3>(3, 3).copy_from(&skew(&m));
     assert!((k - k.transpose() - expect).norm() < 1e-9 * k.norm(), "{}", k - k.transpose() - expect);
+}
+
+/// ism.md §4 in full: with tangential and torsional preloads, K_o − K_oᵀ = C(W_net) + Σ T_iᵀ E_i T_i, about any
+/// reference point and under gravity; `nonconservative` and `imbalance_asymmetry` report the two parts apart.
+#[test]
+fn antisymmetric_part_is_the_net_wrench_plus_the_follower_preloads() {
+    for (ft, mo, f2) in
+        [([15.0, -8.0], 0.3, 170.0), ([0.0, 20.0], 0.0, F), ([0.0, 0.0], 0.5, F), ([0.0, 0.0], 0.0, 150.0)]
+    {
+        let mut g = closed_form_grasp(0.002, 2.5e7, 2e7, 2.5, F, f2);
+        g.contacts[0].tangential_force = Vector2::new(ft[0], ft[1]);
+        g.contacts[0].torsional_moment = mo;
+        g.contacts[1].tangential_force = Vector2::new(-0.5 * ft[1], 0.25 * ft[0]);
+        g.contacts[1].torsional_moment = -0.4 * mo;
+        g.gravity = Vector3::new(0.0, -9.81, 0.0);
+        g.reference_point = Vector3::new(0.1, 0.2, -0.3);
+        let s = evaluate(&g, &ScoreOptions::default()).unwrap();
+        let k = Matrix6::from_fn(|i, j| s.stiffness_matrix[i][j]);
+        let w = s.net_wrench;
+        let (f, m) = (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]));
+        let mut c = Matrix6::zeros();
+        c.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&f));
+        c.fixed_view_mut::<3, 3>(3, 0).copy_from(&skew(&f));
+        c.fixed_view_mut::<3, 3>(3, 3).copy_from(&skew(&m));
+        let a = score::ism::assemble(&g).unwrap();
+        let e: Matrix6<f64> =
+            a.contacts.iter().map(|st| score::ism::to_reference(&st.e_c, st, &g.reference_point)).sum();
+        let residual = (k - k.transpose() - c - e).norm() / k.norm();
+        assert!(residual < 1e-12, "F_t {ft:?}, M_o {mo}: residual {residual:e}");
+        let preloaded = ft != [0.0, 0.0] || mo != 0.0;
+        assert_eq!(s.nonconservative > 1e-12, preloaded, "{ft:?} {mo}: {}", s.nonconservative);
+        assert!((s.imbalance_asymmetry - c.norm() / k.norm()).abs() < 1e-12);
+    }
 }
 
 /// Claim 8: the generalised λ do not move with O_w; eig(K_o) does.

@@ -78,6 +78,9 @@ pub struct ContactStiffness {
     pub force: Vector3<f64>,
     /// Moment about the contact point (N·m, world): the torsional preload.
     pub moment: Vector3<f64>,
+    /// E: the non-conservative part of K_c in the contact frame (ism.md §2), K_c − K_cᵀ = C(f, m) + E for the
+    /// follower preloads F_t, M_o; zero with the normal force alone.
+    pub e_c: Matrix6<f64>,
 }
 
 /// Λ = [[0, 1], [−1, 0]] (paper Eq. 4).
@@ -238,6 +241,32 @@ impl Contact {
             k[(5, 3 + j)] = sr[j];
         }
 
+        // The non-conservative part E (upper blocks; lower = −upperᵀ), which depends on F_t and M_o only.
+        let mut e = Matrix6::zeros();
+        let e_tn = la_s_lb * f_t;
+        let e_tr = -(la_s_lb * m_o);
+        let e_ts = -(la_s * lam * f_t);
+        let e_nr = -(f_t.transpose() * s_lb.transpose() * lam);
+        let e_rr = lam * (m_o * (1.0 - la_s.trace()));
+        let e_rs = lam * s * lam * f_t;
+        for i in 0..2 {
+            e[(i, 2)] = e_tn[i];
+            e[(i, 5)] = e_ts[i];
+            e[(3 + i, 5)] = e_rs[i];
+            e[(2, 3 + i)] = e_nr[i];
+            for j in 0..2 {
+                e[(i, 3 + j)] = e_tr[(i, j)];
+                e[(3 + i, 3 + j)] = e_rr[(i, j)];
+            }
+        }
+        for i in 0..6 {
+            for j in 0..i {
+                if !((3..5).contains(&i) && j >= 3) {
+                    e[(i, j)] = -e[(j, i)];
+                }
+            }
+        }
+
         let frame = self.finger_frame();
         let force = frame * Vector3::new(f_t.x, f_t.y, f_n);
         let moment = frame.column(2) * m_o;
@@ -252,6 +281,7 @@ impl Contact {
             rigid_rotations,
             force,
             moment,
+            e_c: e,
         })
     }
 }
@@ -340,6 +370,49 @@ mod tests {
             expect[(r + 1, c0)] = 180.0;
         }
         assert!((skew - expect).norm() < 1e-9, "{skew}");
+    }
+
+    fn cross(v: &Vector3<f64>) -> Matrix3<f64> {
+        Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+    }
+
+    #[test]
+    fn with_tangential_and_torsional_preloads_the_antisymmetric_part_is_c_plus_e() {
+        // ism.md §2: K_c − K_cᵀ = C(f, m) + E, f = (F_t, F_n), m = M_o z, for anisotropic curvatures at several ψ,
+        // convex and concave objects; E is zero without F_t and M_o and depends on neither F_n.
+        for (psi, kb, ft, mo) in [
+            (0.4, [25.0, 3.0], [12.0, -7.0], 0.35),
+            (-1.1, [-20.0, 5.0], [-4.0, 9.0], -0.2),
+            (0.0, [40.0, 40.0], [0.0, 15.0], 0.0),
+            (2.3, [10.0, -2.0], [0.0, 0.0], 0.8),
+        ] {
+            let c = Contact {
+                psi,
+                object_curvatures: kb,
+                finger_curvatures: [100.0, 60.0],
+                tangential_force: Vector2::new(ft[0], ft[1]),
+                torsional_moment: mo,
+                ..base_contact()
+            };
+            let s = c.stiffness(0).unwrap();
+            let f = Vector3::new(ft[0], ft[1], 180.0);
+            let m = Vector3::new(0.0, 0.0, mo);
+            let mut cfm = Matrix6::zeros();
+            cfm.fixed_view_mut::<3, 3>(0, 3).copy_from(&cross(&f));
+            cfm.fixed_view_mut::<3, 3>(3, 0).copy_from(&cross(&f));
+            cfm.fixed_view_mut::<3, 3>(3, 3).copy_from(&cross(&m));
+            let lhs = s.k_c - s.k_c.transpose();
+            let scale = s.k_c.norm();
+            assert!((lhs - cfm - s.e_c).norm() <= 1e-12 * scale, "ψ {psi}: {}", lhs - cfm - s.e_c);
+            assert!((s.e_c + s.e_c.transpose()).norm() < 1e-12 * scale, "E is antisymmetric");
+            if ft != [0.0, 0.0] {
+                assert!(s.e_c.norm() > 1e-6, "F_t makes the follower law non-conservative");
+            }
+            let doubled = Contact { normal_force: 360.0, ..c.clone() }.stiffness(0).unwrap();
+            assert!((doubled.e_c - s.e_c).norm() <= 1e-12 * scale, "E does not depend on F_n");
+        }
+        let plain = base_contact().stiffness(0).unwrap();
+        assert_eq!(plain.e_c, Matrix6::zeros());
     }
 
     #[test]

@@ -103,16 +103,20 @@ impl MassProperties {
 /// Adds contact `s`'s T_iᵀ K_c T_i to `k_o` for reference point `reference`, with
 /// T_i = [[R_iᵀ, −R_iᵀ[p_i×]], [0, R_iᵀ]] and p_i = contact − reference (paper Eq. 5).
 pub fn add_contact(k_o: &mut Matrix6<f64>, s: &ContactStiffness, reference: &Vector3<f64>) {
+    *k_o += to_reference(&s.k_c, s, reference);
+}
+
+/// Tᵀ X T for a contact-frame 6×6 matrix X of contact `s` (Eq. 5's transform to world axes about `reference`).
+pub fn to_reference(x: &Matrix6<f64>, s: &ContactStiffness, reference: &Vector3<f64>) -> Matrix6<f64> {
     let r = &s.frame;
     let rt = r.transpose();
-    let [a, b, c, d] = blocks(&s.k_c);
+    let [a, b, c, d] = blocks(x);
     let (a, b, c, d) = (r * a * rt, r * b * rt, r * c * rt, r * d * rt);
     let p = skew(&(s.position - reference));
     let b2 = b - a * p;
     let c2 = p * a + c;
     let d2 = p * b2 - c * p + d;
-    let add = from_blocks(&a, &b2, &c2, &d2);
-    *k_o += add;
+    from_blocks(&a, &b2, &c2, &d2)
 }
 
 /// The gravity term of Eq. 5: force f_g = m g at the COM adds [[0, 0], [[f_g×], −[f_g×][c×]]], c = COM − reference.
@@ -232,8 +236,14 @@ pub struct Stability {
     pub mass_matrix: [[f64; 6]; 6],
     /// Net wrench on the object (force N; moment N·m about the reference point), world: zero at equilibrium.
     pub net_wrench: [f64; 6],
-    /// ‖K_o − K_oᵀ‖_F / ‖K_o‖_F.
+    /// ‖K_o − K_oᵀ‖_F / ‖K_o‖_F: the two parts below together (ism.md §4: K_o − K_oᵀ = C(W_net) + Σ T_iᵀ E_i T_i).
     pub asymmetry: f64,
+    /// ‖C(W_net)‖_F / ‖K_o‖_F: the part the net wrench makes, zero at equilibrium.
+    pub imbalance_asymmetry: f64,
+    /// ‖Σ T_iᵀ E_i T_i‖_F / ‖K_o‖_F: the circulatory (non-conservative) part of the follower preloads F_t and M_o,
+    /// which stays at equilibrium; zero with normal forces alone. The eigenvalues are those of K_o's symmetric
+    /// part either way.
+    pub nonconservative: f64,
     /// `false` when the net wrench is not zero (see [`ScoreOptions::balance_tolerance`]): the eigenvalues are then
     /// those of K_o's symmetric part, and the imbalance is reported, not hidden.
     pub balanced: bool,
@@ -351,7 +361,11 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     let com = grasp.body.com;
     let m = grasp.body.spatial_matrix(&o);
     let knorm = k_o.norm();
-    let asymmetry = if knorm > 0.0 { (k_o - k_o.transpose()).norm() / knorm } else { 0.0 };
+    let rel = |x: f64| if knorm > 0.0 { x / knorm } else { 0.0 };
+    let asymmetry = rel((k_o - k_o.transpose()).norm());
+    let circulatory: Matrix6<f64> = stiff.iter().map(|s| to_reference(&s.e_c, s, &o)).sum();
+    let nonconservative = rel(circulatory.norm());
+    let imbalance_asymmetry = rel((k_o - k_o.transpose() - circulatory).norm());
 
     let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
     for s in &stiff {
@@ -410,6 +424,8 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
         mass_matrix: rows(&m),
         net_wrench: std::array::from_fn(|i| wrench[i]),
         asymmetry,
+        imbalance_asymmetry,
+        nonconservative,
         balanced,
         rigid_modes: n_rigid,
         contacts: stiff
