@@ -1,7 +1,7 @@
 //! Two-finger parallel grippers as data (`models/grippers/*.toml`): stroke, grip force, pad shape and material for
 //! the stability model, and finger, pad and palm boxes for collision.
 //!
-//! Gripper frame (design.md): origin at the TCP, midway between the pad contact points; z = approach (from the
+//! Gripper frame (docs/report.md): origin at the TCP, midway between the pad contact points; z = approach (from the
 //! gripper toward the target), y = closing direction (outer finger toward inner finger), x = y × z. The contact
 //! sits at the middle of each pad, so each fingertip reaches `pad.length / 2` beyond the TCP along z.
 

@@ -1,6 +1,6 @@
 //! The grasp planner end to end, on a cloud already read: rim segmentation → candidates → stability (ISM) →
 //! reachability (when a setup with extrinsics is given) → clustering → collision (best first in each cluster) →
-//! ranked grasps, with per-stage counts and times. The JSON report has the shape of design.md.
+//! ranked grasps, with per-stage counts and times. The JSON report has the shape of docs/report.md.
 //!
 //! Combined score of a grasp: `(λ_min / λ_best) · s_reach`, with λ_best the largest λ_min among the candidates that
 //! survive stability and reachability, and s_reach the reachability score in [0, 1]
@@ -166,7 +166,7 @@ impl PoseReport {
     }
 }
 
-/// Stability of a grasp (design.md shape).
+/// Stability of a grasp (docs/report.md shape).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StabilityReport {
     /// λ_min of M⁻¹K_o (s⁻²).
@@ -196,7 +196,7 @@ pub enum HoopSource {
     ContactCurvature,
 }
 
-/// Reachability of a grasp (design.md shape).
+/// Reachability of a grasp (docs/report.md shape).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReachReport {
     /// Reachable with a feasible approach.

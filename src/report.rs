@@ -1,4 +1,4 @@
-//! The planner's output: the JSON report of design.md (and its failure form) and the human summary.
+//! The planner's output: the JSON report of docs/report.md (and its failure form) and the human summary.
 
 use serde::Serialize;
 

@@ -1,4 +1,4 @@
-//! Grasp stability by the Intrinsic Stiffness Matrix (paper §2; the formulas in `shared/docs/ism.md`).
+//! Grasp stability by the Intrinsic Stiffness Matrix (paper §2; the formulas in `docs/ism.md`).
 //!
 //! [`contact`] builds each contact's curvature matrices (Eqs. 1–2) and stiffness K_c (Eq. 4);
 //! [`compliance`] gives k_n, k_t, k_θ (Hertz/Mindlin/Lubkin); [`ism`] assembles K_o (Eqs. 5–6), the mass matrix
