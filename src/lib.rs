@@ -30,3 +30,14 @@ pub mod select;
 pub mod sweep;
 pub mod synth;
 pub mod track;
+
+// The front door: the types most callers need, at the crate root.
+pub use cloud::PointCloud;
+pub use cloud::io::read as read_cloud;
+pub use error::{InputError, ScoreError};
+pub use gripper::Gripper;
+pub use models::Target;
+pub use plan::{Plan, PlanConfig, PlanError, TargetChoice, plan};
+pub use reachability::Setup;
+pub use score::{Grasp, Stability, StabilityClass, evaluate};
+pub use segment::{NoRim, Rim};

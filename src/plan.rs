@@ -528,6 +528,19 @@ pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) ->
 
 /// Plans a grasp on `cloud` (camera optical frame). Deterministic: the same input gives the same output.
 ///
+/// ```
+/// use nozzle_grasp::{Gripper, PlanConfig, PlanError, models, plan, read_cloud};
+/// let cloud = read_cloud(std::path::Path::new("data/star13b-closeup-depth.png"), None).unwrap();
+/// let cfg = PlanConfig::new(models::target("star13b").unwrap(), Gripper::load("robotiq-2f85").unwrap());
+/// let p = plan(&cloud, &cfg).unwrap();
+/// let top = &p.grasps[0];
+/// println!("TCP {:?} (camera), q_xyzw {:?}", top.pose.position, top.pose.orientation_xyzw);
+/// assert!(p.rim.confidence >= 0.5 && (p.rim.radius - 0.108).abs() < 0.002);
+/// // The wrong target finds no rim rather than a grasp on something else.
+/// let wrong = PlanConfig::new(models::target("star48b").unwrap(), Gripper::load("robotiq-2f85").unwrap());
+/// assert!(matches!(plan(&cloud, &wrong), Err(PlanError::NoRim(_))));
+/// ```
+///
 /// The stages, each its own function over one [`Scored`] record per surviving candidate: the rim and the target
 /// ([`choose_target`], then [`measured_target`]), candidates, stability, reachability, ranking, clusters and
 /// collision, the report.

@@ -351,6 +351,25 @@ pub fn assemble(grasp: &Grasp) -> Result<Assembly, ScoreError> {
 
 /// Scores a grasp: all generalised eigenvalues, λ_min, class, softest mode, net wrench and asymmetry.
 ///
+/// The paper's nominal pinch (Table 1: STAR-24C, 180 N, 10 mm aluminium tips, r = 40 mm, 2 mm wall, 10 mm below
+/// the exit), built as a [`Grasp`] and scored:
+/// ```
+/// use nozzle_grasp::score::{self, FingerShape, Fingertip, Material, PinchParams, ScoreOptions, StiffnessOverride};
+/// let al = Material::new("al", 70e9, 0.33);
+/// let target = nozzle_grasp::models::target("star24c").unwrap();
+/// let finger = Fingertip {
+///     shape: FingerShape::Sphere { radius: 0.01 },
+///     material: al.clone(),
+///     stiffness: StiffnessOverride::default(),
+/// };
+/// let p = PinchParams { hoop_radius: 0.04, wall_thickness: 0.002, force: 180.0, psi: 0.0, finger, wall_material: al };
+/// let grasp = score::pinch_grasp(&target.mass, &target.wall_site(0.01, 0.0), &p).unwrap();
+/// let s = score::evaluate(&grasp, &ScoreOptions::default()).unwrap();
+/// assert_eq!(s.class, score::StabilityClass::Stable);
+/// assert!(s.balanced && s.nonconservative == 0.0);
+/// println!("λ_min {:.4} s⁻², softest mode {:.3} Hz", s.lambda_min, s.softest_mode_hz.unwrap());
+/// ```
+///
 /// K_o and M are reported about the grasp's reference point; the eigenproblem itself is solved about the COM
 /// (assembled there directly), where it is best conditioned: the λ are invariant to the reference point, and this
 /// way they are also numerically independent of it (a far reference point would otherwise cost digits through
