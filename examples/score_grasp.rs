@@ -9,7 +9,7 @@ fn main() {
     for force in [60.0, 120.0, 180.0] {
         let finger = Fingertip {
             shape: FingerShape::Sphere { radius: 0.01 },
-            material: al.clone(),
+            material: al,
             stiffness: StiffnessOverride::default(),
         };
         let p = PinchParams {
@@ -18,7 +18,7 @@ fn main() {
             force,
             psi: 0.0,
             finger,
-            wall_material: al.clone(),
+            wall_material: al,
         };
         match score::evaluate_pinch(&target.mass, &site, &p, &ScoreOptions::default()) {
             Ok(s) => println!(

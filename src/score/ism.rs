@@ -359,7 +359,7 @@ pub fn assemble(grasp: &Grasp) -> Result<Assembly, ScoreError> {
 /// let target = nozzle_grasp::models::target("star24c").unwrap();
 /// let finger = Fingertip {
 ///     shape: FingerShape::Sphere { radius: 0.01 },
-///     material: al.clone(),
+///     material: al,
 ///     stiffness: StiffnessOverride::default(),
 /// };
 /// let p = PinchParams { hoop_radius: 0.04, wall_thickness: 0.002, force: 180.0, psi: 0.0, finger, wall_material: al };
