@@ -108,7 +108,11 @@ fn unit(v: [f64; 3], field: &str, i: usize) -> Result<Vector3<f64>, String> {
 
 impl ContactsFile {
     /// Parses JSON text; errors name the JSON path of the offending field.
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str) -> Result<Self, crate::error::FormatError> {
+        Self::parse_message(text).map_err(crate::error::FormatError)
+    }
+
+    fn parse_message(text: &str) -> Result<Self, String> {
         let de = &mut serde_json::Deserializer::from_str(text);
         serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();

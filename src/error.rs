@@ -3,7 +3,18 @@
 use std::path::PathBuf;
 
 // The scoring core's errors live with it (it depends on nothing else in the crate); re-exported here.
-pub use crate::score::error::{ContactError, ScoreError};
+pub use crate::score::error::{ContactError, ScoreError, ValueError};
+
+/// A file's content does not parse as its format: what is wrong (the reader adds the path).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct FormatError(pub String);
+
+impl From<FormatError> for String {
+    fn from(e: FormatError) -> Self {
+        e.0
+    }
+}
 
 /// Errors reading a model or input file: always names the file.
 #[derive(Debug, thiserror::Error)]

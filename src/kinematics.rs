@@ -50,7 +50,11 @@ pub struct PoseSpec {
 
 impl PoseSpec {
     /// The isometry, or a reason when the quaternion is zero or not finite.
-    pub fn to_isometry(&self) -> Result<Isometry3<f64>, String> {
+    pub fn to_isometry(&self) -> Result<Isometry3<f64>, crate::error::ValueError> {
+        self.isometry_or_reason().map_err(crate::error::ValueError)
+    }
+
+    fn isometry_or_reason(&self) -> Result<Isometry3<f64>, String> {
         let [x, y, z, w] = self.quaternion_xyzw;
         let q = Quaternion::new(w, x, y, z);
         let n = q.norm();
@@ -149,7 +153,11 @@ fn inv_rigid(t: &Matrix4<f64>) -> Matrix4<f64> {
 }
 
 /// Joint limits in radians from `[min, max]` degrees, checking −360 ≤ min < max ≤ 360.
-pub fn joint_limits_from_deg(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], String> {
+pub fn joint_limits_from_deg(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], crate::error::ValueError> {
+    joint_limits_from_deg_message(deg).map_err(crate::error::ValueError)
+}
+
+fn joint_limits_from_deg_message(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], String> {
     let mut out = [[0.0; 2]; 6];
     for (i, l) in deg.iter().enumerate() {
         if !(l[0] < l[1] && l[0] >= -360.0 && l[1] <= 360.0) {
@@ -190,7 +198,7 @@ impl Robot {
         if !(f.a2.is_finite() && f.a3.is_finite() && f.a2 != 0.0 && f.a3 != 0.0) {
             return Err(bad("a2 and a3 must be finite and non-zero (m)".into()));
         }
-        let joint_limits = joint_limits_from_deg(&f.joint_limits_deg).map_err(bad)?;
+        let joint_limits = joint_limits_from_deg(&f.joint_limits_deg).map_err(|e| bad(e.0))?;
         let tool = match f.tool {
             Some(t) => t.to_isometry().map_err(|e| bad(format!("tool: {e}")))?,
             None => Isometry3::identity(),

@@ -553,8 +553,7 @@ fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
         write_csv_file(path, &rows)?;
     }
     if let Some(path) = &a.plot {
-        nozzle_grasp::picture::sweep_plot(&rows, path)
-            .map_err(|e| input_failure(format!("--plot {}: {e}", path.display())))?;
+        nozzle_grasp::picture::sweep_plot(&rows, path).map_err(|e| input_failure(format!("--plot: {e}")))?;
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rows).expect("serialisable"));

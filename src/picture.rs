@@ -347,7 +347,11 @@ fn y_range(y0: f64, y1: f64) -> std::ops::Range<f64> {
 
 /// λ_min against each swept parameter, one panel per parameter (a linear λ axis from 0, as in the paper's
 /// figures), the nominal value ringed, unscorable or non-positive points left out. Writes a PNG.
-pub fn sweep_plot(rows: &[SweepRow], path: &std::path::Path) -> Result<(), String> {
+pub fn sweep_plot(rows: &[SweepRow], path: &std::path::Path) -> Result<(), crate::error::InputError> {
+    sweep_plot_or_reason(rows, path).map_err(|m| crate::error::InputError::invalid(path, m))
+}
+
+fn sweep_plot_or_reason(rows: &[SweepRow], path: &std::path::Path) -> Result<(), String> {
     use plotters::prelude::*;
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "font".to_string())?;
     let mut params: Vec<crate::sweep::Parameter> = Vec::new();

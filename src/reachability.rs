@@ -104,7 +104,7 @@ impl Setup {
         let bad = |m: String| InputError::invalid(path, m);
         let mut robot = Robot::load(&f.robot).map_err(|e| bad(format!("robot: {e}")))?;
         if let Some(limits) = f.joint_limits_deg {
-            robot.joint_limits = crate::kinematics::joint_limits_from_deg(&limits).map_err(bad)?;
+            robot.joint_limits = crate::kinematics::joint_limits_from_deg(&limits).map_err(|e| bad(e.0))?;
         }
         if let Some(t) = f.tool {
             robot.tool = t.to_isometry().map_err(|e| bad(format!("tool: {e}")))?;

@@ -57,18 +57,18 @@ fn malformed_ply_files_are_errors_not_fewer_points() {
     let mut truncated = head.as_bytes().to_vec();
     truncated.extend_from_slice(&[0u8; 4 * 3 * 2 + 5]);
     let e = parse_ply(&truncated).unwrap_err();
-    assert!(e.contains("vertex"), "{e}");
+    assert!(e.0.contains("vertex"), "{e}");
     let short_ascii = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5 6\n";
     assert!(parse_ply(short_ascii.as_bytes()).is_err());
     let missing_value = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n4 5\n";
     assert!(parse_ply(missing_value.as_bytes()).is_err());
     let int_x = "ply\nformat ascii 1.0\nelement vertex 1\nproperty int x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
-    assert!(parse_ply(int_x.as_bytes()).unwrap_err().contains("'x' has type"));
+    assert!(parse_ply(int_x.as_bytes()).unwrap_err().0.contains("'x' has type"));
     let no_vertex = "ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n";
-    assert!(parse_ply(no_vertex.as_bytes()).unwrap_err().contains("no 'vertex'"));
+    assert!(parse_ply(no_vertex.as_bytes()).unwrap_err().0.contains("no 'vertex'"));
     let empty =
         "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
-    assert!(parse_ply(empty.as_bytes()).unwrap_err().contains("no vertices"));
+    assert!(parse_ply(empty.as_bytes()).unwrap_err().0.contains("no vertices"));
     assert!(parse_ply(b"plx\nnonsense").is_err());
     assert!(parse_ply(b"").is_err());
 }
@@ -116,21 +116,21 @@ fn pcd_ascii_binary_and_compressed_agree_and_keep_organization() {
 #[test]
 fn malformed_pcd_files_name_the_problem() {
     let short = pcd_header("binary", 2, 2).into_bytes();
-    assert!(parse_pcd(&short).unwrap_err().contains("bytes"));
+    assert!(parse_pcd(&short).unwrap_err().0.contains("bytes"));
     let bad_type = pcd_header("ascii", 1, 1).replace("TYPE F F F U", "TYPE F F F Q") + "0 0 0 0\n";
-    assert!(parse_pcd(bad_type.as_bytes()).unwrap_err().contains("TYPE"));
+    assert!(parse_pcd(bad_type.as_bytes()).unwrap_err().0.contains("TYPE"));
     let mismatch = pcd_header("ascii", 1, 1).replace("SIZE 4 4 4 4", "SIZE 4 4 4") + "0 0 0 0\n";
-    assert!(parse_pcd(mismatch.as_bytes()).unwrap_err().contains("FIELDS has 4"));
+    assert!(parse_pcd(mismatch.as_bytes()).unwrap_err().0.contains("FIELDS has 4"));
     let few = pcd_header("ascii", 2, 1) + "0 0 0 0\n";
-    assert!(parse_pcd(few.as_bytes()).unwrap_err().contains("ends after 1"));
+    assert!(parse_pcd(few.as_bytes()).unwrap_err().0.contains("ends after 1"));
     let values = pcd_header("ascii", 1, 1) + "0 0 0\n";
-    assert!(parse_pcd(values.as_bytes()).unwrap_err().contains("3 values"));
+    assert!(parse_pcd(values.as_bytes()).unwrap_err().0.contains("3 values"));
     let mut bad_lzf = pcd_header("binary_compressed", 1, 1).into_bytes();
     bad_lzf.extend_from_slice(&10u32.to_le_bytes());
     bad_lzf.extend_from_slice(&16u32.to_le_bytes());
     bad_lzf.extend_from_slice(&[31, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
-    assert!(parse_pcd(&bad_lzf).unwrap_err().contains("LZF"));
-    assert!(parse_pcd(b"VERSION 0.7\n").unwrap_err().contains("DATA"));
+    assert!(parse_pcd(&bad_lzf).unwrap_err().0.contains("LZF"));
+    assert!(parse_pcd(b"VERSION 0.7\n").unwrap_err().0.contains("DATA"));
 }
 
 #[test]
@@ -172,9 +172,12 @@ fn depth_png_with_intrinsics_back_projects_to_an_organized_cloud() {
     image::GrayImage::new(4, 4).save(&gray8).unwrap();
     std::fs::copy(dir.path().join("scene-intrinsics.json"), dir.path().join("g8-intrinsics.json")).unwrap();
     assert!(io::read(&gray8, None).unwrap_err().to_string().contains("16-bit"));
-    assert!(parse_intrinsics(br#"{"fx": 1}"#).unwrap_err().contains("fy"));
+    assert!(parse_intrinsics(br#"{"fx": 1}"#).unwrap_err().0.contains("fy"));
     assert!(
-        parse_intrinsics(br#"{"fx": -1, "fy": 1, "cx": 0, "cy": 0, "depth_scale": 0.001}"#).unwrap_err().contains("fx")
+        parse_intrinsics(br#"{"fx": -1, "fy": 1, "cx": 0, "cy": 0, "depth_scale": 0.001}"#)
+            .unwrap_err()
+            .0
+            .contains("fx")
     );
     let _ = Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0, depth_scale: 1.0, width: 0, height: 0 };
 }

@@ -104,7 +104,11 @@ impl PropertyAccess for Skip {
 }
 
 /// Parses a PLY file (ascii, binary little- or big-endian) from memory.
-pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, String> {
+pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, crate::error::FormatError> {
+    parse_ply_message(bytes).map_err(crate::error::FormatError)
+}
+
+fn parse_ply_message(bytes: &[u8]) -> Result<PointCloud, String> {
     let mut reader = Reader::new(BufReader::new(Cursor::new(bytes)));
     let vparser = Parser::<Vertex>::new();
     let header = vparser.read_header(&mut reader).map_err(|e| format!("PLY header: {e}"))?;
@@ -234,7 +238,11 @@ fn pcd_value(bytes: &[u8], kind: u8, size: usize) -> Option<f64> {
 }
 
 /// Parses a PCD v0.7 file (DATA ascii, binary or binary_compressed) from memory.
-pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, String> {
+pub fn parse_pcd(bytes: &[u8]) -> Result<PointCloud, crate::error::FormatError> {
+    parse_pcd_message(bytes).map_err(crate::error::FormatError)
+}
+
+fn parse_pcd_message(bytes: &[u8]) -> Result<PointCloud, String> {
     // Header: ascii lines up to and including DATA.
     let mut pos = 0;
     let mut fields: Vec<String> = Vec::new();
@@ -486,7 +494,11 @@ struct IntrinsicsFile {
 
 /// Parses an intrinsics JSON: `fx, fy, cx, cy` (px), `depth_scale` (m per unit), optional `width`, `height`,
 /// `distortion` (ignored, with a warning on stderr).
-pub fn parse_intrinsics(bytes: &[u8]) -> Result<Intrinsics, String> {
+pub fn parse_intrinsics(bytes: &[u8]) -> Result<Intrinsics, crate::error::FormatError> {
+    parse_intrinsics_message(bytes).map_err(crate::error::FormatError)
+}
+
+fn parse_intrinsics_message(bytes: &[u8]) -> Result<Intrinsics, String> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let f: IntrinsicsFile = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
@@ -545,7 +557,11 @@ pub fn depth_to_cloud(depth: &[u16], width: usize, height: usize, intr: &Intrins
 }
 
 /// Decodes a 16-bit grayscale PNG depth image and back-projects it with `intr`.
-pub fn parse_depth_png(png: &[u8], intr: &Intrinsics) -> Result<PointCloud, String> {
+pub fn parse_depth_png(png: &[u8], intr: &Intrinsics) -> Result<PointCloud, crate::error::FormatError> {
+    parse_depth_png_message(png, intr).map_err(crate::error::FormatError)
+}
+
+fn parse_depth_png_message(png: &[u8], intr: &Intrinsics) -> Result<PointCloud, String> {
     let img = image::load_from_memory_with_format(png, image::ImageFormat::Png)
         .map_err(|e| format!("unreadable PNG: {e}"))?;
     let img = match img {

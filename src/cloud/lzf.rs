@@ -2,7 +2,11 @@
 //! is an error, never a panic or an out-of-bounds read.
 
 /// Decompresses `input` into exactly `expected_len` bytes.
-pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, String> {
+pub fn decompress(input: &[u8], expected_len: usize) -> Result<Vec<u8>, crate::error::FormatError> {
+    decompress_message(input, expected_len).map_err(crate::error::FormatError)
+}
+
+fn decompress_message(input: &[u8], expected_len: usize) -> Result<Vec<u8>, String> {
     // LZF expands at most ~88× (a 3-byte back reference yields 264 bytes): never trust a header's size more than that.
     let mut out = Vec::with_capacity(expected_len.min(input.len().saturating_mul(90).saturating_add(64)));
     let mut ip = 0;

@@ -296,7 +296,11 @@ impl Target {
     }
 
     /// The same target with another nozzle contour (a bell gets the default exit angle).
-    pub fn with_profile(&self, profile: NozzleProfile) -> Result<Self, String> {
+    pub fn with_profile(&self, profile: NozzleProfile) -> Result<Self, crate::error::ValueError> {
+        self.with_profile_message(profile).map_err(crate::error::ValueError)
+    }
+
+    fn with_profile_message(&self, profile: NozzleProfile) -> Result<Self, String> {
         let mut t = self.clone();
         if t.nozzle.profile == profile {
             return Ok(t);
@@ -313,7 +317,15 @@ impl Target {
     /// The target with another wall thickness (m) and contour angle at the exit (rad): for a cone the throat moves to
     /// give that half-angle, for a bell the exit angle changes. Mass properties are kept. For scenes whose nozzle
     /// departs from its model file.
-    pub fn with_contour(&self, wall_thickness: Option<f64>, exit_angle: Option<f64>) -> Result<Self, String> {
+    pub fn with_contour(
+        &self,
+        wall_thickness: Option<f64>,
+        exit_angle: Option<f64>,
+    ) -> Result<Self, crate::error::ValueError> {
+        self.with_contour_message(wall_thickness, exit_angle).map_err(crate::error::ValueError)
+    }
+
+    fn with_contour_message(&self, wall_thickness: Option<f64>, exit_angle: Option<f64>) -> Result<Self, String> {
         let mut t = self.clone();
         if let Some(w) = wall_thickness {
             t.nozzle.wall_thickness = w;

@@ -26,7 +26,11 @@ impl Material {
     }
 
     /// Checks that E > 0 and −1 < ν < 0.5; returns a reason otherwise.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), super::error::ValueError> {
+        self.validate_message().map_err(super::error::ValueError)
+    }
+
+    fn validate_message(&self) -> Result<(), String> {
         if !(self.youngs_modulus.is_finite() && self.youngs_modulus > 0.0) {
             return Err(format!("youngs_modulus must be a positive number of pascals, got {}", self.youngs_modulus));
         }

@@ -55,3 +55,14 @@ pub enum ScoreError {
     #[error("stability spectrum: {0}")]
     Spectrum(#[from] super::eig::EigenError),
 }
+
+/// A value outside its domain: which field and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ValueError(pub String);
+
+impl From<ValueError> for String {
+    fn from(e: ValueError) -> Self {
+        e.0
+    }
+}

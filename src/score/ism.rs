@@ -45,7 +45,11 @@ fn from_blocks(a: &Matrix3<f64>, b: &Matrix3<f64>, c: &Matrix3<f64>, d: &Matrix3
 
 impl MassProperties {
     /// Checks m > 0 and a symmetric positive-definite inertia that satisfies the triangle inequality.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), super::error::ValueError> {
+        self.validate_message().map_err(super::error::ValueError)
+    }
+
+    fn validate_message(&self) -> Result<(), String> {
         if !(self.mass.is_finite() && self.mass > 0.0) {
             return Err(format!("mass must be positive (kg), got {}", self.mass));
         }
@@ -294,7 +298,7 @@ fn validate_contact(i: usize, c: &Contact) -> Result<(), ContactError> {
     }
     for (field, m) in [("finger_material", &c.finger_material), ("object_material", &c.object_material)] {
         if let Some(m) = m {
-            m.validate().map_err(|r| bad(field, r))?;
+            m.validate().map_err(|r| bad(field, r.0))?;
         }
     }
     for (field, v) in [
@@ -327,7 +331,7 @@ pub fn assemble(grasp: &Grasp) -> Result<Assembly, ScoreError> {
     if grasp.contacts.is_empty() {
         return Err(ScoreError::NoContacts);
     }
-    grasp.body.validate().map_err(ScoreError::Mass)?;
+    grasp.body.validate().map_err(|e| ScoreError::Mass(e.0))?;
     let o = grasp.reference_point;
     let mut k_o = Matrix6::zeros();
     let mut wrench = Vector6::zeros();

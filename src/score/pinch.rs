@@ -180,7 +180,7 @@ pub struct SiteScorer {
 impl PinchScorer {
     /// For a body given in the target frame.
     pub fn new(body: &MassProperties) -> Result<Self, ScoreError> {
-        body.validate().map_err(ScoreError::Mass)?;
+        body.validate().map_err(|e| ScoreError::Mass(e.0))?;
         Ok(Self { body: *body })
     }
 
