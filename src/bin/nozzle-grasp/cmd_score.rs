@@ -1,0 +1,136 @@
+//! `score`: the stability of one pinch from flags, or of an N-contact grasp from a JSON file.
+
+use super::*;
+
+pub(crate) fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
+    let target = models::target(&a.target)?;
+    let shape = if a.finger_radius.eq_ignore_ascii_case("planar") {
+        FingerShape::Planar
+    } else {
+        let r: f64 = a.finger_radius.parse().map_err(|_| {
+            input_failure(format!("--finger-radius: expected metres or 'planar', got '{}'", a.finger_radius))
+        })?;
+        FingerShape::Sphere { radius: r }
+    };
+    let stiffness = match a.stiffness.as_deref() {
+        Some([kn, kt, kth]) => StiffnessOverride::full(*kn, *kt, *kth),
+        _ => StiffnessOverride::default(),
+    };
+    let wall_material = match &a.wall_material {
+        Some(m) => models::material(m)?,
+        None => target.nozzle.material,
+    };
+    let params = PinchParams {
+        hoop_radius: a.nozzle_radius,
+        wall_thickness: a.wall.unwrap_or(target.nozzle.wall_thickness),
+        force: a.force,
+        psi: a.psi_deg.to_radians(),
+        finger: Fingertip { shape, material: models::material(&a.finger_material)?, stiffness },
+        wall_material,
+    };
+    if !(a.depth >= 0.0 && a.depth <= target.nozzle.length) {
+        return Err(input_failure(format!(
+            "--depth must lie in [0, {}] m (the nozzle's length)",
+            target.nozzle.length
+        )));
+    }
+    Ok(PinchSetup { target, depth: a.depth, azimuth: 0.0, params, mass_scale: 1.0 })
+}
+
+pub(crate) fn run_score(a: ScoreArgs) -> Result<(), Failure> {
+    let opts = ScoreOptions::default();
+    let (description, header, stability) = if let Some(path) = &a.contacts {
+        let file = ContactsFile::read(path)?;
+        let grasp = file.to_grasp(path)?;
+        let s = score::evaluate(&grasp, &opts).map_err(|e| describe_score_error(path, &e))?;
+        let header = format!("grasp from {} ({} contacts)", path.display(), grasp.contacts.len());
+        (serde_json::json!({ "contacts_file": path }), header, s)
+    } else {
+        let setup = pinch_setup(&a.pinch)?;
+        let s = setup.evaluate(&opts).map_err(|e| input_failure(e.to_string()))?;
+        let p = &setup.params;
+        let header = format!(
+            "{} nozzle pinch: F_n {} N per finger, fingertip {}, r {} m, t {} m, psi {:.1} deg, depth {} m",
+            setup.target.name,
+            p.force,
+            p.finger.shape,
+            p.hoop_radius,
+            p.wall_thickness,
+            p.psi.to_degrees(),
+            setup.depth
+        );
+        (pinch_description(&setup), header, s)
+    };
+    if a.json {
+        let mut v = serde_json::to_value(&stability).expect("serialisable");
+        v.as_object_mut().expect("object").insert("input".into(), description);
+        println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+    } else {
+        print_stability(&header, &stability);
+    }
+    Ok(())
+}
+
+pub(crate) fn pinch_description(s: &PinchSetup) -> serde_json::Value {
+    let p = &s.params;
+    serde_json::json!({
+        "target": s.target.name,
+        "target_mass_kg": s.target.mass.mass * s.mass_scale,
+        "force_n": p.force,
+        "finger": p.finger.shape,
+        "finger_material": p.finger.material.name,
+        "wall_material": p.wall_material.name,
+        "nozzle_radius_m": p.hoop_radius,
+        "wall_thickness_m": p.wall_thickness,
+        "psi_rad": p.psi,
+        "depth_m": s.depth,
+        "frame": "pinch: origin mid-wall at the contact, x circumferential, y along the wall toward the exit, z radially outward",
+    })
+}
+
+pub(crate) fn print_stability(header: &str, s: &Stability) {
+    println!("{header}");
+    let eig: Vec<String> =
+        s.eigenvalues.iter().map(|x| if x.is_finite() { format!("{x:.4e}") } else { "rigid".into() }).collect();
+    println!("eigenvalues of M^-1 K_o (1/s^2): {}", eig.join("  "));
+    let hz = s.softest_mode_hz.map(|f| format!(", softest mode {f:.3} Hz")).unwrap_or_default();
+    println!("lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})", s.lambda_min, s.class, hz, s.softest_mode_axis);
+    if s.balanced {
+        println!("equilibrium: balanced (asymmetry {:.1e})", s.asymmetry);
+    } else {
+        let w = s.net_wrench;
+        println!(
+            "equilibrium: NOT balanced: net force [{:.3}, {:.3}, {:.3}] N, moment [{:.3}, {:.3}, {:.3}] N*m, asymmetry {:.3e}; eigenvalues are of K_o's symmetric part",
+            w[0], w[1], w[2], w[3], w[4], w[5], s.asymmetry
+        );
+    }
+    if s.nonconservative > 0.0 {
+        println!(
+            "non-conservative part (follower tangential/torsional preloads, ism.md §4): {:.3e} of K_o, beside the \
+             imbalance's {:.3e}; eigenvalues are of K_o's symmetric part",
+            s.nonconservative, s.imbalance_asymmetry
+        );
+    }
+    if s.rigid_modes > 0 {
+        println!(
+            "planar pads: {} rolling mode(s) rigid (line-contact limit) and removed from the eigenproblem",
+            s.rigid_modes
+        );
+    }
+    for (i, c) in s.contacts.iter().enumerate() {
+        let a = c.contact_radius.map(|a| format!(", a {:.3} mm", a * 1e3)).unwrap_or_default();
+        println!(
+            "contact {i}: k_n {:.3e} N/m, k_t {:.3e} N/m, k_theta {:.3e} N*m/rad{a} ({:?}, {})",
+            c.k_n,
+            c.k_t,
+            c.k_theta,
+            c.stiffness_source,
+            match c.contact_model {
+                score::ContactModel::Hertzian { .. } => "Hertzian point".to_string(),
+                score::ContactModel::PlanarLimit { concave: true, .. } =>
+                    "planar line-contact limit; on a concave wall the real pad bears on its edges".to_string(),
+                score::ContactModel::PlanarLimit { .. } => "planar line-contact limit".to_string(),
+            }
+        );
+    }
+}

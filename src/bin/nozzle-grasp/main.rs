@@ -1,0 +1,145 @@
+//! The `nozzle-grasp` command: parses arguments, calls the library, prints.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use nozzle_grasp::contacts_file::{ContactsFile, describe_score_error};
+use nozzle_grasp::error::InputError;
+use nozzle_grasp::kinematics::{PoseSpec, Robot};
+use nozzle_grasp::models;
+use nozzle_grasp::reachability::Setup;
+use nozzle_grasp::score::{self, FingerShape, Fingertip, PinchParams, ScoreOptions, Stability, StiffnessOverride};
+use nozzle_grasp::sweep::{self, Parameter, PinchSetup, SweepRow};
+
+mod args;
+mod cmd_eval;
+mod cmd_features;
+mod cmd_ik;
+#[cfg(feature = "realsense")]
+mod cmd_live;
+mod cmd_plan;
+mod cmd_score;
+mod cmd_sweep;
+mod cmd_synth;
+
+use args::*;
+use cmd_eval::*;
+use cmd_features::*;
+use cmd_ik::*;
+#[cfg(feature = "realsense")]
+use cmd_live::*;
+use cmd_plan::*;
+use cmd_score::*;
+use cmd_sweep::*;
+use cmd_synth::*;
+
+/// Exit code for bad input (unreadable or malformed file, invalid contact, unknown model).
+pub(crate) const EXIT_INPUT: u8 = 2;
+
+/// Exit code for an unreachable pose.
+pub(crate) const EXIT_UNREACHABLE: u8 = 3;
+
+/// Exit code of `plan` when no rim is found.
+pub(crate) const EXIT_NO_RIM: u8 = 4;
+
+/// Exit code of `plan` when a rim is found but no valid grasp.
+pub(crate) const EXIT_NO_GRASP: u8 = 5;
+
+#[derive(Parser)]
+#[command(
+    name = "nozzle-grasp",
+    version,
+    about = "Grasp a spent rocket stage by its nozzle rim: ISM grasp stability, sweeps"
+)]
+struct Cli {
+    /// More detail on stderr (per-stage counts of every input in batch mode).
+    #[arg(short, long, global = true, conflicts_with = "quiet")]
+    verbose: bool,
+    /// Only errors on stderr, no summaries or progress bar; machine output (JSON) is unaffected.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a grasp: find the rim in a cloud, score candidate pinches, print the best and write the JSON report.
+    Plan(PlanArgs),
+    /// Score a grasp's stability: the nozzle pinch from flags, or any N-contact grasp from a JSON file.
+    Score(ScoreArgs),
+    /// One-at-a-time sensitivity analysis of the nozzle pinch around the nominal (paper §2.4, Table 2).
+    Sweep(SweepArgs),
+    /// Inverse kinematics of a UR arm: every closed-form solution of a pose.
+    Ik(IkArgs),
+    /// Normals and signed principal curvatures (1/m) of a point cloud, written as a PLY for CloudCompare.
+    Features(FeaturesArgs),
+    /// A synthetic D435 depth frame of a nozzle, with ground truth.
+    Synth(SynthArgs),
+    /// Live grasp planning from a RealSense D435 or a recorded .bag: one JSON line per processed frame.
+    #[cfg(feature = "realsense")]
+    Live(LiveArgs),
+    /// Accuracy of the planner (rim and top grasp) against synthetic ground truth (folders or *.truth.json files).
+    Eval(EvalArgs),
+}
+
+fn main() -> ExitCode {
+    // Piping into `head` closes stdout early: exit quietly as Unix tools do rather than panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    let cli = Cli::parse();
+    let verbosity = if cli.quiet {
+        Verbosity::Quiet
+    } else if cli.verbose {
+        Verbosity::Verbose
+    } else {
+        Verbosity::Normal
+    };
+    let result = match cli.command {
+        Command::Plan(a) => run_plan(a, verbosity),
+        #[cfg(feature = "realsense")]
+        Command::Live(a) => run_live(a, verbosity),
+        Command::Score(a) => run_score(a),
+        Command::Sweep(a) => run_sweep(a),
+        Command::Ik(a) => run_ik(a),
+        Command::Features(a) => run_features(a),
+        Command::Synth(a) => run_synth(a),
+        Command::Eval(a) => run_eval(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if !e.message.is_empty() {
+                eprintln!("error: {}", e.message);
+            }
+            ExitCode::from(e.code)
+        }
+    }
+}
+
+/// How much goes to stderr.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Verbosity {
+    Quiet,
+    Normal,
+    Verbose,
+}
+
+pub(crate) struct Failure {
+    pub(crate) message: String,
+    pub(crate) code: u8,
+}
+
+impl From<InputError> for Failure {
+    fn from(e: InputError) -> Self {
+        Self { message: e.to_string(), code: EXIT_INPUT }
+    }
+}
+
+pub(crate) fn input_failure(message: String) -> Failure {
+    Failure { message, code: EXIT_INPUT }
+}
