@@ -77,6 +77,116 @@ pub enum Failure {
     Plan(PlanError),
 }
 
+/// What kind of failure, in the order a batch reports the worst: bad input, then no rim, then no grasp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum FailureKind {
+    /// The input could not be read, or an output not written.
+    Input,
+    /// No rim (of the given target, or of any known one).
+    NoRim,
+    /// A rim but no valid grasp.
+    NoGrasp,
+}
+
+impl Failure {
+    /// Its kind.
+    pub fn kind(&self) -> FailureKind {
+        match self {
+            Failure::Input(_) => FailureKind::Input,
+            Failure::Plan(PlanError::NoGrasp { .. }) => FailureKind::NoGrasp,
+            Failure::Plan(_) => FailureKind::NoRim,
+        }
+    }
+
+    /// A short label for counting failures in a batch summary ("no rim (free space)", "no valid grasp", …).
+    pub fn label(&self) -> String {
+        match self {
+            Failure::Input(_) => "bad input".into(),
+            Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".into(),
+            Failure::Plan(PlanError::OtherTarget { likely, .. }) => {
+                format!("no rim (another target's: {}?)", likely.target)
+            }
+            Failure::Plan(e) => format!("no rim ({})", e.no_rim().map_or("unknown", crate::segment::NoRim::kind)),
+        }
+    }
+}
+
+/// A batch's result: inputs with a grasp, failures by label, and the worst kind of failure.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BatchSummary {
+    /// Inputs planned.
+    pub inputs: usize,
+    /// Inputs with a grasp.
+    pub with_grasp: usize,
+    /// Failures by [`Failure::label`].
+    pub reasons: std::collections::BTreeMap<String, usize>,
+    /// The worst failure ([`FailureKind`] order), if any.
+    pub worst: Option<FailureKind>,
+}
+
+impl BatchSummary {
+    /// Counts the outcomes.
+    pub fn of(outcomes: &[Outcome]) -> Self {
+        let mut s = Self { inputs: outcomes.len(), ..Default::default() };
+        for o in outcomes {
+            match &o.result {
+                Ok(_) => s.with_grasp += 1,
+                Err(f) => {
+                    *s.reasons.entry(f.label()).or_default() += 1;
+                    s.worst = Some(s.worst.map_or(f.kind(), |w| w.min(f.kind())));
+                }
+            }
+        }
+        s
+    }
+}
+
+impl std::fmt::Display for BatchSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} inputs: {} with a grasp", self.inputs, self.with_grasp)?;
+        for (k, v) in &self.reasons {
+            write!(f, ", {v} {k}")?;
+        }
+        Ok(())
+    }
+}
+
+/// An input's file name without its cloud extension, for naming its outputs in a folder.
+pub fn stem(p: &Path) -> String {
+    let n = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    n.trim_end_matches(".ply").trim_end_matches(".pcd").trim_end_matches(".png").to_string()
+}
+
+impl Outputs {
+    /// The outputs of `input`: the given paths, or with several inputs (`many`) a `STEM.png` / `STEM.ply` in the
+    /// given folders.
+    pub fn for_input(image: Option<&Path>, export_ply: Option<&Path>, input: &Path, many: bool) -> Self {
+        let place = |p: &Path, ext: &str| if many { p.join(format!("{}.{ext}", stem(input))) } else { p.to_path_buf() };
+        Self { image: image.map(|p| place(p, "png")), export_ply: export_ply.map(|p| place(p, "ply")) }
+    }
+}
+
+/// Writes the outcomes' JSON reports: one `STEM.json` each into `dir`, else JSON lines into `path` ("-": returned
+/// for stdout instead of written).
+pub fn write_reports(outcomes: &[Outcome], path: &Path, dir: Option<&Path>) -> Result<Option<String>, InputError> {
+    let cannot = |p: &Path, e: std::io::Error| InputError::invalid(p, format!("cannot write the report: {e}"));
+    if let Some(d) = dir {
+        for o in outcomes {
+            if let Some(text) = &o.json {
+                let p = d.join(format!("{}.json", stem(&o.input)));
+                std::fs::write(&p, format!("{text}\n")).map_err(|e| cannot(&p, e))?;
+            }
+        }
+        return Ok(None);
+    }
+    let text: String = outcomes.iter().filter_map(|o| o.json.as_ref()).map(|t| format!("{t}\n")).collect();
+    if path == Path::new("-") {
+        return Ok(Some(text));
+    }
+    std::fs::write(path, text).map_err(|e| cannot(path, e))?;
+    Ok(None)
+}
+
 /// Reads, plans and writes the outputs of one input. `pretty` selects indented JSON.
 pub fn run_one(input: &Path, intrinsics: Option<&Path>, cfg: &PlanConfig, out: &Outputs, pretty: bool) -> Outcome {
     let t0 = std::time::Instant::now();

@@ -52,6 +52,19 @@ fn v3(v: &[f64; 3], scale: f64) -> String {
     format!("[{:.1}, {:.1}, {:.1}]", v[0] * scale, v[1] * scale, v[2] * scale)
 }
 
+/// One line for a batch: the top grasp's λ_min, class and ψ, the arc seen, the time.
+pub fn one_line(plan: &Plan, input: &str) -> Option<String> {
+    let g = plan.grasps.first()?;
+    Some(format!(
+        "{input}: grasp, λ_min {:.3e} s⁻² ({}), ψ {:+.0}°, rim {:.0}° seen, {:.0} ms\n",
+        g.stability.lambda_min,
+        g.stability.class,
+        g.psi.to_degrees(),
+        plan.rim.arc_coverage_deg,
+        plan.timing_ms.total
+    ))
+}
+
 /// A human summary: rim, top grasp, alternatives, counts, times.
 pub fn summary(plan: &Plan, input: &str) -> String {
     use std::fmt::Write;

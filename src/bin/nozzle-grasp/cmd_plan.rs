@@ -3,8 +3,8 @@
 use super::*;
 
 pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure> {
-    use nozzle_grasp::batch::{self, Outputs};
-    use nozzle_grasp::plan::PlanError;
+    use nozzle_grasp::batch::{self, BatchSummary, FailureKind, Outputs};
+    use nozzle_grasp::report;
     use rayon::prelude::*;
     use std::io::IsTerminal;
     let mut cfg = plan_config(&a.models)?;
@@ -13,33 +13,15 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     let inputs = batch::expand_inputs(&a.inputs)?;
     let many = inputs.len() > 1;
     let json_stdout = a.json.as_deref() == Some(Path::new("-"));
+    let json_dir = a.json.as_deref().filter(|p| many && (p.is_dir() || p.to_string_lossy().ends_with('/')));
     // With several inputs, per-input outputs go into folders.
-    let dir_for = |p: &Option<PathBuf>, flag: &str| -> Result<(), Failure> {
-        if let Some(d) = p
-            && many
-        {
+    for (d, flag) in [(a.image.as_deref(), "--image"), (a.export_ply.as_deref(), "--export-ply"), (json_dir, "--json")]
+    {
+        if let Some(d) = d.filter(|_| many) {
             std::fs::create_dir_all(d)
                 .map_err(|e| input_failure(format!("{flag} {}: cannot create the folder: {e}", d.display())))?;
         }
-        Ok(())
-    };
-    dir_for(&a.image, "--image")?;
-    dir_for(&a.export_ply, "--export-ply")?;
-    let json_dir = a.json.as_ref().filter(|p| many && (p.is_dir() || p.to_string_lossy().ends_with('/')));
-    if let Some(d) = json_dir {
-        std::fs::create_dir_all(d).map_err(|e| input_failure(format!("--json {}: {e}", d.display())))?;
     }
-    let stem = |p: &Path| {
-        let n = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-        n.trim_end_matches(".ply").trim_end_matches(".pcd").trim_end_matches(".png").to_string()
-    };
-    let outputs = |input: &Path| Outputs {
-        image: a.image.as_ref().map(|p| if many { p.join(format!("{}.png", stem(input))) } else { p.clone() }),
-        export_ply: a
-            .export_ply
-            .as_ref()
-            .map(|p| if many { p.join(format!("{}.ply", stem(input))) } else { p.clone() }),
-    };
     let bar = if many && verbosity != Verbosity::Quiet && std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(inputs.len() as u64)
     } else {
@@ -49,109 +31,46 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     let outcomes: Vec<batch::Outcome> = inputs
         .par_iter()
         .map(|p| {
-            let o = batch::run_one(p, a.intrinsics.as_deref(), &cfg, &outputs(p), pretty);
+            let out = Outputs::for_input(a.image.as_deref(), a.export_ply.as_deref(), p, many);
+            let o = batch::run_one(p, a.intrinsics.as_deref(), &cfg, &out, pretty);
             bar.inc(1);
             o
         })
         .collect();
     bar.finish_and_clear();
-    // Machine output.
-    if let Some(j) = &a.json {
-        if let Some(d) = json_dir {
-            for o in &outcomes {
-                if let Some(text) = &o.json {
-                    let path = d.join(format!("{}.json", stem(&o.input)));
-                    std::fs::write(&path, format!("{text}\n"))
-                        .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", path.display())))?;
-                }
-            }
-        } else {
-            let text: String = outcomes.iter().filter_map(|o| o.json.as_ref()).map(|t| format!("{t}\n")).collect();
-            if json_stdout {
-                print!("{text}");
-            } else {
-                std::fs::write(j, text)
-                    .map_err(|e| input_failure(format!("{}: cannot write the report: {e}", j.display())))?;
-            }
-        }
+    if let Some(j) = &a.json
+        && let Some(text) = batch::write_reports(&outcomes, j, json_dir)?
+    {
+        print!("{text}");
     }
     // Human output: stdout unless JSON goes there.
-    let human = |t: &str| {
-        if verbosity == Verbosity::Quiet {
-        } else if json_stdout {
-            eprint!("{t}");
-        } else {
-            print!("{t}");
-        }
+    let human = |t: &str| match (verbosity, json_stdout) {
+        (Verbosity::Quiet, _) => {}
+        (_, true) => eprint!("{t}"),
+        (_, false) => print!("{t}"),
     };
-    let code_of = |f: &batch::Failure| match f {
-        batch::Failure::Input(_) => EXIT_INPUT,
-        batch::Failure::Plan(PlanError::NoGrasp { .. }) => EXIT_NO_GRASP,
-        batch::Failure::Plan(_) => EXIT_NO_RIM,
+    let code_of = |k: FailureKind| match k {
+        FailureKind::Input => EXIT_INPUT,
+        FailureKind::NoRim => EXIT_NO_RIM,
+        FailureKind::NoGrasp => EXIT_NO_GRASP,
     };
-    if !many {
-        let o = &outcomes[0];
-        return match &o.result {
-            Ok(p) => {
-                human(&nozzle_grasp::report::summary(p, &o.input.display().to_string()));
-                Ok(())
-            }
-            Err(f) => Err(Failure { message: format!("{}: {f}", o.input.display()), code: code_of(f) }),
-        };
-    }
-    let mut worst: Option<u8> = None;
-    let mut reasons: std::collections::BTreeMap<String, usize> = Default::default();
-    let mut ok = 0;
     for o in &outcomes {
+        let name = o.input.display().to_string();
         match &o.result {
-            Ok(p) => {
-                ok += 1;
-                if verbosity == Verbosity::Verbose {
-                    human(&nozzle_grasp::report::summary(p, &o.input.display().to_string()));
-                } else if let Some(g) = p.grasps.first() {
-                    human(&format!(
-                        "{}: grasp, λ_min {:.3e} s⁻² ({}), ψ {:+.0}°, rim {:.0}° seen, {:.0} ms\n",
-                        o.input.display(),
-                        g.stability.lambda_min,
-                        g.stability.class,
-                        g.psi.to_degrees(),
-                        p.rim.arc_coverage_deg,
-                        p.timing_ms.total
-                    ));
-                }
-            }
-            Err(f) => {
-                let code = code_of(f);
-                // Priority: bad input, then no rim, then no grasp.
-                let rank = |c: u8| match c {
-                    EXIT_INPUT => 0,
-                    EXIT_NO_RIM => 1,
-                    _ => 2,
-                };
-                worst = Some(worst.map_or(code, |w| if rank(code) < rank(w) { code } else { w }));
-                let kind = match f {
-                    batch::Failure::Input(_) => "bad input".to_string(),
-                    batch::Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".to_string(),
-                    batch::Failure::Plan(PlanError::OtherTarget { likely, .. }) => {
-                        format!("no rim (another target's: {}?)", likely.target)
-                    }
-                    batch::Failure::Plan(e) => {
-                        format!("no rim ({})", e.no_rim().map_or("unknown", nozzle_grasp::segment::NoRim::kind))
-                    }
-                };
-                *reasons.entry(kind).or_default() += 1;
-                eprintln!("error: {}: {f}", o.input.display());
-            }
+            Ok(p) if !many || verbosity == Verbosity::Verbose => human(&report::summary(p, &name)),
+            Ok(p) => human(&report::one_line(p, &name).unwrap_or_default()),
+            Err(f) if !many => return Err(Failure { message: format!("{name}: {f}"), code: code_of(f.kind()) }),
+            Err(f) => eprintln!("error: {name}: {f}"),
         }
     }
-    let mut line = format!("{} inputs: {ok} with a grasp", outcomes.len());
-    for (k, v) in &reasons {
-        line += &format!(", {v} {k}");
+    if !many {
+        return Ok(());
     }
-    human(&format!("{line}\n"));
-    match worst {
+    let summary = BatchSummary::of(&outcomes);
+    human(&format!("{summary}\n"));
+    match summary.worst {
         None => Ok(()),
-        Some(code) => Err(Failure { message: String::new(), code }),
+        Some(k) => Err(Failure { message: String::new(), code: code_of(k) }),
     }
 }
 
