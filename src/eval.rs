@@ -317,3 +317,98 @@ pub fn summarise(results: &[SceneResult]) -> Summary {
         tcp_wall_mm: median_p95(pos.iter().filter_map(|r| r.tcp_wall_mm).collect()),
     }
 }
+
+/// The per-scene table `eval` prints: rim found (FALSE on a negative scene), confidence, centre, axis and radius
+/// errors, arc, wall error, grasp, closing-direction error, TCP to the wall, ψ, time, and the reason when none.
+pub fn table(results: &[SceneResult]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<28} {:>5} {:>5} {:>9} {:>8} {:>8} {:>7} {:>8} {:>5} {:>9} {:>8} {:>5} {:>6}",
+        "scene",
+        "rim",
+        "conf",
+        "centre mm",
+        "axis deg",
+        "radius %",
+        "arc deg",
+        "wall err",
+        "grasp",
+        "close deg",
+        "wall mm",
+        "psi",
+        "ms"
+    );
+    let f = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
+    for r in results {
+        let name = r
+            .scene
+            .file_name()
+            .map(|n| n.to_string_lossy().replace(".truth.json", "").replace(".negative.json", " (neg)"))
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{:<28} {:>5} {:>5} {:>9} {:>8} {:>8} {:>7} {:>8} {:>5} {:>9} {:>8} {:>5} {:>6.0}{}",
+            name,
+            match (r.found, r.negative) {
+                (true, true) => "FALSE",
+                (true, false) => "found",
+                (false, _) => "no",
+            },
+            f(r.confidence, 2),
+            f(r.center_error_mm, 2),
+            f(r.axis_error_deg, 2),
+            f(r.radius_error_pct, 2),
+            f(r.arc_coverage_deg, 0),
+            f(r.wall_error_mm, 2),
+            match r.grasp_found {
+                Some(true) => "yes",
+                _ => "no",
+            },
+            f(r.closing_error_deg, 2),
+            f(r.tcp_wall_mm, 2),
+            f(r.psi_deg, 0),
+            r.time_ms,
+            r.reason.as_deref().map(|m| format!("  {m}")).unwrap_or_default()
+        );
+    }
+    s
+}
+
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} scenes, rim found in {:.0} %; centre error median {:.2} mm (p95 {:.2}); axis {:.2}° ({:.2}); |radius| {:.2} % ({:.2})",
+            self.scenes,
+            self.found_rate * 100.0,
+            self.center_error_mm[0],
+            self.center_error_mm[1],
+            self.axis_error_deg[0],
+            self.axis_error_deg[1],
+            self.radius_error_pct[0],
+            self.radius_error_pct[1]
+        )?;
+        writeln!(
+            f,
+            "grasp on {:.0} % of the rims found; closing direction error median {:.2}° (p95 {:.2}); TCP to wall {:.2} mm ({:.2})",
+            self.grasp_rate * 100.0,
+            self.closing_error_deg[0],
+            self.closing_error_deg[1],
+            self.tcp_wall_mm[0],
+            self.tcp_wall_mm[1]
+        )?;
+        writeln!(
+            f,
+            "wall measured on {:.0} % of the rims found, |error| median {:.2} mm (p95 {:.2}); {} negative scenes: {} with a rim, {} with a grasp (false positives)",
+            self.wall_measured_rate * 100.0,
+            self.wall_error_mm[0],
+            self.wall_error_mm[1],
+            self.negatives,
+            self.false_rims,
+            self.false_positives
+        )?;
+        Ok(())
+    }
+}
