@@ -83,6 +83,100 @@ impl PlanConfig {
     }
 }
 
+/// The models and ranges a user chooses by name or file (the CLI's `--setup`, `--target`…, `--gripper`,
+/// `--psi-range-deg`, `--force`, `--min-confidence`); [`PlanConfig::resolve`] turns them into a configuration.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModelChoice {
+    /// Setup name or file: robot, extrinsics, and the defaults below. `None`: the testbed's defaults, no
+    /// reachability.
+    pub setup: Option<String>,
+    /// Targets by name or file; `"auto"` among them (or none, without a setup) chooses from the frame among these
+    /// and the built-ins; several without `"auto"` choose among those alone; one is used as given.
+    pub targets: Vec<String>,
+    /// Gripper name or file; default the setup's.
+    pub gripper: Option<String>,
+    /// ψ range (degrees), within ±90; default the setup's.
+    pub psi_range_deg: Option<[f64; 2]>,
+    /// Grip force per finger (N); default the gripper's.
+    pub force_n: Option<f64>,
+    /// Confidence a rim needs, in [0, 1].
+    pub min_confidence: Option<f64>,
+}
+
+/// Why a [`ModelChoice`] does not resolve.
+#[derive(Debug, thiserror::Error)]
+pub enum ResolveError {
+    /// A model file could not be read or is malformed.
+    #[error(transparent)]
+    Input(#[from] crate::error::InputError),
+    /// The ψ range is not MIN ≤ MAX within ±90°.
+    #[error("--psi-range-deg: expected MIN MAX within [-90, 90], got [{0}, {1}]")]
+    PsiRange(f64, f64),
+    /// The confidence is outside [0, 1].
+    #[error("--min-confidence must be in [0, 1], got {0}")]
+    Confidence(f64),
+    /// The force is not a positive number.
+    #[error("--force must be positive (N), got {0}")]
+    Force(f64),
+}
+
+impl PlanConfig {
+    /// The configuration for a [`ModelChoice`]: the one place the defaults come from (the setup's target, gripper,
+    /// ψ range and pre-grasp offset; the testbed's without a setup), shared by `plan` and `live`.
+    pub fn resolve(m: &ModelChoice) -> Result<Self, ResolveError> {
+        use crate::models;
+        let given = m.setup.as_deref().map(Setup::load).transpose()?;
+        let base = given.clone().unwrap_or_else(Setup::default_setup);
+        let builtins = || models::TARGETS.iter().map(|(n, _)| models::target(n)).collect::<Result<Vec<_>, _>>();
+        let auto = m.targets.iter().any(|t| t.eq_ignore_ascii_case("auto"));
+        let listed: Vec<Target> = m
+            .targets
+            .iter()
+            .filter(|t| !t.eq_ignore_ascii_case("auto"))
+            .map(|t| models::target(t))
+            .collect::<Result<_, _>>()?;
+        let (choice, target, known) = match (auto, listed.len()) {
+            // No target: the setup's when one is given, else auto among the built-ins.
+            (false, 0) if given.is_some() => (TargetChoice::Given, models::target(&base.target)?, builtins()?),
+            (false, 1) => (TargetChoice::Given, listed[0].clone(), builtins()?),
+            (false, n) if n > 1 => (TargetChoice::Auto, listed[0].clone(), listed),
+            _ => {
+                let mut known = listed;
+                known.extend(builtins()?);
+                (TargetChoice::Auto, models::target(&base.target)?, known)
+            }
+        };
+        let gripper = Gripper::load(m.gripper.as_deref().unwrap_or(&base.gripper))?;
+        let mut cfg = PlanConfig::new(target, gripper);
+        cfg.target_choice = choice;
+        cfg.known_targets = known;
+        cfg.candidates.psi_range = base.psi_range;
+        cfg.collision.pregrasp_offset = base.pregrasp_offset;
+        if let Some(s) = given {
+            cfg = cfg.with_setup(s);
+        }
+        if let Some([lo, hi]) = m.psi_range_deg {
+            if !(lo <= hi && lo.abs() <= 90.0 && hi.abs() <= 90.0) {
+                return Err(ResolveError::PsiRange(lo, hi));
+            }
+            cfg.candidates.psi_range = [lo.to_radians(), hi.to_radians()];
+        }
+        if let Some(c) = m.min_confidence {
+            if !(0.0..=1.0).contains(&c) {
+                return Err(ResolveError::Confidence(c));
+            }
+            cfg.min_confidence = c;
+        }
+        if let Some(f) = m.force_n {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(ResolveError::Force(f));
+            }
+            cfg.force = Some(f);
+        }
+        Ok(cfg)
+    }
+}
+
 /// How the plan picks its target model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]

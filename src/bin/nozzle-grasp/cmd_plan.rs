@@ -75,55 +75,16 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
 }
 
 pub(crate) fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure> {
-    use nozzle_grasp::gripper::Gripper;
-    use nozzle_grasp::plan::{PlanConfig, TargetChoice};
-    let given = m.setup.as_deref().map(Setup::load).transpose()?;
-    let base = given.clone().unwrap_or_else(Setup::default_setup);
-    let builtins = || models::TARGETS.iter().map(|(n, _)| models::target(n)).collect::<Result<Vec<_>, _>>();
-    let auto = m.target.iter().any(|t| t.eq_ignore_ascii_case("auto"));
-    let listed: Vec<_> = m
-        .target
-        .iter()
-        .filter(|t| !t.eq_ignore_ascii_case("auto"))
-        .map(|t| models::target(t))
-        .collect::<Result<_, _>>()?;
-    let (choice, target, known) = match (auto, listed.len()) {
-        // No target: the setup's when one is given, else auto among the built-ins.
-        (false, 0) if given.is_some() => (TargetChoice::Given, models::target(&base.target)?, builtins()?),
-        (false, 1) => (TargetChoice::Given, listed[0].clone(), builtins()?),
-        (false, n) if n > 1 => (TargetChoice::Auto, listed[0].clone(), listed),
-        _ => {
-            let mut known = listed;
-            known.extend(builtins()?);
-            (TargetChoice::Auto, models::target(&base.target)?, known)
-        }
+    let choice = nozzle_grasp::plan::ModelChoice {
+        setup: m.setup.clone(),
+        targets: m.target.clone(),
+        gripper: m.gripper.clone(),
+        psi_range_deg: m.psi_range_deg.as_ref().map(|r| [r[0], r[1]]),
+        force_n: m.force,
+        min_confidence: m.min_confidence,
     };
-    let gripper = Gripper::load(m.gripper.as_deref().unwrap_or(&base.gripper))?;
-    let mut cfg = PlanConfig::new(target, gripper);
-    cfg.target_choice = choice;
-    cfg.known_targets = known;
-    cfg.candidates.psi_range = base.psi_range;
-    cfg.collision.pregrasp_offset = base.pregrasp_offset;
-    if let Some(s) = given {
-        cfg = cfg.with_setup(s);
-    }
-    if let Some(r) = &m.psi_range_deg {
-        if !(r[0] <= r[1] && r.iter().all(|x| x.abs() <= 90.0)) {
-            return Err(input_failure("--psi-range-deg: expected MIN MAX within [-90, 90]".into()));
-        }
-        cfg.candidates.psi_range = [r[0].to_radians(), r[1].to_radians()];
-    }
-    if let Some(c) = m.min_confidence {
-        if !(0.0..=1.0).contains(&c) {
-            return Err(input_failure(format!("--min-confidence must be in [0, 1], got {c}")));
-        }
-        cfg.min_confidence = c;
-    }
-    if let Some(f) = m.force {
-        if !(f.is_finite() && f > 0.0) {
-            return Err(input_failure(format!("--force must be positive (N), got {f}")));
-        }
-        cfg.force = Some(f);
-    }
-    Ok(cfg)
+    nozzle_grasp::plan::PlanConfig::resolve(&choice).map_err(|e| match e {
+        nozzle_grasp::plan::ResolveError::Input(e) => Failure::from(e),
+        other => input_failure(other.to_string()),
+    })
 }
