@@ -44,6 +44,8 @@ pub struct PlanConfig {
     pub radius_tolerance: f64,
     /// Confidence a rim needs ([`segment::verify`]): 0.5, the default, means every verification test passes.
     pub min_confidence: f64,
+    /// Points to ignore before the rim search (none by default).
+    pub prefilter: Prefilter,
     /// Whether `target` is used as given or chosen from the evidence among it and `known_targets`.
     pub target_choice: TargetChoice,
     /// Other targets the frame may show: candidates for [`TargetChoice::Auto`], and with
@@ -67,6 +69,7 @@ impl PlanConfig {
             collision: CollisionParams::default(),
             radius_tolerance: 0.2,
             min_confidence: segment::verify::DEFAULT_MIN_CONFIDENCE,
+            prefilter: Prefilter::default(),
             target_choice: TargetChoice::Given,
             known_targets: Vec::new(),
             top: 5,
@@ -80,6 +83,52 @@ impl PlanConfig {
         self.collision.pregrasp_offset = setup.pregrasp_offset;
         self.setup = Some(setup);
         self
+    }
+}
+
+/// Points the planner ignores, set invalid before the rim search so that an organized cloud stays organized: outside
+/// a depth range, outside a box (camera frame), statistical outliers (k nearest neighbours, the PCL test).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Prefilter {
+    /// Keep z in [min, max] (m).
+    pub depth_range_m: Option<[f64; 2]>,
+    /// Keep points inside [lo, hi] (m, camera frame).
+    pub crop_box_m: Option<[[f64; 3]; 2]>,
+    /// Drop points whose mean distance to their k nearest neighbours exceeds the mean by this many σ: (k, ratio).
+    pub outliers: Option<(usize, f64)>,
+}
+
+impl Prefilter {
+    /// No filter set.
+    pub fn is_empty(&self) -> bool {
+        self.depth_range_m.is_none() && self.crop_box_m.is_none() && self.outliers.is_none()
+    }
+
+    /// A copy of `cloud` with the filtered-out points invalid, and how many valid points were invalidated.
+    pub fn apply(&self, cloud: &PointCloud) -> (PointCloud, usize) {
+        let mut c = cloud.clone();
+        let before = c.valid_count();
+        let invalid = [f32::NAN; 3];
+        let inside = |p: &[f32; 3]| {
+            let z = p[2] as f64;
+            self.depth_range_m.is_none_or(|[lo, hi]| z >= lo && z <= hi)
+                && self
+                    .crop_box_m
+                    .is_none_or(|[lo, hi]| (0..3).all(|k| (p[k] as f64) >= lo[k] && (p[k] as f64) <= hi[k]))
+        };
+        for p in c.positions.iter_mut().filter(|p| is_finite(p) && !inside(p)) {
+            *p = invalid;
+        }
+        if let Some((k, ratio)) = self.outliers {
+            let idx: Vec<usize> = (0..c.positions.len()).filter(|&i| is_finite(&c.positions[i])).collect();
+            let pts: Vec<[f32; 3]> = idx.iter().map(|&i| c.positions[i]).collect();
+            let keep = filter::statistical_inliers(&pts, k, ratio as f32);
+            for (&i, _) in idx.iter().zip(&keep).filter(|(_, k)| !**k) {
+                c.positions[i] = invalid;
+            }
+        }
+        let removed = before - c.valid_count();
+        (c, removed)
     }
 }
 
@@ -101,6 +150,8 @@ pub struct ModelChoice {
     pub force_n: Option<f64>,
     /// Confidence a rim needs, in [0, 1].
     pub min_confidence: Option<f64>,
+    /// Points to ignore.
+    pub prefilter: Prefilter,
 }
 
 /// Why a [`ModelChoice`] does not resolve.
@@ -118,6 +169,9 @@ pub enum ResolveError {
     /// The force is not a positive number.
     #[error("--force must be positive (N), got {0}")]
     Force(f64),
+    /// A prefilter's range is empty or not finite, or its k is 0.
+    #[error("prefilter: {0}")]
+    Prefilter(&'static str),
 }
 
 impl PlanConfig {
@@ -173,6 +227,20 @@ impl PlanConfig {
             }
             cfg.force = Some(f);
         }
+        let pf = &m.prefilter;
+        if pf.depth_range_m.is_some_and(|[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo < hi)) {
+            return Err(ResolveError::Prefilter("--depth-range: expected finite MIN < MAX (m)"));
+        }
+        if pf
+            .crop_box_m
+            .is_some_and(|[lo, hi]| !(0..3).all(|k| lo[k].is_finite() && hi[k].is_finite() && lo[k] < hi[k]))
+        {
+            return Err(ResolveError::Prefilter("--crop: expected finite X0 Y0 Z0 below X1 Y1 Z1 (m)"));
+        }
+        if pf.outliers.is_some_and(|(k, r)| k == 0 || !(r.is_finite() && r > 0.0)) {
+            return Err(ResolveError::Prefilter("--outliers: expected K ≥ 1 and a positive RATIO"));
+        }
+        cfg.prefilter = *pf;
         Ok(cfg)
     }
 }
@@ -353,6 +421,8 @@ pub struct GraspReport {
 /// Per-stage counts.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Counts {
+    /// Valid points the prefilter set aside (depth range, box, outliers).
+    pub prefiltered: usize,
     /// Candidates generated.
     pub candidates: usize,
     /// Rejected as unstable (λ_min < 0).
@@ -381,7 +451,7 @@ pub struct Counts {
 pub struct Timing {
     /// Reading the input (set by the caller).
     pub read: f64,
-    /// Validity filter.
+    /// The prefilter ([`Prefilter`]) and counting the valid points.
     pub filter: f64,
     /// Local geometry (the curvature cross-check at the reported contacts).
     pub geometry: f64,
@@ -642,12 +712,21 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     let t_all = Instant::now();
     let mut timing = Timing::default();
     let t = Instant::now();
+    let filtered;
+    let (cloud, prefiltered) = if cfg.prefilter.is_empty() {
+        (cloud, 0)
+    } else {
+        let (c, n) = cfg.prefilter.apply(cloud);
+        filtered = c;
+        (&filtered, n)
+    };
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
     let t = Instant::now();
     let (model, rim, selection) = choose_target(cloud, cfg)?;
     timing.segment = ms(t);
-    let mut run = Run { cfg, rim: &rim, counts: Counts::default(), warnings: Vec::new(), timing };
+    let counts = Counts { prefiltered, ..Default::default() };
+    let mut run = Run { cfg, rim: &rim, counts, warnings: Vec::new(), timing };
     if selection.choice == TargetChoice::Auto {
         let tried: Vec<&str> = selection.tried.iter().map(|t| t.target.as_str()).collect();
         run.warnings.push(format!(

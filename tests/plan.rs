@@ -194,3 +194,24 @@ fn plan_command_prints_a_summary_writes_the_design_json_and_uses_distinct_exit_c
     let o = std::process::Command::new(bin).args(["plan", "/nonexistent.ply"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn the_prefilter_keeps_the_frame_organized_and_only_what_it_is_told() {
+    use nozzle_grasp::plan::Prefilter;
+    let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+    let t = models::target("star24c").unwrap();
+    let base = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
+    let plain = plan(&cloud, &base).unwrap();
+    // A depth range around the nozzle (0.75 m) drops the lab wall and floor but finds the same rim.
+    let mut near = base.clone();
+    near.prefilter = Prefilter { depth_range_m: Some([0.4, 1.0]), ..Default::default() };
+    let p = plan(&cloud, &near).unwrap();
+    assert!(p.counts.prefiltered > 100_000, "{}", p.counts.prefiltered);
+    assert_eq!(p.points, cloud.len(), "still the organized frame");
+    let d = (nalgebra::Vector3::from(p.rim.center) - nalgebra::Vector3::from(plain.rim.center)).norm();
+    assert!(d < 0.002 && (p.rim.radius - plain.rim.radius).abs() < 0.001, "rim moved {d}");
+    // A range that excludes the nozzle leaves no rim.
+    let mut far = base.clone();
+    far.prefilter = Prefilter { depth_range_m: Some([1.2, 5.0]), ..Default::default() };
+    assert!(matches!(plan(&cloud, &far), Err(PlanError::NoRim(_))));
+}

@@ -89,14 +89,19 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
 /// whose mean is above the global mean + `std_ratio` standard deviations are removed. Invalid points are removed.
 pub fn statistical_outliers(cloud: &mut PointCloud, k: usize, std_ratio: f32) -> usize {
     remove_invalid(cloud);
-    let n = cloud.len();
+    let keep = statistical_inliers(&cloud.positions, k, std_ratio);
+    cloud.retain_mask(&keep)
+}
+
+/// [`statistical_outliers`]' test as a mask over `points` (all finite): `true` for the points it keeps.
+pub fn statistical_inliers(points: &[[f32; 3]], k: usize, std_ratio: f32) -> Vec<bool> {
+    let n = points.len();
     if n <= k || k == 0 {
-        return 0;
+        return vec![true; n];
     }
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&cloud.positions);
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(points);
     let kk = std::num::NonZero::new(k + 1).expect("k + 1 > 0");
-    let means: Vec<f32> = cloud
-        .positions
+    let means: Vec<f32> = points
         .par_iter()
         .map(|p| {
             let nn = tree.nearest_n::<SquaredEuclidean>(p, kk);
@@ -107,8 +112,7 @@ pub fn statistical_outliers(cloud: &mut PointCloud, k: usize, std_ratio: f32) ->
     let mean = means.iter().map(|&x| x as f64).sum::<f64>() / n as f64;
     let var = means.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n as f64;
     let limit = (mean + std_ratio as f64 * var.sqrt()) as f32;
-    let keep: Vec<bool> = means.iter().map(|&m| m <= limit).collect();
-    cloud.retain_mask(&keep)
+    means.iter().map(|&m| m <= limit).collect()
 }
 
 #[cfg(test)]

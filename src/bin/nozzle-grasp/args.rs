@@ -55,6 +55,16 @@ pub(crate) struct ModelArgs {
     /// Confidence a rim needs, in [0, 1] (default 0.5: every verification test passes; see rim.evidence).
     #[arg(long)]
     pub(crate) min_confidence: Option<f64>,
+    /// Ignore points outside this depth range (m).
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    pub(crate) depth_range: Option<Vec<f64>>,
+    /// Ignore points outside this box (m, camera frame).
+    #[arg(long, num_args = 6, value_names = ["X0", "Y0", "Z0", "X1", "Y1", "Z1"], allow_hyphen_values = true)]
+    pub(crate) crop: Option<Vec<f64>>,
+    /// Ignore statistical outliers: mean distance to the K nearest neighbours above the mean by RATIO σ (slow on
+    /// full frames: a k-d tree over every point).
+    #[arg(long, num_args = 2, value_names = ["K", "RATIO"])]
+    pub(crate) outliers: Option<Vec<f64>>,
 }
 
 #[derive(Args)]
