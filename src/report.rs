@@ -179,3 +179,59 @@ pub fn summary(plan: &Plan, input: &str) -> String {
     }
     s
 }
+
+/// The stability report as `score` prints it: the λ, λ_min and its class, equilibrium, the non-conservative part,
+/// rigid modes, and each contact's compliance and model.
+pub fn stability_text(s: &crate::score::Stability) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let eig: Vec<String> =
+        s.eigenvalues.iter().map(|x| if x.is_finite() { format!("{x:.4e}") } else { "rigid".into() }).collect();
+    let _ = writeln!(out, "eigenvalues of M^-1 K_o (1/s^2): {}", eig.join("  "));
+    let hz = s.softest_mode_hz.map(|f| format!(", softest mode {f:.3} Hz")).unwrap_or_default();
+    let _ =
+        writeln!(out, "lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})", s.lambda_min, s.class, hz, s.softest_mode_axis);
+    if s.balanced {
+        let _ = writeln!(out, "equilibrium: balanced (asymmetry {:.1e})", s.asymmetry);
+    } else {
+        let w = s.net_wrench;
+        let _ = writeln!(
+            out,
+            "equilibrium: NOT balanced: net force [{:.3}, {:.3}, {:.3}] N, moment [{:.3}, {:.3}, {:.3}] N*m, asymmetry {:.3e}; eigenvalues are of K_o's symmetric part",
+            w[0], w[1], w[2], w[3], w[4], w[5], s.asymmetry
+        );
+    }
+    if s.nonconservative > 0.0 {
+        let _ = writeln!(
+            out,
+            "non-conservative part (follower tangential/torsional preloads, ism.md §4): {:.3e} of K_o, beside the \
+             imbalance's {:.3e}; eigenvalues are of K_o's symmetric part",
+            s.nonconservative, s.imbalance_asymmetry
+        );
+    }
+    if s.rigid_modes > 0 {
+        let _ = writeln!(
+            out,
+            "planar pads: {} rolling mode(s) rigid (line-contact limit) and removed from the eigenproblem",
+            s.rigid_modes
+        );
+    }
+    for (i, c) in s.contacts.iter().enumerate() {
+        let a = c.contact_radius.map(|a| format!(", a {:.3} mm", a * 1e3)).unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "contact {i}: k_n {:.3e} N/m, k_t {:.3e} N/m, k_theta {:.3e} N*m/rad{a} ({:?}, {})",
+            c.k_n,
+            c.k_t,
+            c.k_theta,
+            c.stiffness_source,
+            match c.contact_model {
+                crate::score::ContactModel::Hertzian { .. } => "Hertzian point".to_string(),
+                crate::score::ContactModel::PlanarLimit { concave: true, .. } =>
+                    "planar line-contact limit; on a concave wall the real pad bears on its edges".to_string(),
+                crate::score::ContactModel::PlanarLimit { .. } => "planar line-contact limit".to_string(),
+            }
+        );
+    }
+    out
+}

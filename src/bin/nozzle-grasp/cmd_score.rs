@@ -90,47 +90,5 @@ pub(crate) fn pinch_description(s: &PinchSetup) -> serde_json::Value {
 
 pub(crate) fn print_stability(header: &str, s: &Stability) {
     println!("{header}");
-    let eig: Vec<String> =
-        s.eigenvalues.iter().map(|x| if x.is_finite() { format!("{x:.4e}") } else { "rigid".into() }).collect();
-    println!("eigenvalues of M^-1 K_o (1/s^2): {}", eig.join("  "));
-    let hz = s.softest_mode_hz.map(|f| format!(", softest mode {f:.3} Hz")).unwrap_or_default();
-    println!("lambda_min = {:.6e} 1/s^2 -> {}{} (mostly {})", s.lambda_min, s.class, hz, s.softest_mode_axis);
-    if s.balanced {
-        println!("equilibrium: balanced (asymmetry {:.1e})", s.asymmetry);
-    } else {
-        let w = s.net_wrench;
-        println!(
-            "equilibrium: NOT balanced: net force [{:.3}, {:.3}, {:.3}] N, moment [{:.3}, {:.3}, {:.3}] N*m, asymmetry {:.3e}; eigenvalues are of K_o's symmetric part",
-            w[0], w[1], w[2], w[3], w[4], w[5], s.asymmetry
-        );
-    }
-    if s.nonconservative > 0.0 {
-        println!(
-            "non-conservative part (follower tangential/torsional preloads, ism.md §4): {:.3e} of K_o, beside the \
-             imbalance's {:.3e}; eigenvalues are of K_o's symmetric part",
-            s.nonconservative, s.imbalance_asymmetry
-        );
-    }
-    if s.rigid_modes > 0 {
-        println!(
-            "planar pads: {} rolling mode(s) rigid (line-contact limit) and removed from the eigenproblem",
-            s.rigid_modes
-        );
-    }
-    for (i, c) in s.contacts.iter().enumerate() {
-        let a = c.contact_radius.map(|a| format!(", a {:.3} mm", a * 1e3)).unwrap_or_default();
-        println!(
-            "contact {i}: k_n {:.3e} N/m, k_t {:.3e} N/m, k_theta {:.3e} N*m/rad{a} ({:?}, {})",
-            c.k_n,
-            c.k_t,
-            c.k_theta,
-            c.stiffness_source,
-            match c.contact_model {
-                score::ContactModel::Hertzian { .. } => "Hertzian point".to_string(),
-                score::ContactModel::PlanarLimit { concave: true, .. } =>
-                    "planar line-contact limit; on a concave wall the real pad bears on its edges".to_string(),
-                score::ContactModel::PlanarLimit { .. } => "planar line-contact limit".to_string(),
-            }
-        );
-    }
+    print!("{}", nozzle_grasp::report::stability_text(s));
 }
