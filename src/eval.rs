@@ -287,13 +287,9 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
     Ok(result)
 }
 
-fn median_p95(mut v: Vec<f64>) -> [f64; 2] {
-    if v.is_empty() {
-        return [f64::NAN; 2];
-    }
-    v.sort_by(f64::total_cmp);
-    let q = |p: f64| v[(((v.len() - 1) as f64) * p).round() as usize];
-    [q(0.5), q(0.95)]
+fn median_p95(v: Vec<f64>) -> [f64; 2] {
+    let q = crate::stats::quantiles(v, &[0.5, 0.95]);
+    [q[0], q[1]]
 }
 
 /// Summarises results: accuracy over the positive scenes, false positives over the negative ones.

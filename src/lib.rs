@@ -27,6 +27,7 @@ pub mod report;
 pub mod score;
 pub mod segment;
 pub mod select;
+pub mod stats;
 pub mod sweep;
 pub mod synth;
 pub mod track;

@@ -140,13 +140,11 @@ pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &Overla
     let mut img = RgbImage::from_pixel(w, h, Rgb([24, 24, 28]));
     let mut zbuf = vec![f32::INFINITY; (w * h) as usize];
     let [z0, z1] = opts.depth_range.unwrap_or_else(|| {
-        let mut z: Vec<f32> = cloud.positions.iter().filter(|p| is_finite(p)).map(|p| p[2]).collect();
-        if z.is_empty() {
-            return [0.0, 1.0];
+        let z = cloud.positions.iter().filter(|p| is_finite(p)).map(|p| p[2] as f64);
+        match crate::stats::quantiles(z, &[0.02, 0.98])[..] {
+            [lo, hi] if lo.is_finite() => [lo, hi.max(lo + 1e-3)],
+            _ => [0.0, 1.0],
         }
-        z.sort_by(f32::total_cmp);
-        let q = |f: f64| z[((z.len() - 1) as f64 * f) as usize] as f64;
-        [q(0.02), q(0.98).max(q(0.02) + 1e-3)]
     });
     // Unorganized clouds splat 2×2 so the view has no holes at the fitted camera's resolution.
     let splat = if cloud.organized.is_some() { 0 } else { 1 };

@@ -63,19 +63,14 @@ pub(crate) fn run_features(a: FeaturesArgs) -> Result<(), Failure> {
     if a.stats {
         println!("timing: read {read_ms:.1} ms, normals + curvatures {geo_ms:.1} ms");
         for (name, v) in [("k1", &k1), ("k2", &k2)] {
-            let mut f: Vec<f32> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            let f: Vec<f32> = v.iter().copied().filter(|x| x.is_finite()).collect();
             if f.is_empty() {
                 continue;
             }
-            f.sort_by(f32::total_cmp);
-            let q = |p: f64| f[((f.len() - 1) as f64 * p) as usize];
+            let q = nozzle_grasp::stats::quantiles(f.iter().map(|&x| x as f64), &[0.0, 0.05, 0.5, 0.95, 1.0]);
             println!(
                 "{name} (1/m): min {:.1}  p5 {:.1}  median {:.1}  p95 {:.1}  max {:.1}",
-                f[0],
-                q(0.05),
-                q(0.5),
-                q(0.95),
-                f[f.len() - 1]
+                q[0], q[1], q[2], q[3], q[4]
             );
             let edges = [-f32::INFINITY, -100.0, -50.0, -20.0, -5.0, 5.0, 20.0, 50.0, 100.0, f32::INFINITY];
             let mut line = String::new();

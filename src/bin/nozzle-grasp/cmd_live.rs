@@ -85,13 +85,12 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
             if to_stdout { eprintln!("{msg}") } else { println!("{msg}") }
         }
     }
-    times.sort_by(f64::total_cmp);
-    let q = |f: f64| times.get(((times.len().max(1) - 1) as f64 * f).round() as usize).copied().unwrap_or(f64::NAN);
+    let qs = nozzle_grasp::stats::quantiles(times.iter().copied(), &[0.5, 0.95]);
     let summary = format!(
         "{name}: {processed} frames processed ({seen} received, {} dropped), grasp on {with_grasp}; plan time median {:.1} ms, p95 {:.1} ms{}",
         source.dropped,
-        q(0.5),
-        q(0.95),
+        qs[0],
+        qs[1],
         if live::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) { "; interrupted" } else { "" }
     );
     if verbosity != Verbosity::Quiet {
