@@ -108,6 +108,39 @@ pub struct Dent {
     pub width: f64,
 }
 
+impl std::str::FromStr for Dent {
+    type Err = crate::error::ValueError;
+    /// `AZIMUTH_DEG:BELOW_EXIT_M:DEPTH_M:WIDTH_M`, with below ≥ 0, |depth| < 0.05 m and width > 0.
+    fn from_str(d: &str) -> Result<Self, Self::Err> {
+        let x: Vec<f64> = d.split(':').filter_map(|x| x.trim().parse().ok()).collect();
+        match x[..] {
+            [az, below, depth, width] if below >= 0.0 && depth.abs() < 0.05 && width > 0.0 => {
+                Ok(Dent { azimuth: az.to_radians(), below_exit: below, depth, width })
+            }
+            _ => Err(crate::error::ValueError(format!(
+                "--dent {d}: expected AZIMUTH_DEG:BELOW_EXIT_M:DEPTH_M:WIDTH_M (below ≥ 0, |depth| < 0.05 m, width > 0)"
+            ))),
+        }
+    }
+}
+
+/// A scene's viewpoint as `synth` picks it when not given: distance (m), tilt (degrees) and tilt azimuth (rad),
+/// seeded. Full view: 2.5–5 exit radii away; close-up: 0.3–0.5 m; tilt 5–55°.
+pub fn seeded_view(
+    target: &Target,
+    closeup: bool,
+    seed: u64,
+    distance: Option<f64>,
+    tilt_deg: Option<f64>,
+) -> (f64, f64, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let re = target.nozzle.exit_radius;
+    let d =
+        distance.unwrap_or_else(|| if closeup { rng.random_range(0.3..0.5) } else { re * rng.random_range(2.5..5.0) });
+    let tilt = tilt_deg.unwrap_or_else(|| rng.random_range(5.0..55.0));
+    (d, tilt, rng.random_range(0.0..std::f64::consts::TAU))
+}
+
 /// Departures of the rendered nozzle from a surface of revolution.
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct Flaws {
@@ -257,6 +290,20 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Writes `PREFIX-depth.png` (16-bit, the depth unit) and `PREFIX-intrinsics.json`.
+    pub fn write_depth(&self, prefix: &str) -> Result<(), crate::error::InputError> {
+        let i = &self.intrinsics;
+        crate::cloud::io::write_depth_png(
+            std::path::Path::new(&format!("{prefix}-depth.png")),
+            &self.depth,
+            i.width,
+            i.height,
+        )?;
+        let path = format!("{prefix}-intrinsics.json");
+        let intr = serde_json::to_string_pretty(i).expect("serialisable");
+        std::fs::write(&path, intr).map_err(|e| crate::error::InputError::invalid(&path, format!("cannot write: {e}")))
+    }
+
     /// The organized point cloud of the (noisy) depth image.
     pub fn cloud(&self) -> PointCloud {
         let i = &self.intrinsics;
