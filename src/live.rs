@@ -393,6 +393,121 @@ pub fn frame_json(
     v
 }
 
+/// One processed frame, as [`run`] hands it to its caller.
+pub struct FrameOutcome<'a> {
+    /// The frame.
+    pub frame: &'a Frame,
+    /// The plan, or why none.
+    pub result: &'a Result<Plan, crate::plan::PlanError>,
+    /// The tracker's choice: (index into the grasps, changed since the last frame).
+    pub tracked: Option<(usize, bool)>,
+    /// Frames the source has dropped so far.
+    pub dropped: u64,
+}
+
+impl FrameOutcome<'_> {
+    /// The one-line human summary of the frame.
+    pub fn line(&self) -> String {
+        let n = self.frame.number;
+        match (self.result, self.tracked) {
+            (Ok(p), Some((k, changed))) => {
+                let g = &p.grasps[k];
+                format!(
+                    "frame {n}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms",
+                    k + 1,
+                    if changed { "(new)" } else { "(held)" },
+                    g.pose.position[0] * 1e3,
+                    g.pose.position[1] * 1e3,
+                    g.pose.position[2] * 1e3,
+                    g.psi.to_degrees(),
+                    g.stability.lambda_min,
+                    p.timing_ms.total
+                )
+            }
+            (Ok(_), None) => format!("frame {n}: no grasp"),
+            (Err(e), _) => format!("frame {n}: {e}"),
+        }
+    }
+}
+
+/// Which frames [`run`] plans: at most `frames` of them, every `every`-th received.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RunOptions {
+    /// Stop after this many processed frames.
+    pub frames: Option<usize>,
+    /// Plan every N-th frame received (1: all).
+    pub every: usize,
+}
+
+/// What a [`run`] did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunSummary {
+    /// Frames received.
+    pub seen: usize,
+    /// Frames planned.
+    pub processed: usize,
+    /// Planned frames with a grasp.
+    pub with_grasp: usize,
+    /// Frames the source dropped.
+    pub dropped: u64,
+    /// Median and 95th percentile of the plan time of frames with a grasp (ms).
+    pub plan_ms: [f64; 2],
+    /// Stopped by Ctrl-C.
+    pub interrupted: bool,
+}
+
+impl std::fmt::Display for RunSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} frames processed ({} received, {} dropped), grasp on {}; plan time median {:.1} ms, p95 {:.1} ms{}",
+            self.processed,
+            self.seen,
+            self.dropped,
+            self.with_grasp,
+            self.plan_ms[0],
+            self.plan_ms[1],
+            if self.interrupted { "; interrupted" } else { "" }
+        )
+    }
+}
+
+/// The per-frame loop: plans the selected frames of `source` with `cfg`, keeps the chosen grasp steady with a
+/// [`GraspTracker`], and hands each processed frame to `on_frame`, which returns `false` to stop. Ends at the
+/// source's end, after `opts.frames`, or on Ctrl-C ([`INTERRUPTED`]).
+pub fn run(
+    source: &mut Source,
+    cfg: &crate::plan::PlanConfig,
+    opts: RunOptions,
+    mut on_frame: impl FnMut(&FrameOutcome) -> bool,
+) -> Result<RunSummary, LiveError> {
+    let mut tracker = GraspTracker::default();
+    let mut s = RunSummary::default();
+    let mut times = Vec::new();
+    while opts.frames.is_none_or(|n| s.processed < n) {
+        let Some(frame) = source.next_frame()? else { break };
+        s.seen += 1;
+        if (s.seen - 1) % opts.every.max(1) != 0 {
+            continue;
+        }
+        s.processed += 1;
+        let result = crate::plan::plan(&frame.cloud, cfg);
+        let tracked = result.as_ref().ok().and_then(|p| tracker.update(&p.grasps));
+        if let Ok(p) = &result {
+            s.with_grasp += 1;
+            times.push(p.timing_ms.total);
+        }
+        if !on_frame(&FrameOutcome { frame: &frame, result: &result, tracked, dropped: source.dropped }) {
+            break;
+        }
+    }
+    let q = crate::stats::quantiles(times, &[0.5, 0.95]);
+    s.plan_ms = [q[0], q[1]];
+    s.dropped = source.dropped;
+    s.interrupted = INTERRUPTED.load(Ordering::SeqCst);
+    Ok(s)
+}
+
 /// Whether a path looks like a RealSense recording.
 pub fn is_bag(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bag"))

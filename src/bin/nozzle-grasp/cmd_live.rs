@@ -4,7 +4,7 @@ use super::*;
 
 #[cfg(feature = "realsense")]
 pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure> {
-    use nozzle_grasp::live::{self, GraspTracker, Source, SourceOptions};
+    use nozzle_grasp::live::{self, Source, SourceOptions};
     use std::io::Write;
     let cfg = plan_config(&a.models)?;
     let resolution = a
@@ -24,77 +24,31 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
         None => None,
     };
     let to_stdout = a.json_lines.as_deref() == Some(Path::new("-"));
-    let mut tracker = GraspTracker::default();
-    let (mut seen, mut processed, mut with_grasp) = (0usize, 0usize, 0usize);
-    let mut times = Vec::new();
-    loop {
-        if a.frames.is_some_and(|n| processed >= n) {
-            break;
-        }
-        let frame = match source.next_frame() {
-            Ok(Some(f)) => f,
-            Ok(None) => break,
-            Err(e) => return Err(input_failure(format!("{name}: {e}"))),
-        };
-        seen += 1;
-        if (seen - 1) % a.every.max(1) != 0 {
-            continue;
-        }
-        processed += 1;
-        let result = nozzle_grasp::plan::plan(&frame.cloud, &cfg);
-        let tracked = result.as_ref().ok().and_then(|p| tracker.update(&p.grasps));
-        if let Ok(p) = &result {
-            with_grasp += 1;
-            times.push(p.timing_ms.total);
-        }
-        let v = live::frame_json(
-            &name,
-            &frame,
-            source.dropped,
-            result.as_ref(),
-            tracked,
-            &cfg.target.name,
-            &cfg.gripper.name,
-        );
+    let run_opts = live::RunOptions { frames: a.frames, every: a.every };
+    let summary = live::run(&mut source, &cfg, run_opts, |o| {
         if let Some(w) = out.as_mut() {
+            let v = live::frame_json(
+                &name,
+                o.frame,
+                o.dropped,
+                o.result.as_ref(),
+                o.tracked,
+                &cfg.target.name,
+                &cfg.gripper.name,
+            );
             let line = serde_json::to_string(&v).expect("serialisable");
             if writeln!(w, "{line}").and_then(|_| w.flush()).is_err() {
-                break;
+                return false;
             }
         }
         if verbosity != Verbosity::Quiet {
-            let msg = match (&result, tracked) {
-                (Ok(p), Some((k, changed))) => {
-                    let g = &p.grasps[k];
-                    format!(
-                        "frame {}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms",
-                        frame.number,
-                        k + 1,
-                        if changed { "(new)" } else { "(held)" },
-                        g.pose.position[0] * 1e3,
-                        g.pose.position[1] * 1e3,
-                        g.pose.position[2] * 1e3,
-                        g.psi.to_degrees(),
-                        g.stability.lambda_min,
-                        p.timing_ms.total
-                    )
-                }
-                (Ok(_), None) => format!("frame {}: no grasp", frame.number),
-                (Err(e), _) => format!("frame {}: {e}", frame.number),
-            };
-            if to_stdout { eprintln!("{msg}") } else { println!("{msg}") }
+            if to_stdout { eprintln!("{}", o.line()) } else { println!("{}", o.line()) }
         }
-    }
-    let qs = nozzle_grasp::stats::quantiles(times.iter().copied(), &[0.5, 0.95]);
-    let summary = format!(
-        "{name}: {processed} frames processed ({seen} received, {} dropped), grasp on {with_grasp}; plan time median {:.1} ms, p95 {:.1} ms{}",
-        source.dropped,
-        qs[0],
-        qs[1],
-        if live::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) { "; interrupted" } else { "" }
-    );
+        true
+    })
+    .map_err(|e| input_failure(format!("{name}: {e}")))?;
     if verbosity != Verbosity::Quiet {
-        eprintln!("{summary}");
+        eprintln!("{name}: {summary}");
     }
     Ok(())
 }
