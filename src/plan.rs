@@ -546,6 +546,19 @@ impl PlanError {
     }
 }
 
+/// The target whose rim verified with the highest confidence (among equals, the rim nearest its model's radius).
+fn most_confident<'t, 'r>(targets: &[&'t Target], found: &'r [Result<Rim, NoRim>]) -> Option<(&'t Target, &'r Rim)> {
+    let err = |(t, r): (&Target, &Rim)| (r.radius / t.nozzle.exit_radius - 1.0).abs();
+    let better = |a: (&Target, &Rim), b: (&Target, &Rim)| {
+        a.1.confidence > b.1.confidence || (a.1.confidence == b.1.confidence && err(a) < err(b))
+    };
+    targets
+        .iter()
+        .zip(found)
+        .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
+        .reduce(|a, b| if better(b, a) { b } else { a })
+}
+
 /// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
 fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, TargetSelection), PlanError> {
     let prior = |t: &Target| RimPrior {
@@ -560,14 +573,13 @@ fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, T
         rejected: r.as_ref().err().map(NoRim::kind),
     };
     let others: Vec<&Target> = cfg.known_targets.iter().filter(|t| t.name != cfg.target.name).collect();
-    // Highest confidence first; among equals, the rim nearest its model's radius.
-    let better = |a: (&Target, &Rim), b: (&Target, &Rim)| {
-        let err = |(t, r): (&Target, &Rim)| (r.radius / t.nozzle.exit_radius - 1.0).abs();
-        a.1.confidence > b.1.confidence || (a.1.confidence == b.1.confidence && err(a) < err(b))
-    };
+    // One edge extraction for every prior tried.
+    let search = segment::RimSearch::new(cloud);
+    let find_all =
+        |ts: &[&Target]| -> Vec<Result<Rim, NoRim>> { ts.iter().map(|t| search.find(&prior(t), cfg.seed)).collect() };
     match cfg.target_choice {
         TargetChoice::Given => {
-            let first = segment::find_rim(cloud, &prior(&cfg.target), cfg.seed);
+            let first = search.find(&prior(&cfg.target), cfg.seed);
             let tried = vec![trial(&cfg.target, &first)];
             match first {
                 Ok(rim) => {
@@ -576,13 +588,8 @@ fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, T
                 }
                 Err(reason) if others.is_empty() => Err(PlanError::NoRim(reason)),
                 Err(reason) => {
-                    let priors: Vec<RimPrior> = others.iter().map(|t| prior(t)).collect();
-                    let found = segment::find_rims(cloud, &priors, cfg.seed);
-                    let best = others
-                        .iter()
-                        .zip(&found)
-                        .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
-                        .reduce(|a, b| if better(b, a) { b } else { a });
+                    let found = find_all(&others);
+                    let best = most_confident(&others, &found);
                     match best {
                         Some((t, r)) => Err(PlanError::OtherTarget {
                             target: cfg.target.name.clone(),
@@ -600,14 +607,9 @@ fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, T
         }
         TargetChoice::Auto => {
             let all: Vec<&Target> = std::iter::once(&cfg.target).chain(others).collect();
-            let priors: Vec<RimPrior> = all.iter().map(|t| prior(t)).collect();
-            let found = segment::find_rims(cloud, &priors, cfg.seed);
+            let found = find_all(&all);
             let tried: Vec<TargetTrial> = all.iter().zip(&found).map(|(t, r)| trial(t, r)).collect();
-            let best = all
-                .iter()
-                .zip(&found)
-                .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
-                .reduce(|a, b| if better(b, a) { b } else { a });
+            let best = most_confident(&all, &found);
             match best {
                 Some((t, rim)) => {
                     let sel = TargetSelection { choice: TargetChoice::Auto, chosen: t.name.clone(), tried };

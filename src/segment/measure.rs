@@ -113,13 +113,14 @@ fn median_sigma(v: &mut [f64]) -> (f64, f64) {
 
 /// One lip edge point about a centre and axis: its radius moved to the boundary (m), its unit radial direction, and
 /// which edge it is on.
-struct LipPoint {
+pub(crate) struct LipPoint {
     rho: f64,
     e_r: Vector3<f64>,
     outer: bool,
 }
 
-fn lip_points(
+/// The lip edge points `lip` (indices into `edges`) about `centre` and `axis`, classified and moved to the boundary.
+pub(crate) fn lip_points(
     edges: &[EdgePoint],
     lip: &[usize],
     centre: &Vector3<f64>,
@@ -155,33 +156,17 @@ fn lip_points(
     out
 }
 
-/// Edge-pixel radii about `centre` and `axis` of the edge points `lip` (indices into `edges`), moved to the expected
-/// boundary ([`EdgePoint::to_boundary_px`]): (outer, inner) lists (m).
-pub fn lip_radii(
-    edges: &[EdgePoint],
-    lip: &[usize],
-    centre: &Vector3<f64>,
-    axis: &Vector3<f64>,
-    sensor: &Sensor,
-) -> (Vec<f64>, Vec<f64>) {
-    let pts = lip_points(edges, lip, centre, axis, sensor);
+/// The (outer, inner) edge radii (m) of [`lip_points`].
+pub(crate) fn lip_radii(pts: &[LipPoint]) -> (Vec<f64>, Vec<f64>) {
     let outer = pts.iter().filter(|p| p.outer).map(|p| p.rho).collect();
     let inner = pts.iter().filter(|p| !p.outer).map(|p| p.rho).collect();
     (outer, inner)
 }
 
-/// The lip's radial departure from the circle per 10° of azimuth (see [`super::Rim::lip_offset_m`]), about the
-/// final `centre` and `axis`: the fitted oval where there is a [`LipFit`], plus the median over the bin and its two
+/// The lip's radial departure from the circle per 10° of azimuth (see [`super::Rim::lip_offset_m`]), from
+/// [`lip_points`] about the final centre and `axis`: the fitted oval where there is a [`LipFit`], plus the median over the bin and its two
 /// neighbours of each edge point's radius less its edge's radius and the oval there.
-pub fn lip_offsets(
-    edges: &[EdgePoint],
-    lip: &[usize],
-    centre: &Vector3<f64>,
-    axis: &Vector3<f64>,
-    sensor: &Sensor,
-    fit: Option<&LipFit>,
-) -> Vec<Option<f64>> {
-    let pts = lip_points(edges, lip, centre, axis, sensor);
+pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&LipFit>) -> Vec<Option<f64>> {
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied()
@@ -195,10 +180,9 @@ pub fn lip_offsets(
     };
     let (m_out, m_in) = (edge_radius(true), edge_radius(false));
     let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 36];
-    for p in &pts {
+    for p in pts {
         let Some(m) = (if p.outer { m_out } else { m_in }) else { continue };
-        let th = theta(p);
-        bins[(th.to_degrees().rem_euclid(360.0) / 10.0) as usize % 36].push(p.rho - m - oval(th));
+        bins[super::azimuth_bin(&p.e_r, &u, &v)].push(p.rho - m - oval(theta(p)));
     }
     // Each bin pools its neighbours' points (30° of arc), where it has points of its own.
     (0..36)
@@ -254,9 +238,9 @@ pub fn fit_lip(
     let coverage = |pts: &mut dyn Iterator<Item = &LipPoint>| {
         let mut bins = [false; 36];
         for p in pts {
-            bins[(theta(p).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36] = true;
+            bins[super::azimuth_bin(&p.e_r, &u, &v)] = true;
         }
-        bins.iter().filter(|b| **b).count() as f64 * 10.0
+        super::covered_deg(&bins)
     };
     let mut c = *centre;
     let mut sol = SVector::<f64, 6>::zeros();
@@ -392,11 +376,9 @@ pub fn fit_contour(
     if n < 30 {
         return None;
     }
-    let (u, v) = crate::geometry::tangent_basis(axis);
     let mut bins = [false; 36];
     for ((_, _, r), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
-        let ang = r.dot(&v).atan2(r.dot(&u)).to_degrees().rem_euclid(360.0);
-        bins[(ang / 10.0) as usize % 36] = true;
+        bins[super::azimuth_bin(r, &bu, &bv)] = true;
     }
     let cov = ata.try_inverse()? * (rms * rms);
     let b = sol.y;
@@ -414,7 +396,7 @@ pub fn fit_contour(
         points: n,
         region_points,
         rms,
-        coverage_deg: bins.iter().filter(|b| **b).count() as f64 * 10.0,
+        coverage_deg: super::covered_deg(&bins),
     })
 }
 

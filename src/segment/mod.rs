@@ -325,6 +325,17 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
     (2..h.saturating_sub(2)).into_par_iter().flat_map_iter(row).collect()
 }
 
+/// The 10° bin (0..36) of the azimuth of `d` in the rim plane spanned by `u` (0°) and `v` (90°): the bins of
+/// [`Rim::arc_bins`] and every coverage count.
+pub(crate) fn azimuth_bin(d: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>) -> usize {
+    (d.dot(v).atan2(d.dot(u)).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36
+}
+
+/// Degrees of azimuth that a set of 10° bins covers.
+pub(crate) fn covered_deg(bins: &[bool; 36]) -> f64 {
+    bins.iter().filter(|b| **b).count() as f64 * 10.0
+}
+
 /// The circle through three points: (centre, unit normal, radius), or None when they are nearly collinear.
 fn circle3(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
     let (ab, ac) = (b - a, c - a);
@@ -475,9 +486,7 @@ pub(crate) fn arc_bins<'a>(
     let (u, v) = tangent_basis(axis);
     let mut bins = [false; 36];
     for p in pts {
-        let d = p - centre;
-        let ang = d.dot(&v).atan2(d.dot(&u)).to_degrees().rem_euclid(360.0);
-        bins[(ang / 10.0) as usize % 36] = true;
+        bins[azimuth_bin(&(p - centre), &u, &v)] = true;
     }
     bins
 }
@@ -485,20 +494,39 @@ pub(crate) fn arc_bins<'a>(
 /// Finds the rim: circles by RANSAC, each measured and verified, best first; the first that passes is the rim.
 /// `seed` makes RANSAC deterministic. On failure the best hypothesis' failed test is named.
 pub fn find_rim(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> Result<Rim, NoRim> {
-    find_rims(cloud, std::slice::from_ref(prior), seed).pop().expect("one prior, one result")
+    RimSearch::new(cloud).find(prior, seed)
 }
 
 /// [`find_rim`] for each of several priors (one per known target), sharing the edge points and the view: one
 /// result per prior, in order.
 pub fn find_rims(cloud: &PointCloud, priors: &[RimPrior], seed: u64) -> Vec<Result<Rim, NoRim>> {
-    let valid = cloud.valid_count();
-    if valid < 200 {
-        return priors.iter().map(|_| Err(NoRim::TooFewPoints(valid))).collect();
+    let search = RimSearch::new(cloud);
+    priors.iter().map(|p| search.find(p, seed)).collect()
+}
+
+/// A frame prepared once for rim searches with any number of priors: its depth-edge points, sensor and view.
+pub struct RimSearch<'a> {
+    valid: usize,
+    edges: Vec<EdgePoint>,
+    sensor: Sensor,
+    view: verify::View<'a>,
+}
+
+impl<'a> RimSearch<'a> {
+    /// Extracts the edge points of `cloud` (none when it has too few valid points to search).
+    pub fn new(cloud: &'a PointCloud) -> Self {
+        let valid = cloud.valid_count();
+        let edges = if valid < 200 { Vec::new() } else { edge_points(cloud) };
+        Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
     }
-    let edges = edge_points(cloud);
-    let sensor = Sensor::of(cloud);
-    let view = verify::View::new(cloud);
-    priors.iter().map(|prior| rim_for(&edges, &view, &sensor, prior, seed)).collect()
+
+    /// The rim for `prior`, as [`find_rim`].
+    pub fn find(&self, prior: &RimPrior, seed: u64) -> Result<Rim, NoRim> {
+        if self.valid < 200 {
+            return Err(NoRim::TooFewPoints(self.valid));
+        }
+        rim_for(&self.edges, &self.view, &self.sensor, prior, seed)
+    }
 }
 
 fn rim_for(
@@ -520,8 +548,7 @@ fn rim_for(
     let mut first_failure: Option<NoRim> = None;
     for fit in &circles {
         let pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
-        let bins0 = arc_bins(pts.iter().copied(), &fit.centre, &fit.normal);
-        let arc = bins0.iter().filter(|b| **b).count() as f64 * 10.0;
+        let arc = covered_deg(&arc_bins(pts.iter().copied(), &fit.centre, &fit.normal));
         if arc < 60.0 {
             first_failure.get_or_insert(NoRim::ArcTooShort(arc));
             continue;

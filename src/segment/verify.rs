@@ -213,7 +213,7 @@ impl<'a> View<'a> {
         axis: &Vector3<f64>,
         radius: f64,
     ) -> impl Iterator<Item = Vector3<f64>> + '_ {
-        let (u, v) = crate::geometry::tangent_basis(axis);
+        let (u, v) = tangent_basis(axis);
         let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         let mut all = true;
         for k in 0..72 {
@@ -297,9 +297,7 @@ fn image_support(
         let (a, b) = (proj(&w[0]), proj(&w[1]));
         let len = (a[0] - b[0]).hypot(a[1] - b[1]);
         area += len * 2.0 * band(&w[0]) * fx / w[0].z;
-        let d = w[0] - c;
-        let ang = d.dot(&v).atan2(d.dot(&u)).to_degrees().rem_euclid(360.0);
-        if bins[(ang / 10.0) as usize % 36] {
+        if bins[super::azimuth_bin(&(w[0] - c), &u, &v)] {
             arc_px += len;
         }
         rmax = rmax.max((a[0] - pc[0]).hypot(a[1] - pc[1]));
@@ -364,15 +362,16 @@ pub fn verify(
     if let Some(f) = &lip_fit {
         c = f.centre;
     }
-    let (mut outer, mut inner) = measure::lip_radii(edges, &lip, &c, &n, sensor);
-    let lip_offset_m = measure::lip_offsets(edges, &lip, &c, &n, sensor, lip_fit.as_ref());
+    let lip_pts = measure::lip_points(edges, &lip, &c, &n, sensor);
+    let (mut outer, mut inner) = measure::lip_radii(&lip_pts);
+    let lip_offset_m = measure::lip_offsets(&lip_pts, &n, lip_fit.as_ref());
     let contour = measure::fit_contour(view, &c, &n, r_edge, sensor, lip_fit.as_ref());
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior, pix, lip_fit.as_ref());
     let r_in = wall.inner_radius;
 
     let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
     let bins = arc_bins(inlier_pts.iter().copied(), &c, &n);
-    let arc = bins.iter().filter(|b| **b).count() as f64 * 10.0;
+    let arc = super::covered_deg(&bins);
     let (n_near, p0, arc_px) = image_support(edges, &c, &n, r_edge, &bins, sensor.fx);
     let k = fit.inliers.len();
     let log10_nfa = (fit.hypotheses.max(1) as f64).log10() + ln_binomial_tail(n_near, k, p0) / std::f64::consts::LN_10;
