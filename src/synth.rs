@@ -155,6 +155,10 @@ impl Flaws {
     /// The radius on which the rendered wall places a point at (x, y, z) (nozzle frame, z ≤ 0 below the exit): the
     /// elliptical radius, plus the dents, which push the wall inward where they are.
     pub fn effective_radius(&self, x: f64, y: f64, z: f64) -> f64 {
+        // The ray marcher calls this at every step: a round, undented nozzle skips the atan2 and the divisions.
+        if self.ovality == 0.0 && self.dents.is_empty() {
+            return (x * x + y * y).sqrt();
+        }
         let e = self.ovality;
         let base = ((x / (1.0 + e)).powi(2) + (y / (1.0 - e)).powi(2)).sqrt();
         let theta = y.atan2(x);
