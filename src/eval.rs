@@ -144,10 +144,8 @@ pub fn grasp_error_flawed(
     let theta = p.y.atan2(p.x);
     let site = target.wall_site(depth, theta);
     // The oval's outward normal in the section, tilted by the contour angle like the round wall's.
-    let e = flaws.ovality;
     let mid = flaws.radius_at(site.point.xy().norm(), theta);
-    let q = Vector3::new(theta.cos(), theta.sin(), 0.0) * mid;
-    let e_r = Vector3::new(q.x / (1.0 + e).powi(2), q.y / (1.0 - e).powi(2), 0.0).normalize();
+    let e_r = flaws.section_normal(mid * theta.cos(), mid * theta.sin());
     let a = site.half_angle;
     let normal = e_r * a.cos() - Vector3::z() * a.sin();
     let y = local.rotation * Vector3::y();

@@ -174,6 +174,12 @@ impl Flaws {
             .sum();
         base + dents
     }
+    /// The oval section's outward unit normal in the plane at the point (x, y) (dents left out).
+    pub fn section_normal(&self, x: f64, y: f64) -> Vector3<f64> {
+        let e = self.ovality;
+        Vector3::new(x / (1.0 + e).powi(2), y / (1.0 - e).powi(2), 0.0).normalize()
+    }
+
     /// The true radius (m) at azimuth `theta` of a wall surface whose nominal radius is `r`, ignoring dents.
     pub fn radius_at(&self, r: f64, theta: f64) -> f64 {
         let e = self.ovality;
@@ -381,8 +387,7 @@ impl Geometry<'_> {
         let (ri, ro) = (self.r_in(z), self.r_out(z));
         let a = self.t.nozzle.half_angle(-z);
         // The ellipse's outward normal in the plane (the dents' slopes are left out of the normal).
-        let e = self.flaws.ovality;
-        let e_r = Vector3::new(p.x / (1.0 + e).powi(2), p.y / (1.0 - e).powi(2), 0.0).normalize();
+        let e_r = self.flaws.section_normal(p.x, p.y);
         let radial_out = e_r * a.cos() - Vector3::z() * a.sin();
         let candidates = [
             ((rho - ri).abs() * a.cos(), label::INNER, -radial_out),
