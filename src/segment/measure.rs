@@ -6,7 +6,7 @@
 //! before that) inside the true boundary, as [`super::edge_points`] records; each edge point is moved by that many
 //! pixel footprints along the rim plane's radial direction before the radii are taken as medians.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use serde::Serialize;
 
 use super::{EdgePoint, Sensor};
@@ -46,6 +46,12 @@ pub struct ContourFit {
     pub rms: f64,
     /// Azimuth covered by the points used (degrees, in 10° bins).
     pub coverage_deg: f64,
+    /// The contour's own oval, cos 2θ and sin 2θ terms (m, θ from the x of `tangent_basis(axis)`), fitted only
+    /// where the lip's edges gave none ([`fit_lip`]) and the contour covers 180°; zero otherwise.
+    pub oval: [f64; 2],
+    /// Where the contour puts the axis, from the centre it was fitted about, in the exit plane (m): fitted with
+    /// [`Self::oval`] (a centre off by δ adds δ·e_r to every radius), zero otherwise.
+    pub centre_shift: Vector3<f64>,
 }
 
 impl ContourFit {
@@ -156,10 +162,16 @@ pub(crate) fn lip_points(
     out
 }
 
-/// The (outer, inner) edge radii (m) of [`lip_points`].
-pub(crate) fn lip_radii(pts: &[LipPoint]) -> (Vec<f64>, Vec<f64>) {
-    let outer = pts.iter().filter(|p| p.outer).map(|p| p.rho).collect();
-    let inner = pts.iter().filter(|p| !p.outer).map(|p| p.rho).collect();
+/// The (outer, inner) edge radii (m) of [`lip_points`] about `axis`, less an oval (cos 2θ, sin 2θ terms, m, θ from
+/// the x of `tangent_basis(axis)`) where one was measured elsewhere ([`ContourFit::oval`]).
+pub(crate) fn lip_radii(pts: &[LipPoint], axis: &Vector3<f64>, oval: [f64; 2]) -> (Vec<f64>, Vec<f64>) {
+    let (u, v) = crate::geometry::tangent_basis(axis);
+    let r = |p: &LipPoint| {
+        let th = 2.0 * p.e_r.dot(&v).atan2(p.e_r.dot(&u));
+        p.rho - oval[0] * th.cos() - oval[1] * th.sin()
+    };
+    let outer = pts.iter().filter(|p| p.outer).map(r).collect();
+    let inner = pts.iter().filter(|p| !p.outer).map(r).collect();
     (outer, inner)
 }
 
@@ -232,7 +244,6 @@ pub fn fit_lip(
     axis: &Vector3<f64>,
     sensor: &Sensor,
 ) -> Option<LipFit> {
-    use nalgebra::{SMatrix, SVector};
     let (u, v) = crate::geometry::tangent_basis(axis);
     let theta = |p: &LipPoint| p.e_r.dot(&v).atan2(p.e_r.dot(&u));
     let coverage = |pts: &mut dyn Iterator<Item = &LipPoint>| {
@@ -349,29 +360,26 @@ pub fn fit_contour(
     if pts.len() < 30 {
         return None;
     }
-    let mut keep = vec![true; pts.len()];
-    let mut sol = Vector3::zeros();
-    let mut ata = Matrix3::zeros();
-    let mut rms = 0.0;
-    for pass in 0..3 {
-        ata.fill(0.0);
-        let mut atb = Vector3::zeros();
-        for (&(d, rho, _), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
-            let row = Vector3::new(1.0, -d, d * d);
-            ata += row * row.transpose();
-            atb += row * rho;
+    // Without the lip's fit, the contour fits its own oval (cos 2θ, sin 2θ) and centre (cos θ, sin θ) where it sees
+    // half the turn: a circle's ρ₀ over an arc of an oval exit is biased by the oval there, and over an arc about a
+    // centre off the axis (the circle through both edges of a thick wall) by the offset.
+    let covers_half = {
+        let mut bins = [false; 36];
+        for (_, _, r) in &pts {
+            bins[super::azimuth_bin(r, &bu, &bv)] = true;
         }
-        sol = ata.cholesky()?.solve(&atb);
-        let res: Vec<f64> = pts.iter().map(|&(d, rho, _)| rho - (sol.x - sol.y * d + sol.z * d * d)).collect();
-        let used: Vec<f64> = res.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
-        rms = (used.iter().map(|e| e * e).sum::<f64>() / used.len().max(1) as f64).sqrt();
-        if pass < 2 {
-            let floor = 3.0 * sensor.sigma(z);
-            for (k, e) in keep.iter_mut().zip(&res) {
-                *k = e.abs() <= (2.5 * rms).max(floor);
-            }
-        }
-    }
+        super::covered_deg(&bins) >= 180.0
+    };
+    let floor = 3.0 * sensor.sigma(z);
+    // Kept only where it is an oval and an offset, not another shape: each within 3 % of the radius.
+    let plausible = |f: &ContourSolve| {
+        f.sol[3].hypot(f.sol[4]) <= 0.03 * edge_radius && f.sol[5].hypot(f.sol[6]) <= 0.03 * edge_radius
+    };
+    let own = (lip.is_none() && covers_half).then(|| solve_contour(&pts, true, &bu, &bv, floor)).flatten();
+    let (own_oval, ContourSolve { sol, ata, keep, rms }) = match own.filter(plausible) {
+        Some(f) => (true, f),
+        None => (false, solve_contour(&pts, false, &bu, &bv, floor)?),
+    };
     let n = keep.iter().filter(|k| **k).count();
     if n < 30 {
         return None;
@@ -381,16 +389,18 @@ pub fn fit_contour(
         bins[super::azimuth_bin(r, &bu, &bv)] = true;
     }
     let cov = ata.try_inverse()? * (rms * rms);
-    let b = sol.y;
+    let b = sol[1];
     // tan α(d1) = b − 2 c d1; its variance from the fit's covariance (b and c).
-    let slope = b - 2.0 * sol.z * d1;
+    let slope = b - 2.0 * sol[2] * d1;
     let var = cov[(1, 1)] + 4.0 * d1 * d1 * cov[(2, 2)] - 4.0 * d1 * cov[(1, 2)];
     Some(ContourFit {
-        radius_at_exit: sol.x,
+        radius_at_exit: sol[0],
         radius_sigma: cov[(0, 0)].max(0.0).sqrt(),
         half_angle_deg: b.atan().to_degrees(),
         half_angle_sigma_deg: (cov[(1, 1)].max(0.0).sqrt() / (1.0 + b * b)).to_degrees(),
-        curvature: sol.z,
+        curvature: sol[2],
+        oval: if own_oval { [sol[3], sol[4]] } else { [0.0, 0.0] },
+        centre_shift: if own_oval { bu * sol[5] + bv * sol[6] } else { Vector3::zeros() },
         deep_half_angle_deg: [slope.atan().to_degrees(), (var.max(0.0).sqrt() / (1.0 + slope * slope)).to_degrees()],
         depth_range: [d0, d1],
         points: n,
@@ -398,6 +408,67 @@ pub fn fit_contour(
         rms,
         coverage_deg: super::covered_deg(&bins),
     })
+}
+
+/// A contour fit's solution (ρ₀, tan α, c, oval cos 2θ, sin 2θ, centre cos θ, sin θ), its normal matrix, the points
+/// kept and their RMS.
+struct ContourSolve {
+    sol: SVector<f64, 7>,
+    ata: SMatrix<f64, 7, 7>,
+    keep: Vec<bool>,
+    rms: f64,
+}
+
+/// Least squares of ρ(d, θ) over `pts` (depth, radius, radial vector) in three passes, points beyond 2.5 RMS (at
+/// least `floor`) dropped after each of the first two; the oval and centre terms only when `own_oval`.
+fn solve_contour(
+    pts: &[(f64, f64, Vector3<f64>)],
+    own_oval: bool,
+    bu: &Vector3<f64>,
+    bv: &Vector3<f64>,
+    floor: f64,
+) -> Option<ContourSolve> {
+    let on = if own_oval { 1.0 } else { 0.0 };
+    let row = |d: f64, r: &Vector3<f64>| {
+        let th = r.dot(bv).atan2(r.dot(bu));
+        SVector::<f64, 7>::from([
+            1.0,
+            -d,
+            d * d,
+            on * (2.0 * th).cos(),
+            on * (2.0 * th).sin(),
+            on * th.cos(),
+            on * th.sin(),
+        ])
+    };
+    let mut keep = vec![true; pts.len()];
+    let mut sol = SVector::<f64, 7>::zeros();
+    let mut ata = SMatrix::<f64, 7, 7>::zeros();
+    let mut rms = 0.0;
+    for pass in 0..3 {
+        ata.fill(0.0);
+        let mut atb = SVector::<f64, 7>::zeros();
+        for ((d, rho, r), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
+            let row = row(*d, r);
+            ata += row * row.transpose();
+            atb += row * *rho;
+        }
+        if !own_oval {
+            for k in 3..7 {
+                ata[(k, k)] += 1.0;
+            }
+        }
+        sol = ata.cholesky()?.solve(&atb);
+        let res: Vec<f64> = pts.iter().map(|(d, rho, r)| rho - row(*d, r).dot(&sol)).collect();
+        let used: Vec<f64> = res.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
+        rms = (used.iter().map(|e| e * e).sum::<f64>() / used.len().max(1) as f64).sqrt();
+        if pass < 2 {
+            for (k, e) in keep.iter_mut().zip(&res) {
+                *k = e.abs() <= (2.5 * rms).max(floor);
+            }
+        }
+    }
+    Some(ContourSolve { sol, ata, keep, rms })
 }
 
 /// The wall at the exit from the lip's edges and the contour, falling back to the model's thickness and exit

@@ -362,10 +362,15 @@ pub fn verify(
     if let Some(f) = &lip_fit {
         c = f.centre;
     }
-    let lip_pts = measure::lip_points(edges, &lip, &c, &n, sensor);
-    let (mut outer, mut inner) = measure::lip_radii(&lip_pts);
-    let lip_offset_m = measure::lip_offsets(&lip_pts, &n, lip_fit.as_ref());
     let contour = measure::fit_contour(view, &c, &n, r_edge, sensor, lip_fit.as_ref());
+    // Without the lip's fit, the contour's own centre and oval (when it fitted them): the edges are compared with
+    // it as a circle's about its centre.
+    if let Some(k) = &contour {
+        c += k.centre_shift;
+    }
+    let lip_pts = measure::lip_points(edges, &lip, &c, &n, sensor);
+    let lip_offset_m = measure::lip_offsets(&lip_pts, &n, lip_fit.as_ref());
+    let (mut outer, mut inner) = measure::lip_radii(&lip_pts, &n, contour.map_or([0.0; 2], |k| k.oval));
     let wall = measure::wall(&mut outer, &mut inner, contour, r_edge, prior, pix, lip_fit.as_ref());
     let r_in = wall.inner_radius;
 
