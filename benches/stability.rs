@@ -7,7 +7,7 @@ use std::hint::black_box;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nozzle_grasp::models;
 use nozzle_grasp::score::{
-    FingerShape, Fingertip, PinchParams, PinchScorer, ScoreOptions, StiffnessOverride, evaluate_pinch,
+    FingerShape, Fingertip, PinchParams, PinchScorer, ScoreOptions, StiffnessOverride, eig, evaluate_pinch,
 };
 use rayon::prelude::*;
 
@@ -47,6 +47,19 @@ fn bench(c: &mut Criterion) {
     g.bench_function("full_report", |b| {
         b.iter(|| evaluate_pinch(&target.mass, black_box(&site), black_box(&p), &ScoreOptions::default()).unwrap())
     });
+    g.finish();
+
+    // The solver alone on this pinch's pencil: the reduction L⁻¹ K L⁻ᵀ, Householder, then the eigenvalues.
+    let k = at.stiffness(&p).unwrap();
+    let reduced = at.metric().reduce(&k).data.0;
+    let (d, e) = eig::tridiagonalize(&reduced);
+    let mut g = c.benchmark_group("eig6");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("reduce", |b| b.iter(|| at.metric().reduce(black_box(&k))));
+    g.bench_function("tridiagonalize", |b| b.iter(|| eig::tridiagonalize(black_box(&reduced))));
+    g.bench_function("ql_all_six", |b| b.iter(|| eig::tridiagonal_eigenvalues(black_box(d), black_box(e))));
+    g.bench_function("laguerre_min", |b| b.iter(|| eig::tridiagonal_min_eigenvalue(black_box(d), black_box(e))));
+    g.bench_function("cholesky", |b| b.iter(|| eig::is_positive_definite6(black_box(&reduced))));
     g.finish();
 
     // 100k candidates around the rim: 1000 sites (azimuth × depth) × 100 yaw angles.

@@ -181,11 +181,115 @@ pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; N], EigenError> {
     Ok(w)
 }
 
-/// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read).
+/// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read): the tridiagonal form's, by
+/// [`tridiagonal_min_eigenvalue`], without the other five.
 pub fn sym6_min_eigenvalue(a: &Mat6) -> Result<f64, EigenError> {
     finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
-    Ok(tridiagonal_eigenvalues(d, e)?.into_iter().fold(f64::INFINITY, f64::min))
+    tridiagonal_min_eigenvalue(d, e)
+}
+
+/// The smallest eigenvalue of a symmetric tridiagonal matrix (as from [`tridiagonalize`]) by Laguerre's method on
+/// its characteristic polynomial p(x) = det(T − xI), from zero when T is positive definite, else from below the
+/// Gershgorin bound.
+///
+/// p is evaluated as the product of the LDLᵀ pivots q_i = d_i − x − e²_{i−1}/q_{i−1} (the Sturm sequence, which does
+/// not overflow on widely spread spectra), with their first and second derivatives by the same recurrence, giving
+/// G = (ln p)′ and H = −(ln p)″. Below every root all pivots are positive and Laguerre's iterates rise
+/// monotonically to the smallest root, cubically once near it. In floating point an iterate can pass it (a pivot
+/// ≤ 0): that point becomes an upper bound, and a later step that would reach it is replaced by the midpoint. A
+/// step, or a bracket, below 4 ulp of the spectrum's scale ends the iteration. A run that does not settle in 40
+/// steps falls back to the full QL solve, so the answer always agrees with [`tridiagonal_eigenvalues`] to rounding.
+pub fn tridiagonal_min_eigenvalue(d: [f64; N], e: [f64; N]) -> Result<f64, EigenError> {
+    if !(d.iter().chain(&e).all(|x| x.is_finite())) {
+        return Err(EigenError::NonFinite);
+    }
+    match laguerre_min(&d, &e) {
+        Some(x) => Ok(x),
+        None => Ok(tridiagonal_eigenvalues(d, e)?.into_iter().fold(f64::INFINITY, f64::min)),
+    }
+}
+
+/// G = (ln p)′ and H = −(ln p)″ of p(x) = det(T − xI) at x from the pivots and their derivatives, or `None` when a
+/// pivot is ≤ 0 (x is above the smallest eigenvalue: a Sturm count ≥ 1).
+fn laguerre_terms(d: &[f64; N], e: &[f64; N], x: f64) -> Option<(f64, f64)> {
+    let (mut q, mut q1, mut q2) = (d[0] - x, -1.0f64, 0.0f64);
+    if q.is_nan() || q <= 0.0 {
+        return None;
+    }
+    let mut inv = 1.0 / q;
+    let (mut g, mut h) = (q1 * inv, q1 * q1 * inv * inv);
+    for i in 1..N {
+        let r = e[i - 1] * e[i - 1] * inv;
+        let nq = d[i] - x - r;
+        if nq.is_nan() || nq <= 0.0 {
+            return None;
+        }
+        (q1, q2) = (-1.0 + r * q1 * inv, r * inv * (q2 - 2.0 * q1 * q1 * inv));
+        q = nq;
+        inv = 1.0 / q;
+        let a = q1 * inv;
+        g += a;
+        h += a * a - q2 * inv;
+    }
+    Some((g, h))
+}
+
+/// [`tridiagonal_min_eigenvalue`]'s iteration (finite input): Laguerre steps from a lower bound `lo`, safeguarded by
+/// an upper bound `hi` (a point with a non-positive pivot): a step that reaches `hi` is replaced by the midpoint.
+/// `None` when it does not settle in 40 steps.
+fn laguerre_min(d: &[f64; N], e: &[f64; N]) -> Option<f64> {
+    let off = |i: usize| if i == 0 { 0.0 } else { e[i - 1].abs() } + if i < N - 1 { e[i].abs() } else { 0.0 };
+    let (mut lo, mut scale) = (f64::INFINITY, 0.0f64);
+    for i in 0..N {
+        lo = lo.min(d[i] - off(i));
+        scale = scale.max(d[i].abs() + off(i));
+    }
+    if scale == 0.0 {
+        return Some(0.0);
+    }
+    let tol = 4.0 * f64::EPSILON * scale;
+    // From zero when T is positive definite (a stable grasp: Laguerre is then a few steps from λ_min, the other
+    // roots far above), else from strictly below the Gershgorin bound (which a diagonal matrix attains).
+    let mut hi = f64::INFINITY;
+    let mut terms = match laguerre_terms(d, e, 0.0) {
+        Some(t) if lo < 0.0 => {
+            lo = 0.0;
+            t
+        }
+        other => {
+            if other.is_none() {
+                hi = 0.0;
+            }
+            lo -= 0.01 * scale;
+            laguerre_terms(d, e, lo)?
+        }
+    };
+    let n = N as f64;
+    for _ in 0..40 {
+        let (g, h) = terms;
+        // g < 0 below every root; the denominator of the larger magnitude takes the step up.
+        let disc = ((n - 1.0) * (n * h - g * g)).max(0.0).sqrt();
+        let step = -n / (g - disc);
+        if !(step.is_finite() && step >= 0.0) {
+            return None;
+        }
+        if step <= tol {
+            return Some(lo + step);
+        }
+        let mut x = lo + step;
+        if x >= hi {
+            x = 0.5 * (lo + hi);
+        }
+        match laguerre_terms(d, e, x) {
+            Some(t) => (lo, terms) = (x, t),
+            None => hi = x,
+        }
+        if hi - lo <= tol {
+            return Some(0.5 * (lo + hi));
+        }
+    }
+    None
 }
 
 /// In-place Cholesky factorisation of a symmetric 6×6 matrix (lower triangle read, lower factor written).
@@ -261,6 +365,44 @@ mod tests {
             }
             check(&a);
         }
+    }
+
+    #[test]
+    fn laguerre_settles_on_its_own_and_agrees_with_ql() {
+        // Random matrices over eleven decades and stiffness-like pencils (translations 1e7, rotations O(1)):
+        // the λ_min-only path seldom needs its fallback, and is as accurate as the full solve.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut settled, mut total) = (0, 0);
+        for k in 0..3000 {
+            let a: Mat6 = if k % 2 == 0 {
+                let scale = 10f64.powf(rng.random_range(-3.0..8.0));
+                let mut a = [[0.0; 6]; 6];
+                for i in 0..6 {
+                    for j in 0..=i {
+                        a[i][j] = rng.random_range(-1.0..1.0) * scale;
+                        a[j][i] = a[i][j];
+                    }
+                }
+                a
+            } else {
+                let q = nalgebra::Matrix6::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+                let w = nalgebra::Vector6::from_fn(|i, _| {
+                    if i < 3 { rng.random_range(1e6..5e7) } else { rng.random_range(-1.0..6.0) }
+                });
+                let m = q * Matrix6::from_diagonal(&w) * q.transpose();
+                std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+            };
+            let (d, e) = tridiagonalize(&reversed(&a));
+            let ql = tridiagonal_eigenvalues(d, e).unwrap().into_iter().fold(f64::INFINITY, f64::min);
+            let scale = d.iter().chain(&e).fold(0.0f64, |m, x| m.max(x.abs()));
+            total += 1;
+            if let Some(x) = laguerre_min(&d, &e) {
+                settled += 1;
+                assert!((x - ql).abs() <= 1e-12 * scale, "Laguerre {x} vs QL {ql} (scale {scale})");
+            }
+            assert!((tridiagonal_min_eigenvalue(d, e).unwrap() - ql).abs() <= 1e-12 * scale);
+        }
+        assert!(settled * 100 >= total * 99, "{settled} of {total} settled");
     }
 
     #[test]

@@ -215,6 +215,11 @@ fn pinch_rotation(site: &WallSite) -> Matrix3<f64> {
 }
 
 impl SiteScorer {
+    /// The site's metric (M's Cholesky reduction about the site), for callers that reduce K_o themselves.
+    pub fn metric(&self) -> &Metric {
+        &self.metric
+    }
+
     /// K_o of the pinch in the pinch frame about the mid-wall point. Spherical tips use the closed form below;
     /// other tips go through the general contact model (planar pads are refused here: their rigid modes need the
     /// constrained problem of [`evaluate_pinch`]).

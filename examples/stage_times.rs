@@ -1,0 +1,27 @@
+//! Per-stage times of the planner on one file, warm (the median of N runs in one process), for finding where a
+//! frame's time goes: `cargo run --release --example stage_times -- data/star24c-lab-depth.png star24c 30`.
+
+use nozzle_grasp::cloud::io;
+use nozzle_grasp::gripper::Gripper;
+use nozzle_grasp::plan::{PlanConfig, plan};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let (file, target) = (args.get(1).ok_or("usage: stage_times FILE TARGET [RUNS]")?, args.get(2).ok_or("TARGET")?);
+    let runs: usize = args.get(3).map_or(Ok(30), |s| s.parse())?;
+    let cloud = io::read(std::path::Path::new(file), None)?;
+    let cfg = PlanConfig::new(nozzle_grasp::models::target(target)?, Gripper::load("robotiq-2f85")?);
+    let mut rows = Vec::new();
+    for _ in 0..runs {
+        let p = plan(&cloud, &cfg)?;
+        let t = p.timing_ms;
+        rows.push([t.filter, t.segment, t.candidates, t.score, t.select, t.geometry, t.total]);
+    }
+    let names = ["filter", "segment", "candidates", "score", "select", "geometry", "total"];
+    for (k, name) in names.iter().enumerate() {
+        let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+        v.sort_by(f64::total_cmp);
+        println!("{name:>10}: median {:6.2} ms  (min {:6.2}, max {:6.2})", v[v.len() / 2], v[0], v[v.len() - 1]);
+    }
+    Ok(())
+}
