@@ -29,35 +29,53 @@ pub fn cluster(features: &[Feature], k: usize) -> Vec<usize> {
     if features.is_empty() || k <= 1 {
         return vec![0; features.len()];
     }
-    let rows: Vec<f64> = features
+    // Candidates that differ only in insertion depth share a feature: k-means runs on the distinct ones (a third
+    // of the work for three depths), each label then given to every copy.
+    let mut index = std::collections::HashMap::new();
+    let mut rows: Vec<f64> = Vec::new();
+    let of: Vec<usize> = features
         .iter()
-        .flat_map(|f| {
+        .map(|f| {
             let a = f.approach * APPROACH_WEIGHT;
-            [f.azimuth.cos(), f.azimuth.sin(), a.x, a.y, a.z]
+            let row = [f.azimuth.cos(), f.azimuth.sin(), a.x, a.y, a.z];
+            *index.entry(row.map(f64::to_bits)).or_insert_with(|| {
+                rows.extend_from_slice(&row);
+                rows.len() / 5 - 1
+            })
         })
         .collect();
-    let x = Array2::from_shape_vec((features.len(), 5), rows).expect("5 columns per feature");
+    let distinct = rows.len() / 5;
+    if distinct <= k {
+        // Fewer distinct places than clusters: each is its own.
+        return relabel(&of, distinct);
+    }
+    let x = Array2::from_shape_vec((distinct, 5), rows).expect("5 columns per feature");
     let data = DatasetBase::from(x.clone());
     match KMeans::params(k).n_runs(4).max_n_iterations(100).tolerance(1e-6).fit(&data) {
         Ok(model) => {
-            let labels = model.predict(&x);
-            // Relabel by first appearance so labels do not depend on k-means' internal order.
-            let mut map = vec![usize::MAX; k];
-            let mut next = 0;
-            labels
-                .iter()
-                .map(|&l| {
-                    if map[l] == usize::MAX {
-                        map[l] = next;
-                        next += 1;
-                    }
-                    map[l]
-                })
-                .collect()
+            let by_row = model.predict(&x);
+            let labels: Vec<usize> = of.iter().map(|&r| by_row[r]).collect();
+            relabel(&labels, k)
         }
         // k-means fails only on degenerate input (fewer distinct points than k): one cluster then.
         Err(_) => vec![0; features.len()],
     }
+}
+
+/// Labels renumbered by first appearance, so that they do not depend on k-means' internal order.
+fn relabel(labels: &[usize], k: usize) -> Vec<usize> {
+    let mut map = vec![usize::MAX; k];
+    let mut next = 0;
+    labels
+        .iter()
+        .map(|&l| {
+            if map[l] == usize::MAX {
+                map[l] = next;
+                next += 1;
+            }
+            map[l]
+        })
+        .collect()
 }
 
 #[cfg(test)]

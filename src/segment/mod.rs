@@ -270,7 +270,8 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
     use rayon::prelude::*;
     let (img, w, h) = organized(cloud);
     let jump = 0.03f32;
-    let sensor = Sensor::of(cloud);
+    // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
+    let sigma_1m = Sensor::of(cloud).sigma(1.0) as f32;
     // Rows in parallel, collected in row order (the same list as a serial scan).
     let row = |v: usize| {
         let mut out = Vec::new();
@@ -280,12 +281,11 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
                 continue;
             }
             // The jump must stand out of the depth noise at this depth (5 σ).
-            let sigma = sensor.sigma(p[2] as f64) as f32;
+            let thresh = (jump * p[2]).max(5.0 * sigma_1m * p[2] * p[2]);
             for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
                 let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
                 // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
                 let q1 = img[(v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize];
-                let thresh = (jump * p[2]).max(5.0 * sigma);
                 let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
                 if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
                     continue;
