@@ -21,7 +21,7 @@ use crate::grasp::{Candidate, CandidateParams, ContactPoint, candidates, rim_fra
 use crate::gripper::Gripper;
 use crate::models::Target;
 use crate::reachability::{Reachability, Setup, grasp_reachability};
-use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, evaluate_pinch};
+use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, ism::spectrum, pinch_grasp};
 use crate::segment::{self, NoRim, Rim, RimPrior};
 use crate::select::{self, Feature};
 
@@ -850,9 +850,12 @@ impl<'a> Scoring<'a> {
             hoop_radius_source: source,
         };
         if self.planar {
-            let s = evaluate_pinch(&self.target.mass, &c.site, &p, &ScoreOptions::default())?;
+            // The λ alone (the full analysis's softest mode and per-contact report are not reported here).
+            let grasp = pinch_grasp(&self.target.mass, &c.site, &p)?;
+            let s = spectrum(&grasp, &ScoreOptions::default())?;
             let l = s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect();
-            Ok(report(s.lambda_min, l, s.class, s.softest_mode_hz, "planar line-contact limit"))
+            let hz = (s.class == StabilityClass::Stable).then(|| s.lambda_min.sqrt() / std::f64::consts::TAU);
+            Ok(report(s.lambda_min, l, s.class, hz, "planar line-contact limit"))
         } else {
             let site = crate::models::WallSite { hoop_radius, ..c.site };
             let l = self.scorer.at(&site)?.eigenvalues(&p)?;
@@ -989,10 +992,14 @@ impl Run<'_> {
                 approach: frame.rotation.inverse() * (cands[s.index].tcp.rotation * Vector3::z()),
             })
             .collect();
-        let labels = select::cluster(&features, select::cluster_count(self.rim.arc_coverage_deg, alive.len()));
-        self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
         let (g, wall) = (&self.cfg.gripper, target.nozzle.wall_thickness);
-        let obstacles = Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision);
+        // Clustering and the obstacles (the cloud's cut and the nozzle mesh's BVH) are independent: one per core.
+        let k = select::cluster_count(self.rim.arc_coverage_deg, alive.len());
+        let (labels, obstacles) = rayon::join(
+            || select::cluster(&features, k),
+            || Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision),
+        );
+        self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
         let mut chosen = Vec::new();
         for cl in 0..self.counts.clusters {
             let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();

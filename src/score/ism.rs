@@ -390,19 +390,8 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     let nonconservative = rel(circulatory.norm());
     let imbalance_asymmetry = rel((k_o - k_o.transpose() - circulatory).norm());
 
-    let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
-    for s in &stiff {
-        add_contact(&mut k_com, s, &com);
-    }
-    let k_s = (k_com + k_com.transpose()) * 0.5;
-    let m_com = grasp.body.spatial_matrix(&com);
-
-    // Rigid rotation directions (planar pads) become constraints: restrict to their complement. A pure rotation
-    // constraint reads the same about any point.
-    let rigid: Vec<Vector6<f64>> = stiff
-        .iter()
-        .flat_map(|s| s.rigid_rotations.iter().map(|d| Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z)))
-        .collect();
+    let (k_s, m_com) = pencil_about_com(grasp, &stiff);
+    let rigid = rigid_directions(&stiff);
     let (q, n_rigid) = constraint_complement(&rigid);
     let kq = q.transpose() * DMatrix::from_column_slice(6, 6, k_s.as_slice()) * &q;
     let mq = q.transpose() * DMatrix::from_column_slice(6, 6, m_com.as_slice()) * &q;
@@ -467,6 +456,96 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
 }
 
 /// An orthonormal basis (6 × (6 − r)) of the complement of the span of `dirs`, and r, the span's rank.
+/// sym(K) (gravity and contacts) and M about the COM: the eigenproblem is solved there whatever the reference point.
+fn pencil_about_com(grasp: &Grasp, stiff: &[ContactStiffness]) -> (Matrix6<f64>, Matrix6<f64>) {
+    let com = grasp.body.com;
+    let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
+    for s in stiff {
+        add_contact(&mut k_com, s, &com);
+    }
+    ((k_com + k_com.transpose()) * 0.5, grasp.body.spatial_matrix(&com))
+}
+
+/// Rigid rotation directions (planar pads) as twists: they become constraints, and the eigenproblem is restricted
+/// to their complement. A pure rotation constraint reads the same about any point.
+fn rigid_directions(stiff: &[ContactStiffness]) -> Vec<Vector6<f64>> {
+    stiff.iter().flat_map(|s| s.rigid_rotations.iter().map(|d| Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z))).collect()
+}
+
+/// The λ of a grasp, and its class, without the rest of [`evaluate`] (the softest mode, the asymmetry measures, the
+/// per-contact report): the same pencil restricted to the same complement of the rigid directions, on fixed-size
+/// matrices and the [`eig`] solver. The complement of dimension d < 6 is padded to 6 with decoupled rows whose
+/// eigenvalue lies above the whole spectrum (twice a Gershgorin bound) and is then dropped. Same λ as
+/// [`evaluate`] to rounding; the planner scores every candidate with it.
+pub fn spectrum(grasp: &Grasp, opts: &ScoreOptions) -> Result<Spectrum, ScoreError> {
+    let Assembly { contacts: stiff, .. } = assemble(grasp)?;
+    let (k_s, m_com) = pencil_about_com(grasp, &stiff);
+    // Free directions: the three translations and the rotations off the rigid directions' span (the rule of
+    // `constraint_complement`, on the rotational 3×3 block where all of D Dᵀ lives).
+    let mut ddt = Matrix3::zeros();
+    for d in rigid_directions(&stiff) {
+        let w = Vector3::new(d[3], d[4], d[5]);
+        ddt += w * w.transpose();
+    }
+    let mut q = Matrix6::<f64>::zeros();
+    for i in 0..3 {
+        q[(i, i)] = 1.0;
+    }
+    let mut free = 3;
+    if ddt == Matrix3::zeros() {
+        for i in 3..6 {
+            q[(i, i)] = 1.0;
+        }
+        free = 6;
+    } else {
+        let se = SymmetricEigen::new(ddt);
+        let top = se.eigenvalues.iter().fold(0.0f64, |m, x| m.max(*x));
+        for i in 0..3 {
+            if se.eigenvalues[i] <= 1e-9 * top {
+                let v = se.eigenvectors.column(i);
+                for r in 0..3 {
+                    q[(3 + r, free)] = v[r];
+                }
+                free += 1;
+            }
+        }
+    }
+    let n_rigid = 6 - free;
+    let kq = q.transpose() * k_s * q;
+    let mut mq = q.transpose() * m_com * q;
+    for i in free..6 {
+        mq[(i, i)] = 1.0;
+    }
+    let l_inv = mq
+        .cholesky()
+        .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?
+        .l()
+        .try_inverse()
+        .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
+    let a = l_inv * kq * l_inv.transpose();
+    let mut a = (a + a.transpose()) * 0.5;
+    let bound = (0..free).map(|i| (0..free).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0f64, f64::max);
+    for i in free..6 {
+        a[(i, i)] = 2.0 * bound + 1.0;
+    }
+    let all = eig::sym6_eigenvalues(&a.data.0)?;
+    let mut eigenvalues: Vec<f64> = all[..free].to_vec();
+    eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
+    let class = classify(&eigenvalues, opts.marginal_tolerance)?;
+    Ok(Spectrum { lambda_min: eigenvalues[0], eigenvalues, class })
+}
+
+/// A grasp's λ and class ([`spectrum`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spectrum {
+    /// λ ascending (s⁻²); +∞ for each rigid (constrained) direction.
+    pub eigenvalues: Vec<f64>,
+    /// The smallest λ (s⁻²).
+    pub lambda_min: f64,
+    /// Stable, marginal or unstable ([`classify`]).
+    pub class: StabilityClass,
+}
+
 fn constraint_complement(dirs: &[Vector6<f64>]) -> (DMatrix<f64>, usize) {
     if dirs.is_empty() {
         return (DMatrix::identity(6, 6), 0);

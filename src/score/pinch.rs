@@ -341,6 +341,46 @@ mod tests {
     }
 
     #[test]
+    fn spectrum_gives_evaluate_s_eigenvalues_for_pads_and_spheres() {
+        // The planner's fast path (fixed-size, padded complement) against the full analysis: the default 2F-85 flat
+        // pads (two rigid directions) and spherical tips (none), around the rim, at several depths, ψ and forces.
+        let g = crate::gripper::Gripper::load("robotiq-2f85").unwrap();
+        let al = models::material("aluminium").unwrap();
+        let opts = ScoreOptions::default();
+        let mut checked = 0;
+        for name in ["star13b", "star24c", "star48b"] {
+            let target = models::target(name).unwrap();
+            for (k, (depth, az)) in [(0.005, 0.0), (0.012, 1.1), (0.02, 2.9), (0.03, 4.4)].into_iter().enumerate() {
+                let site = target.wall_site(depth, az);
+                for psi in [-0.5, 0.0, 0.3] {
+                    for finger in [g.fingertip(), params(0.01, 0.1, 0.002, 1.0, 0.0, al).finger] {
+                        let p = PinchParams {
+                            hoop_radius: site.hoop_radius,
+                            wall_thickness: target.nozzle.wall_thickness,
+                            force: 60.0 + 50.0 * k as f64,
+                            psi,
+                            finger,
+                            wall_material: target.nozzle.material,
+                        };
+                        let grasp = pinch_grasp(&target.mass, &site, &p).unwrap();
+                        let full = ism::evaluate(&grasp, &opts).unwrap();
+                        let fast = ism::spectrum(&grasp, &opts).unwrap();
+                        assert_eq!(fast.class, full.class);
+                        assert_eq!(fast.eigenvalues.len(), full.eigenvalues.len());
+                        let scale =
+                            full.eigenvalues.iter().filter(|x| x.is_finite()).fold(0.0f64, |m, x| m.max(x.abs()));
+                        for (a, b) in fast.eigenvalues.iter().zip(&full.eigenvalues) {
+                            assert!(a == b || (a - b).abs() <= 1e-12 * scale, "{name} {a} vs {b} (scale {scale})");
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 72);
+    }
+
+    #[test]
     fn closed_form_sphere_stiffness_equals_the_general_contact_model() {
         let al = models::material("aluminium").unwrap();
         let pla = models::material("pla").unwrap();
