@@ -17,6 +17,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = p.timing_ms;
         rows.push([t.filter, t.segment, t.candidates, t.score, t.select, t.geometry, t.total]);
     }
+    // The organized path's first step on its own: depth-edge points of the whole image.
+    let mut edges = Vec::new();
+    for _ in 0..runs {
+        let t = std::time::Instant::now();
+        std::hint::black_box(nozzle_grasp::segment::edge_points(&cloud));
+        edges.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    edges.sort_by(f64::total_cmp);
+    println!("{:>10}: median {:6.2} ms  (min {:6.2}, max {:6.2})", "edges", edges[runs / 2], edges[0], edges[runs - 1]);
     let names = ["filter", "segment", "candidates", "score", "select", "geometry", "total"];
     for (k, name) in names.iter().enumerate() {
         let mut v: Vec<f64> = rows.iter().map(|r| r[k]).collect();

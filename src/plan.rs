@@ -1121,10 +1121,12 @@ fn grasp_report(c: &Candidate, s: &Scored, rank: usize, cluster: usize, cfg: &Pl
 fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> {
     let to_target = rim_frame(rim).inverse();
     let r = target.nozzle.exit_radius;
+    // Only the pixels that can see the region (a sphere about the rim's centre that holds it).
+    let reach = ((r + 0.06f64).powi(2) + 0.08f64.powi(2)).sqrt() + 0.01;
+    let rows = cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach));
     let mut c = PointCloud::from_positions(
-        cloud
-            .positions
-            .par_iter()
+        rows.par_iter()
+            .flat_map_iter(|row| row.iter())
             .copied()
             .filter(|p| {
                 if !is_finite(p) {

@@ -45,7 +45,48 @@ pub struct Intrinsics {
     pub height: usize,
 }
 
+/// A box in normalised image coordinates, [x/z min, y/z min, x/z max, y/z max], from the camera centre.
+pub type ViewBox = [f64; 4];
+
+/// The [`ViewBox`] that holds a sphere (centre, radius in m, camera frame), or `None` when the sphere reaches the
+/// camera's plane (z ≤ 1 mm: no box bounds it).
+pub fn sphere_view_box(centre: [f64; 3], radius: f64) -> Option<ViewBox> {
+    let (z_lo, z_hi) = (centre[2] - radius, centre[2] + radius);
+    if z_lo <= 1e-3 {
+        return None;
+    }
+    let range = |c: f64| {
+        let q = [(c - radius) / z_lo, (c - radius) / z_hi, (c + radius) / z_lo, (c + radius) / z_hi];
+        (q.iter().copied().fold(f64::INFINITY, f64::min), q.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    };
+    let ((x0, x1), (y0, y1)) = (range(centre[0]), range(centre[1]));
+    Some([x0, y0, x1, y1])
+}
+
 impl PointCloud {
+    /// The rows of pixels, as slices of `positions`, whose rays lie in `bb` (two pixels of margin on every side, for rounding and
+    /// a reader's deprojection):
+    /// the only points that can be seen inside it. For an organized cloud with intrinsics of its size and the
+    /// camera at the origin; otherwise (or for `None`, an unbounded box) one slice of every point. In either case
+    /// the points come in storage order, so a filter over them gives the same list as over all points.
+    pub fn rows_in_view(&self, bb: Option<ViewBox>) -> Vec<&[[f32; 3]]> {
+        let all = vec![&self.positions[..]];
+        let (Some(bb), Some((w, h)), Some(i)) = (bb, self.organized, self.intrinsics) else { return all };
+        if i.width != w || i.height != h || self.viewpoint != [0.0; 3] || self.positions.len() != w * h {
+            return all;
+        }
+        if !bb.iter().all(|x| x.is_finite()) {
+            return all;
+        }
+        let clamp = |x: f64, n: usize| x.clamp(0.0, n as f64) as usize;
+        let (u0, u1) = (clamp((i.fx * bb[0] + i.cx).floor() - 2.0, w), clamp((i.fx * bb[2] + i.cx).ceil() + 3.0, w));
+        let (v0, v1) = (clamp((i.fy * bb[1] + i.cy).floor() - 2.0, h), clamp((i.fy * bb[3] + i.cy).ceil() + 3.0, h));
+        if u0 >= u1 {
+            return Vec::new();
+        }
+        (v0..v1).map(|v| &self.positions[v * w + u0..v * w + u1]).collect()
+    }
+
     /// An unorganized cloud from positions, viewpoint at the origin.
     pub fn from_positions(positions: Vec<[f32; 3]>) -> Self {
         Self { positions, ..Default::default() }

@@ -289,8 +289,20 @@ impl Obstacles {
             let above = (-depth).max(0.0);
             (across * across + above * above).sqrt() < band
         };
+        // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder).
+        let bound = (!candidates.is_empty())
+            .then(|| {
+                let half = reach.0.abs().max(reach.1.abs()) + 0.01;
+                crate::cloud::sphere_view_box(rim.center, half.hypot(reach.2 + 0.01) + 0.01)
+            })
+            .flatten();
+        let rows = cloud.rows_in_view(bound);
         let mut c = PointCloud::from_positions(
-            cloud.positions.par_iter().copied().filter(|p| is_finite(p) && !explained_or_out(p)).collect(),
+            rows.par_iter()
+                .flat_map_iter(|row| row.iter())
+                .copied()
+                .filter(|p| is_finite(p) && !explained_or_out(p))
+                .collect(),
         );
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);

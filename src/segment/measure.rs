@@ -6,7 +6,7 @@
 //! before that) inside the true boundary, as [`super::edge_points`] records; each edge point is moved by that many
 //! pixel footprints along the rim plane's radial direction before the radii are taken as medians.
 
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::Serialize;
 
 use super::{EdgePoint, Sensor};
@@ -375,10 +375,20 @@ pub fn fit_contour(
     let plausible = |f: &ContourSolve| {
         f.sol[3].hypot(f.sol[4]) <= 0.03 * edge_radius && f.sol[5].hypot(f.sol[6]) <= 0.03 * edge_radius
     };
-    let own = (lip.is_none() && covers_half).then(|| solve_contour(&pts, true, &bu, &bv, floor)).flatten();
+    // Each point's row (1, −d, d², cos 2θ, sin 2θ, cos θ, sin θ), once for both fits.
+    let rows: Vec<SVector<f64, 7>> = pts
+        .iter()
+        .map(|(d, _, r)| {
+            let th = r.dot(&bv).atan2(r.dot(&bu));
+            let (s1, c1) = th.sin_cos();
+            let (s2, c2) = (2.0 * s1 * c1, c1 * c1 - s1 * s1);
+            SVector::<f64, 7>::from([1.0, -d, d * d, c2, s2, c1, s1])
+        })
+        .collect();
+    let own = (lip.is_none() && covers_half).then(|| solve_contour(&pts, &rows, true, floor)).flatten();
     let (own_oval, ContourSolve { sol, ata, keep, rms }) = match own.filter(plausible) {
         Some(f) => (true, f),
-        None => (false, solve_contour(&pts, false, &bu, &bv, floor)?),
+        None => (false, solve_contour(&pts, &rows, false, floor)?),
     };
     let n = keep.iter().filter(|k| **k).count();
     if n < 30 {
@@ -423,24 +433,12 @@ struct ContourSolve {
 /// least `floor`) dropped after each of the first two; the oval and centre terms only when `own_oval`.
 fn solve_contour(
     pts: &[(f64, f64, Vector3<f64>)],
+    rows: &[SVector<f64, 7>],
     own_oval: bool,
-    bu: &Vector3<f64>,
-    bv: &Vector3<f64>,
     floor: f64,
 ) -> Option<ContourSolve> {
-    let on = if own_oval { 1.0 } else { 0.0 };
-    let row = |d: f64, r: &Vector3<f64>| {
-        let th = r.dot(bv).atan2(r.dot(bu));
-        SVector::<f64, 7>::from([
-            1.0,
-            -d,
-            d * d,
-            on * (2.0 * th).cos(),
-            on * (2.0 * th).sin(),
-            on * th.cos(),
-            on * th.sin(),
-        ])
-    };
+    let mask = SVector::<f64, 7>::from_fn(|k, _| if k < 3 || own_oval { 1.0 } else { 0.0 });
+    let row = |k: usize| rows[k].component_mul(&mask);
     let mut keep = vec![true; pts.len()];
     let mut sol = SVector::<f64, 7>::zeros();
     let mut ata = SMatrix::<f64, 7, 7>::zeros();
@@ -448,18 +446,27 @@ fn solve_contour(
     for pass in 0..3 {
         ata.fill(0.0);
         let mut atb = SVector::<f64, 7>::zeros();
-        for ((d, rho, r), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
-            let row = row(*d, r);
-            ata += row * row.transpose();
-            atb += row * *rho;
-        }
-        if !own_oval {
+        if own_oval {
+            for (k, ((_, rho, _), _)) in pts.iter().zip(&keep).enumerate().filter(|(_, (_, k))| **k) {
+                ata += rows[k] * rows[k].transpose();
+                atb += rows[k] * *rho;
+            }
+        } else {
+            // The 3×3 block alone (the rest of the rows are zero): unit diagonal below keeps the solve regular.
+            let (mut a3, mut b3) = (Matrix3::zeros(), Vector3::zeros());
+            for (k, ((_, rho, _), _)) in pts.iter().zip(&keep).enumerate().filter(|(_, (_, k))| **k) {
+                let r3 = rows[k].fixed_rows::<3>(0);
+                a3 += r3 * r3.transpose();
+                b3 += r3 * *rho;
+            }
+            ata.fixed_view_mut::<3, 3>(0, 0).copy_from(&a3);
+            atb.fixed_rows_mut::<3>(0).copy_from(&b3);
             for k in 3..7 {
-                ata[(k, k)] += 1.0;
+                ata[(k, k)] = 1.0;
             }
         }
         sol = ata.cholesky()?.solve(&atb);
-        let res: Vec<f64> = pts.iter().map(|(d, rho, r)| rho - row(*d, r).dot(&sol)).collect();
+        let res: Vec<f64> = pts.iter().enumerate().map(|(k, (_, rho, _))| rho - row(k).dot(&sol)).collect();
         let used: Vec<f64> = res.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
         rms = (used.iter().map(|e| e * e).sum::<f64>() / used.len().max(1) as f64).sqrt();
         if pass < 2 {

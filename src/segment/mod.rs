@@ -282,6 +282,12 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
             }
             // The jump must stand out of the depth noise at this depth (5 σ).
             let thresh = (jump * p[2]).max(5.0 * sigma_1m * p[2] * p[2]);
+            // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
+            let k = v * w + u;
+            let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
+            if inside(&img[k - 2]) && inside(&img[k + 2]) && inside(&img[k - 2 * w]) && inside(&img[k + 2 * w]) {
+                continue;
+            }
             for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
                 let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
                 // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).

@@ -197,9 +197,9 @@ impl<'a> View<'a> {
     pub(crate) fn points_near(&self, centre: &Vector3<f64>, radius: f64) -> impl Iterator<Item = Vector3<f64>> + '_ {
         let c = [centre.x as f32, centre.y as f32, centre.z as f32];
         let r2 = (radius * radius) as f32;
-        self.cloud
-            .positions
-            .iter()
+        let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
+        rows.into_iter()
+            .flatten()
             .filter(move |p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2) < r2)
             .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
     }
@@ -230,11 +230,11 @@ impl<'a> View<'a> {
         if !all {
             bb = [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY];
         }
+        let rows = self.cloud.rows_in_view(all.then_some(bb));
         let bb = bb.map(|x| x as f32);
         let e = self.eye.map(|x| x as f32);
-        self.cloud
-            .positions
-            .iter()
+        rows.into_iter()
+            .flatten()
             .filter(move |p| {
                 let z = p[2] - e.z;
                 if z.is_nan() || z <= 0.0 {
