@@ -198,6 +198,18 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
 /// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame, every radius
 /// moved by `radial_shift` (m; the fitted rim's radius less the model's, as the candidates are).
 pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize, radial_shift: f64) -> TriMesh {
+    nozzle_mesh_within(target, azimuths, rings, radial_shift, [f64::NEG_INFINITY, f64::INFINITY])
+}
+
+/// [`nozzle_mesh`] with only the bands between rings that reach into `depths` (m below the exit, [from, to]):
+/// the same triangles there, none beyond, where no box of the gripper can be (a BVH over fewer triangles).
+pub fn nozzle_mesh_within(
+    target: &Target,
+    azimuths: usize,
+    rings: usize,
+    radial_shift: f64,
+    depths: [f64; 2],
+) -> TriMesh {
     let n = &target.nozzle;
     let t = n.wall_thickness;
     let mut v: Vec<PVec> = Vec::new();
@@ -224,8 +236,9 @@ pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize, radial_shift:
         }
     };
     let per_face = rings as u32 + 1;
+    let depth = |i: u32| n.length * i as f64 / rings as f64;
     for face in 0..2 {
-        for i in 0..rings as u32 {
+        for i in (0..rings as u32).filter(|&i| depth(i + 1) >= depths[0] && depth(i) <= depths[1]) {
             quad(face * per_face + i, face * per_face + i + 1, &mut idx);
         }
     }
@@ -263,6 +276,9 @@ impl Obstacles {
                 }
             }
         }
+        // A sphere about the rim's centre (the target frame's origin) that holds the reach cylinder.
+        let bound_radius =
+            (!candidates.is_empty()).then(|| (reach.0.abs().max(reach.1.abs()) + 0.01).hypot(reach.2 + 0.01) + 0.01);
         let reachable = |q: &Point3<f64>| {
             candidates.is_empty()
                 || (q.z > reach.0 - 0.01 && q.z < reach.1 + 0.01 && q.xy().coords.norm() < reach.2 + 0.01)
@@ -271,7 +287,15 @@ impl Obstacles {
         let n = &target.nozzle;
         // Points the fitted wall explains (within its half-thickness plus 2 mm and 3 σ of the depth noise) are the
         // nozzle itself: the mesh stands for them, so noise on the wall under the pads is not a collision.
+        // The reach's bounding sphere about the rim centre, camera frame: a cheap f32 test before the transform.
+        let (sc, sr2) = match bound_radius {
+            Some(r) => (rim.center.map(|x| x as f32), (r * r) as f32),
+            None => ([0.0; 3], f32::INFINITY),
+        };
         let explained_or_out = |p: &[f32; 3]| {
+            if (p[0] - sc[0]).powi(2) + (p[1] - sc[1]).powi(2) + (p[2] - sc[2]).powi(2) > sr2 {
+                return true;
+            }
             let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             if !reachable(&q) {
                 return true;
@@ -290,12 +314,7 @@ impl Obstacles {
             (across * across + above * above).sqrt() < band
         };
         // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder).
-        let bound = (!candidates.is_empty())
-            .then(|| {
-                let half = reach.0.abs().max(reach.1.abs()) + 0.01;
-                crate::cloud::sphere_view_box(rim.center, half.hypot(reach.2 + 0.01) + 0.01)
-            })
-            .flatten();
+        let bound = bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r));
         let rows = cloud.rows_in_view(bound);
         let mut c = PointCloud::from_positions(
             rows.par_iter()
@@ -309,7 +328,12 @@ impl Obstacles {
         Self {
             points: c.positions,
             tree,
-            mesh: nozzle_mesh(target, 96, 24, radial_shift),
+            // Target z is minus the depth below the exit; every box lies within the reach's z range.
+            mesh: if candidates.is_empty() {
+                nozzle_mesh(target, 96, 24, radial_shift)
+            } else {
+                nozzle_mesh_within(target, 96, 24, radial_shift, [-reach.1 - 0.01, -reach.0 + 0.01])
+            },
             camera_to_target,
             params,
             sensor,
