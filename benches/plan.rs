@@ -1,12 +1,12 @@
 //! The planner end to end (issue 6 targets, 2 cores): `plan` on an 848×480 synthetic D435 frame of a STAR-24C at
 //! 0.75 m in front of a lab wall and floor (the shipped `data/star24c-lab` scene): ≤ 100 ms including reading for
-//! the unorganized ~400k-point PLY, ≤ 33 ms for the organized frame (the live path, 30 fps). Also one collision
-//! check, the planner's inner loop.
+//! the unorganized ~400k-point PLY, ≤ 33 ms for the organized frame (the live path, 30 fps; issue 14: ≤ 15 ms, and
+//! ≤ 5 ms with the rim tracked from the last frame).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nozzle_grasp::cloud::{PointCloud, io};
 use nozzle_grasp::gripper::Gripper;
-use nozzle_grasp::plan::{PlanConfig, plan};
+use nozzle_grasp::plan::{PlanConfig, RimHint, plan, plan_from};
 
 fn config() -> PlanConfig {
     PlanConfig::new(nozzle_grasp::models::target("star24c").unwrap(), Gripper::load("robotiq-2f85").unwrap())
@@ -24,6 +24,11 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("plan");
     g.sample_size(20);
     g.bench_function("organized 848x480 (in memory)", |b| b.iter(|| plan(&organized, &cfg).unwrap()));
+    // Tracking (live): the rim searched for around the last frame's (here the same frame's) first.
+    let hint = RimHint::of(&plan(&organized, &cfg).unwrap());
+    g.bench_function("organized 848x480, rim tracked", |b| {
+        b.iter(|| plan_from(&organized, &cfg, Some(&hint)).unwrap())
+    });
     g.bench_function("unorganized PLY, read + plan", |b| {
         b.iter(|| {
             let cloud = io::read(&ply, None).unwrap();

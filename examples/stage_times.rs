@@ -1,19 +1,22 @@
 //! Per-stage times of the planner on one file, warm (the median of N runs in one process), for finding where a
-//! frame's time goes: `cargo run --release --example stage_times -- data/star24c-lab-depth.png star24c 30`.
+//! frame's time goes: `cargo run --release --example stage_times -- data/star24c-lab-depth.png star24c 30 [tracked]`.
 
 use nozzle_grasp::cloud::io;
 use nozzle_grasp::gripper::Gripper;
-use nozzle_grasp::plan::{PlanConfig, plan};
+use nozzle_grasp::plan::{PlanConfig, RimHint, plan, plan_from};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let (file, target) = (args.get(1).ok_or("usage: stage_times FILE TARGET [RUNS]")?, args.get(2).ok_or("TARGET")?);
     let runs: usize = args.get(3).map_or(Ok(30), |s| s.parse())?;
+    // A fourth argument "tracked": each run seeded with the first run's rim (plan_from), as the live loop is.
+    let tracked = args.get(4).is_some_and(|s| s == "tracked");
     let cloud = io::read(std::path::Path::new(file), None)?;
     let cfg = PlanConfig::new(nozzle_grasp::models::target(target)?, Gripper::load("robotiq-2f85")?);
+    let hint = tracked.then(|| plan(&cloud, &cfg).map(|p| RimHint::of(&p))).transpose()?;
     let mut rows = Vec::new();
     for _ in 0..runs {
-        let p = plan(&cloud, &cfg)?;
+        let p = plan_from(&cloud, &cfg, hint.as_ref())?;
         let t = p.timing_ms;
         rows.push([t.filter, t.segment, t.candidates, t.score, t.select, t.geometry, t.total]);
     }

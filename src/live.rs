@@ -413,7 +413,7 @@ impl FrameOutcome<'_> {
             (Ok(p), Some((k, changed))) => {
                 let g = &p.grasps[k];
                 format!(
-                    "frame {n}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms",
+                    "frame {n}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms{}",
                     k + 1,
                     if changed { "(new)" } else { "(held)" },
                     g.pose.position[0] * 1e3,
@@ -421,7 +421,12 @@ impl FrameOutcome<'_> {
                     g.pose.position[2] * 1e3,
                     g.psi.to_degrees(),
                     g.stability.lambda_min,
-                    p.timing_ms.total
+                    p.timing_ms.total,
+                    match p.rim_search {
+                        crate::plan::RimSearchKind::Tracked => " (rim tracked)",
+                        crate::plan::RimSearchKind::Reacquired => " (rim lost, reacquired)",
+                        crate::plan::RimSearchKind::Full => "",
+                    }
                 )
             }
             (Ok(_), None) => format!("frame {n}: no grasp"),
@@ -437,6 +442,8 @@ pub struct RunOptions {
     pub frames: Option<usize>,
     /// Plan every N-th frame received (1: all).
     pub every: usize,
+    /// Seed each frame's rim search from the last frame's rim ([`crate::track::RimTracker`]).
+    pub track: bool,
 }
 
 /// What a [`run`] did.
@@ -452,6 +459,10 @@ pub struct RunSummary {
     pub dropped: u64,
     /// Median and 95th percentile of the plan time of frames with a grasp (ms).
     pub plan_ms: [f64; 2],
+    /// Frames with a grasp whose rim was tracked from the last frame's.
+    pub rim_tracked: usize,
+    /// Median and 95th percentile of their plan time (ms; NaN when none).
+    pub tracked_plan_ms: [f64; 2],
     /// Stopped by Ctrl-C.
     pub interrupted: bool,
 }
@@ -460,13 +471,16 @@ impl std::fmt::Display for RunSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} frames processed ({} received, {} dropped), grasp on {}; plan time median {:.1} ms, p95 {:.1} ms{}",
+            "{} frames processed ({} received, {} dropped), grasp on {}; plan time median {:.1} ms, p95 {:.1} ms; \
+             rim tracked on {}{}{}",
             self.processed,
             self.seen,
             self.dropped,
             self.with_grasp,
             self.plan_ms[0],
             self.plan_ms[1],
+            self.rim_tracked,
+            if self.rim_tracked > 0 { format!(" (median {:.1} ms)", self.tracked_plan_ms[0]) } else { String::new() },
             if self.interrupted { "; interrupted" } else { "" }
         )
     }
@@ -482,8 +496,10 @@ pub fn run(
     mut on_frame: impl FnMut(&FrameOutcome) -> bool,
 ) -> Result<RunSummary, LiveError> {
     let mut tracker = GraspTracker::default();
+    let mut rims = crate::track::RimTracker::default();
+    rims.disabled = !opts.track;
     let mut s = RunSummary::default();
-    let mut times = Vec::new();
+    let (mut times, mut tracked_times) = (Vec::new(), Vec::new());
     while opts.frames.is_none_or(|n| s.processed < n) {
         let Some(frame) = source.next_frame()? else { break };
         s.seen += 1;
@@ -491,11 +507,15 @@ pub fn run(
             continue;
         }
         s.processed += 1;
-        let result = crate::plan::plan(&frame.cloud, cfg);
+        let result = rims.plan(&frame.cloud, cfg);
         let tracked = result.as_ref().ok().and_then(|p| tracker.update(&p.grasps));
         if let Ok(p) = &result {
             s.with_grasp += 1;
             times.push(p.timing_ms.total);
+            if p.rim_search == crate::plan::RimSearchKind::Tracked {
+                s.rim_tracked += 1;
+                tracked_times.push(p.timing_ms.total);
+            }
         }
         if !on_frame(&FrameOutcome { frame: &frame, result: &result, tracked, dropped: source.dropped }) {
             break;
@@ -503,6 +523,8 @@ pub fn run(
     }
     let q = crate::stats::quantiles(times, &[0.5, 0.95]);
     s.plan_ms = [q[0], q[1]];
+    let q = crate::stats::quantiles(tracked_times, &[0.5, 0.95]);
+    s.tracked_plan_ms = [q[0], q[1]];
     s.dropped = source.dropped;
     s.interrupted = INTERRUPTED.load(Ordering::SeqCst);
     Ok(s)

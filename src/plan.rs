@@ -478,6 +478,8 @@ pub struct Plan {
     pub target_selection: TargetSelection,
     /// The fitted rim.
     pub rim: Rim,
+    /// How the rim was searched for: the whole frame, or around the last frame's rim ([`plan_from`]).
+    pub rim_search: RimSearchKind,
     /// Grasps, best first, one per cluster.
     pub grasps: Vec<GraspReport>,
     /// Per-stage counts.
@@ -557,6 +559,61 @@ fn most_confident<'t, 'r>(targets: &[&'t Target], found: &'r [Result<Rim, NoRim>
         .zip(found)
         .filter_map(|(t, r)| r.as_ref().ok().map(|r| (*t, r)))
         .reduce(|a, b| if better(b, a) { b } else { a })
+}
+
+/// Where to look for the rim first: the last frame's (tracking, [`plan_from`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RimHint {
+    /// The target whose rim it was.
+    pub target: String,
+    /// The rim's centre (m, camera frame).
+    pub center: [f64; 3],
+    /// Its inner radius (m).
+    pub radius: f64,
+}
+
+impl RimHint {
+    /// The hint a plan leaves for the next frame.
+    pub fn of(plan: &Plan) -> Self {
+        Self { target: plan.target_selection.chosen.clone(), center: plan.rim.center, radius: plan.rim.radius }
+    }
+}
+
+/// How a plan's rim was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RimSearchKind {
+    /// The whole frame (no hint).
+    Full,
+    /// Only the image region around the hinted rim, which verified there.
+    Tracked,
+    /// The hinted rim did not verify in its region: the whole frame was searched.
+    Reacquired,
+}
+
+/// The share of the hinted rim's radius, plus a fixed margin (m), that the tracked search's region reaches around
+/// the hinted centre: a rim may move this much between frames and still be tracked.
+const TRACK_REACH: (f64, f64) = (1.4, 0.03);
+
+/// The tracked rim stage: the hinted target's rim searched for in the hinted rim's image region only (the same
+/// search and verification, on fewer edge points). `None` when the hint names no known target, the cloud has no
+/// image to cut, or no rim verifies there.
+fn track_target(cloud: &PointCloud, cfg: &PlanConfig, hint: &RimHint) -> Option<(Target, Rim, TargetSelection)> {
+    let t = std::iter::once(&cfg.target).chain(&cfg.known_targets).find(|t| t.name == hint.target)?;
+    let search = segment::RimSearch::around(cloud, hint.center, TRACK_REACH.0 * hint.radius + TRACK_REACH.1)?;
+    let prior = RimPrior {
+        radius_tolerance: cfg.radius_tolerance,
+        min_confidence: cfg.min_confidence,
+        ..RimPrior::of(&t.nozzle)
+    };
+    let rim = search.find(&prior, cfg.seed).ok()?;
+    let tried = vec![TargetTrial {
+        target: t.name.clone(),
+        exit_radius_m: t.nozzle.exit_radius,
+        confidence: Some(rim.confidence),
+        rejected: None,
+    }];
+    Some((t.clone(), rim, TargetSelection { choice: cfg.target_choice, chosen: t.name.clone(), tried }))
 }
 
 /// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
@@ -711,6 +768,14 @@ pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) ->
 /// ([`choose_target`], then [`measured_target`]), candidates, stability, reachability, ranking, clusters and
 /// collision, the report.
 pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
+    plan_from(cloud, cfg, None)
+}
+
+/// [`plan`], looking for the rim first around `hint` (the last frame's, in a stream): the hinted target's rim is
+/// searched for in the image region that can see it ([`segment::RimSearch::around`]) and, when it verifies there,
+/// used without a search of the whole frame (`rim_search: tracked`). When it does not, the whole frame is searched
+/// as [`plan`] does (`reacquired`). Everything after the rim is the same.
+pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -> Result<Plan, PlanError> {
     let t_all = Instant::now();
     let mut timing = Timing::default();
     let t = Instant::now();
@@ -725,7 +790,16 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
     let t = Instant::now();
-    let (model, rim, selection) = choose_target(cloud, cfg)?;
+    let tracked = hint.and_then(|h| track_target(cloud, cfg, h));
+    let rim_search = match (hint, &tracked) {
+        (None, _) => RimSearchKind::Full,
+        (Some(_), Some(_)) => RimSearchKind::Tracked,
+        (Some(_), None) => RimSearchKind::Reacquired,
+    };
+    let (model, rim, selection) = match tracked {
+        Some(found) => found,
+        None => choose_target(cloud, cfg)?,
+    };
     timing.segment = ms(t);
     let counts = Counts { prefiltered, ..Default::default() };
     let mut run = Run { cfg, rim: &rim, counts, warnings: Vec::new(), timing };
@@ -767,6 +841,7 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
         points_used,
         target_selection: selection,
         rim,
+        rim_search,
         grasps,
         counts,
         timing_ms: timing,

@@ -112,3 +112,35 @@ mod tests {
         assert_eq!(t.update(&[]), None);
     }
 }
+
+/// Plans a stream frame by frame, each seeded from the last frame's rim ([`crate::plan::plan_from`]): a rim that
+/// verifies in its region again is tracked; one that does not sends the frame to a search of the whole image.
+/// After a frame without a rim the next is searched in full.
+#[derive(Debug, Clone, Default)]
+pub struct RimTracker {
+    hint: Option<crate::plan::RimHint>,
+    /// Search every frame in full (no tracking).
+    pub disabled: bool,
+}
+
+impl RimTracker {
+    /// Plans `cloud` with `cfg`, from the last frame's rim, and keeps this frame's for the next.
+    pub fn plan(
+        &mut self,
+        cloud: &crate::cloud::PointCloud,
+        cfg: &crate::plan::PlanConfig,
+    ) -> Result<crate::plan::Plan, crate::plan::PlanError> {
+        use crate::plan::{PlanError, RimHint};
+        let hint = if self.disabled { None } else { self.hint.as_ref() };
+        let result = crate::plan::plan_from(cloud, cfg, hint);
+        self.hint = match &result {
+            Ok(p) => Some(RimHint::of(p)),
+            // A rim without a grasp is still the rim (of the given target: a chosen one is not reported here).
+            Err(PlanError::NoGrasp { rim, .. }) if cfg.target_choice == crate::plan::TargetChoice::Given => {
+                Some(RimHint { target: cfg.target.name.clone(), center: rim.center, radius: rim.radius })
+            }
+            Err(_) => None,
+        };
+        result
+    }
+}

@@ -199,6 +199,8 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
         assert_eq!(v["frame"], k as u64 + 1);
         assert_eq!(v["frames_dropped"], 0);
         assert!(!v["rim"].is_null(), "frame {k}: {v}");
+        // The first frame is searched in full; the rest around the last frame's rim (tracking is on by default).
+        assert_eq!(v["rim_search"], if k == 0 { "full" } else { "tracked" }, "frame {k}");
         let g = &v["grasps"][0];
         let p: Vec<f64> = g["pose"]["position"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
         let q: Vec<f64> =

@@ -215,3 +215,50 @@ fn the_prefilter_keeps_the_frame_organized_and_only_what_it_is_told() {
     far.prefilter = Prefilter { depth_range_m: Some([1.2, 5.0]), ..Default::default() };
     assert!(matches!(plan(&cloud, &far), Err(PlanError::NoRim(_))));
 }
+
+#[test]
+fn a_moving_nozzle_is_tracked_and_a_lost_track_is_reacquired() {
+    use nozzle_grasp::plan::{RimHint, RimSearchKind, plan_from};
+    use nozzle_grasp::track::RimTracker;
+    // A STAR-24C in front of the lab wall, drifting 8 mm and 1° per frame, with fresh sensor noise each frame.
+    let t = models::target("star24c").unwrap();
+    let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
+    let frame = |k: usize| {
+        synth::render(&SynthParams {
+            target: t.clone(),
+            distance: 0.75 + 0.008 * k as f64,
+            tilt: (25.0 + k as f64).to_radians(),
+            tilt_azimuth: 0.7,
+            closeup: false,
+            background: Background::Lab,
+            resolution: (848, 480),
+            seed: 40 + k as u64,
+            sensor: SensorModel::default(),
+            flaws: Default::default(),
+        })
+        .cloud()
+    };
+    let mut tracker = RimTracker::default();
+    for k in 0..4 {
+        let cloud = frame(k);
+        let tracked = tracker.plan(&cloud, &cfg).unwrap();
+        let full = plan(&cloud, &cfg).unwrap();
+        assert_eq!(tracked.rim_search, if k == 0 { RimSearchKind::Full } else { RimSearchKind::Tracked }, "frame {k}");
+        assert_eq!(full.rim_search, RimSearchKind::Full);
+        // The tracked search finds the rim that the whole-frame search finds.
+        let d: f64 = (0..3).map(|i| (tracked.rim.center[i] - full.rim.center[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(d < 1e-3 && (tracked.rim.radius - full.rim.radius).abs() < 5e-4, "frame {k}: {d} m apart");
+        assert!(tracked.rim.confidence >= 0.5);
+    }
+    // A hint where there is no rim (half a metre off): the whole frame is searched, and the answer is the full one.
+    let cloud = frame(0);
+    let full = plan(&cloud, &cfg).unwrap();
+    let off = RimHint { target: "star24c".into(), center: [0.5, 0.3, 1.2], radius: full.rim.radius };
+    let p = plan_from(&cloud, &cfg, Some(&off)).unwrap();
+    assert_eq!(p.rim_search, RimSearchKind::Reacquired);
+    assert_eq!(p.rim, full.rim);
+    assert_eq!(p.grasps, full.grasps);
+    // A hint naming a target that is not known: the same.
+    let unknown = RimHint { target: "no-such".into(), ..RimHint::of(&full) };
+    assert_eq!(plan_from(&cloud, &cfg, Some(&unknown)).unwrap().rim_search, RimSearchKind::Reacquired);
+}

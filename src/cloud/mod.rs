@@ -64,26 +64,30 @@ pub fn sphere_view_box(centre: [f64; 3], radius: f64) -> Option<ViewBox> {
 }
 
 impl PointCloud {
-    /// The rows of pixels, as slices of `positions`, whose rays lie in `bb` (two pixels of margin on every side, for rounding and
-    /// a reader's deprojection):
-    /// the only points that can be seen inside it. For an organized cloud with intrinsics of its size and the
-    /// camera at the origin; otherwise (or for `None`, an unbounded box) one slice of every point. In either case
-    /// the points come in storage order, so a filter over them gives the same list as over all points.
-    pub fn rows_in_view(&self, bb: Option<ViewBox>) -> Vec<&[[f32; 3]]> {
-        let all = vec![&self.positions[..]];
-        let (Some(bb), Some((w, h)), Some(i)) = (bb, self.organized, self.intrinsics) else { return all };
+    /// The pixel rectangle [u0, u1) × [v0, v1) whose rays lie in `bb` (two pixels of margin on every side, for
+    /// rounding and a reader's deprojection), as `[u0, u1, v0, v1]`: for an organized cloud with intrinsics of its
+    /// size and the camera at the origin, else `None` (no image to cut).
+    pub fn view_rect(&self, bb: &ViewBox) -> Option<[usize; 4]> {
+        let ((w, h), i) = (self.organized?, self.intrinsics?);
         if i.width != w || i.height != h || self.viewpoint != [0.0; 3] || self.positions.len() != w * h {
-            return all;
+            return None;
         }
         if !bb.iter().all(|x| x.is_finite()) {
-            return all;
+            return None;
         }
         let clamp = |x: f64, n: usize| x.clamp(0.0, n as f64) as usize;
         let (u0, u1) = (clamp((i.fx * bb[0] + i.cx).floor() - 2.0, w), clamp((i.fx * bb[2] + i.cx).ceil() + 3.0, w));
         let (v0, v1) = (clamp((i.fy * bb[1] + i.cy).floor() - 2.0, h), clamp((i.fy * bb[3] + i.cy).ceil() + 3.0, h));
-        if u0 >= u1 {
-            return Vec::new();
-        }
+        Some([u0, u1.max(u0), v0, v1.max(v0)])
+    }
+
+    /// The rows of pixels, as slices of `positions`, whose rays lie in `bb` ([`Self::view_rect`]): the only points
+    /// that can be seen inside it. One slice of every point where there is no rectangle (or for `None`, an
+    /// unbounded box). In either case the points come in storage order, so a filter over them gives the same list
+    /// as over all points.
+    pub fn rows_in_view(&self, bb: Option<ViewBox>) -> Vec<&[[f32; 3]]> {
+        let Some([u0, u1, v0, v1]) = bb.and_then(|bb| self.view_rect(&bb)) else { return vec![&self.positions[..]] };
+        let w = self.organized.map_or(0, |o| o.0);
         (v0..v1).map(|v| &self.positions[v * w + u0..v * w + u1]).collect()
     }
 

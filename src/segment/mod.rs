@@ -267,15 +267,23 @@ pub const HOLE_PX: i64 = 8;
 /// resume within [`HOLE_PX`]), or farther by more than 3 % of the depth and 5 σ of the depth noise there. So a jump to a farther surface marks the two pixels
 /// before it, a jump to missing data only the last one; [`EdgePoint::to_boundary_px`] records which.
 pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
+    edge_points_in(cloud, None)
+}
+
+/// [`edge_points`] of the pixels in `rect` (`[u0, u1, v0, v1]`, as [`PointCloud::view_rect`] gives) only; the
+/// whole image for `None`. The neighbours looked at may lie outside it.
+pub fn edge_points_in(cloud: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgePoint> {
     use rayon::prelude::*;
     let (img, w, h) = organized(cloud);
+    let [u0, u1, v0, v1] = rect.unwrap_or([0, w, 0, h]);
+    let (u0, u1, v0, v1) = (u0.max(2), u1.min(w.saturating_sub(2)), v0.max(2), v1.min(h.saturating_sub(2)));
     let jump = 0.03f32;
     // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
     let sigma_1m = Sensor::of(cloud).sigma(1.0) as f32;
     // Rows in parallel, collected in row order (the same list as a serial scan).
     let row = |v: usize| {
         let mut out = Vec::new();
-        for u in 2..w.saturating_sub(2) {
+        for u in u0..u1 {
             let p = img[v * w + u];
             if !is_finite(&p) {
                 continue;
@@ -328,7 +336,7 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
         }
         out
     };
-    (2..h.saturating_sub(2)).into_par_iter().flat_map_iter(row).collect()
+    (v0..v1.max(v0)).into_par_iter().flat_map_iter(row).collect()
 }
 
 /// The 10° bin (0..36) of the azimuth of `d` in the rim plane spanned by `u` (0°) and `v` (90°): the bins of
@@ -524,6 +532,16 @@ impl<'a> RimSearch<'a> {
         let valid = cloud.valid_count();
         let edges = if valid < 200 { Vec::new() } else { edge_points(cloud) };
         Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
+    }
+
+    /// Like [`Self::new`], with the edge points of the image region that can see a sphere about `centre` of
+    /// `radius` (m) only (tracking: the last frame's rim); `None` where the cloud has no image to cut
+    /// ([`PointCloud::view_rect`]) or the sphere reaches the camera's plane.
+    pub fn around(cloud: &'a PointCloud, centre: [f64; 3], radius: f64) -> Option<Self> {
+        let rect = cloud.view_rect(&crate::cloud::sphere_view_box(centre, radius)?)?;
+        let valid = cloud.valid_count();
+        let edges = if valid < 200 { Vec::new() } else { edge_points_in(cloud, Some(rect)) };
+        Some(Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) })
     }
 
     /// The rim for `prior`, as [`find_rim`].

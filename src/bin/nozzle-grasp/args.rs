@@ -23,6 +23,10 @@ pub(crate) struct LiveArgs {
     /// Process every K-th frame.
     #[arg(long, default_value_t = 1)]
     pub(crate) every: usize,
+    /// Search every frame's whole image for the rim (by default a frame is searched first around the last
+    /// frame's rim, and in full only when it does not verify there).
+    #[arg(long)]
+    pub(crate) no_track: bool,
     #[command(flatten)]
     pub(crate) models: ModelArgs,
     /// Write one JSON line per processed frame here ("-" for stdout).

@@ -24,7 +24,7 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
         None => None,
     };
     let to_stdout = a.json_lines.as_deref() == Some(Path::new("-"));
-    let run_opts = live::RunOptions { frames: a.frames, every: a.every };
+    let run_opts = live::RunOptions { frames: a.frames, every: a.every, track: !a.no_track };
     let summary = live::run(&mut source, &cfg, run_opts, |o| {
         if let Some(w) = out.as_mut() {
             let v = live::frame_json(
