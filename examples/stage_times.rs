@@ -1,5 +1,6 @@
 //! Per-stage times of the planner on one file, warm (the median of N runs in one process), for finding where a
 //! frame's time goes: `cargo run --release --example stage_times -- data/star24c-lab-depth.png star24c 30 [tracked]`.
+//! `MALLOPT=1` sets the allocator as the binary does (freed memory kept for reuse: fewer page faults).
 
 use nozzle_grasp::cloud::io;
 use nozzle_grasp::gripper::Gripper;
@@ -7,6 +8,13 @@ use nozzle_grasp::plan::{PlanConfig, RimHint, plan, plan_from};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
+    if std::env::var("MALLOPT").is_ok() {
+        // SAFETY: allocator parameters only, before any thread starts.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 512 << 20);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        }
+    }
     let (file, target) = (args.get(1).ok_or("usage: stage_times FILE TARGET [RUNS]")?, args.get(2).ok_or("TARGET")?);
     let runs: usize = args.get(3).map_or(Ok(30), |s| s.parse())?;
     // A fourth argument "tracked": each run seeded with the first run's rim (plan_from), as the live loop is.

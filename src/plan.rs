@@ -1199,12 +1199,15 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     // Only the pixels that can see the region (a sphere about the rim's centre that holds it).
     let reach = ((r + 0.06f64).powi(2) + 0.08f64.powi(2)).sqrt() + 0.01;
     let rows = cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach));
+    let (c, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
     let mut c = PointCloud::from_positions(
         rows.par_iter()
             .flat_map_iter(|row| row.iter())
             .copied()
             .filter(|p| {
-                if !is_finite(p) {
+                // The sphere first (f32, camera frame; NaN fails it), then the annular region in the rim's frame.
+                let d2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
+                if !(d2 <= reach2) || !is_finite(p) {
                     return false;
                 }
                 let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);

@@ -46,8 +46,21 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
     // Voxel indices in f64 (exact integers up to 2^53, finite for any f32 point over any positive f32 size), keyed
     // by their bits: no integer cast that could saturate and merge distant voxels.
     let size = size as f64;
-    let key_of = |x: f32| ((x as f64 / size).floor() + 0.0).to_bits();
-    let mut index: HashMap<(u64, u64, u64), usize> = HashMap::new();
+    // floor by truncation where the integer is exact (baseline x86-64 has no rounding instruction: `floor` is a
+    // library call per coordinate), else `floor` itself.
+    let floor = |q: f64| {
+        if q.abs() < 4e18 {
+            let t = q as i64 as f64;
+            if t > q { t - 1.0 } else { t }
+        } else {
+            q.floor()
+        }
+    };
+    let key_of = |x: f32| (floor(x as f64 / size) + 0.0).to_bits();
+    // A fast, fixed-seed hasher (the default SipHash dominated the cost on small clouds); the voxels' order is
+    // their first point's, whatever the hasher.
+    let mut index: HashMap<(u64, u64, u64), usize, foldhash::fast::FixedState> =
+        HashMap::with_capacity_and_hasher(before / 4, foldhash::fast::FixedState::default());
     let mut sums: Vec<VoxelSum> = Vec::new();
     for (i, p) in cloud.positions.iter().enumerate() {
         if !is_finite(p) {
