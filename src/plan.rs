@@ -1205,9 +1205,9 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
             .flat_map_iter(|row| row.iter())
             .copied()
             .filter(|p| {
-                // The sphere first (f32, camera frame; NaN fails it), then the annular region in the rim's frame.
+                // The sphere first (f32, camera frame), then the annular region in the rim's frame.
                 let d2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
-                if !(d2 <= reach2) || !is_finite(p) {
+                if d2 > reach2 || !is_finite(p) {
                     return false;
                 }
                 let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
