@@ -138,8 +138,13 @@ const FLAT: (f64, f64) = (0.0, 1.0);
 const DOWN: (f64, f64) = (-1.0, 0.0);
 
 /// Standard DH transform Rz(θ) Tz(d) Tx(a) Rx(α), with α given by its exact sine and cosine.
-fn dh(theta: f64, d: f64, a: f64, (sa, ca): (f64, f64)) -> Matrix4<f64> {
+fn dh(theta: f64, d: f64, a: f64, alpha: (f64, f64)) -> Matrix4<f64> {
     let (st, ct) = theta.sin_cos();
+    dh_sc(st, ct, d, a, alpha)
+}
+
+/// [`dh`] from θ's sine and cosine.
+fn dh_sc(st: f64, ct: f64, d: f64, a: f64, (sa, ca): (f64, f64)) -> Matrix4<f64> {
     Matrix4::new(ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, d, 0.0, 0.0, 0.0, 1.0)
 }
 
@@ -170,7 +175,11 @@ fn joint_limits_from_deg_message(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], S
 
 /// Wraps `x` to the representative `x + 2πk` closest to `near`.
 fn wrap_near(x: f64, near: f64) -> f64 {
-    x - TAU * ((x - near) / TAU).round()
+    // Rounding by truncation (baseline x86-64 has no rounding instruction: `round` is a library call, and this
+    // runs six times per solution); `round` itself for huge or non-finite turns.
+    let turns = (x - near) / TAU;
+    let k = if turns.abs() < 1e15 { ((turns.abs() + 0.5) as i64 as f64).copysign(turns) } else { turns.round() };
+    x - TAU * k
 }
 
 impl Robot {
@@ -324,6 +333,8 @@ impl Robot {
             any_wrist = true;
             let c5 = c5.clamp(-1.0, 1.0);
             let q5a = c5.acos();
+            // A1⁻¹ T, shared by both wrists of this shoulder.
+            let a1t = inv_rigid(&dh_sc(s1, c1, d1, 0.0, UP)) * t;
             for wr in 0..2u8 {
                 let q5 = if wr == 0 { q5a } else { -q5a };
                 let s5 = q5.sin();
@@ -336,15 +347,14 @@ impl Robot {
                 } else {
                     ((-r(0, 1) * s1 + r(1, 1) * c1) / s5).atan2((r(0, 0) * s1 - r(1, 0) * c1) / s5)
                 };
-                // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4.
-                let t01 = dh(q1, d1, 0.0, UP);
-                let t45 = dh(q5, d5, 0.0, DOWN);
-                let t56 = dh(q6, d6, 0.0, FLAT);
-                let t14 = inv_rigid(&t01) * t * inv_rigid(&(t45 * t56));
+                // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4: only the entries used below.
+                let (s6, c6) = q6.sin_cos();
+                let t46 = inv_rigid(&(dh_sc(s5, c5, d5, 0.0, DOWN) * dh_sc(s6, c6, d6, 0.0, FLAT)));
+                let t14 = |i: usize, j: usize| (0..4).map(|k| a1t[(i, k)] * t46[(k, j)]).sum::<f64>();
                 // P13: origin of frame 3 in frame 1 (frame 4's origin minus d4 along its y axis).
-                let p13x = t14[(0, 3)] - d4 * t14[(0, 1)];
-                let p13y = t14[(1, 3)] - d4 * t14[(1, 1)];
-                let q234 = t14[(1, 0)].atan2(t14[(0, 0)]);
+                let p13x = t14(0, 3) - d4 * t14(0, 1);
+                let p13y = t14(1, 3) - d4 * t14(1, 1);
+                let q234 = t14(1, 0).atan2(t14(0, 0));
                 let l2 = p13x * p13x + p13y * p13y;
                 let c3 = (l2 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3);
                 if c3.abs() > 1.0 + SING_TOL {
