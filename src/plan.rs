@@ -601,34 +601,29 @@ const TRACK_REACH: (f64, f64) = (1.4, 0.03);
 fn track_target(cloud: &PointCloud, cfg: &PlanConfig, hint: &RimHint) -> Option<(Target, Rim, TargetSelection)> {
     let t = std::iter::once(&cfg.target).chain(&cfg.known_targets).find(|t| t.name == hint.target)?;
     let search = segment::RimSearch::around(cloud, hint.center, TRACK_REACH.0 * hint.radius + TRACK_REACH.1)?;
-    let prior = RimPrior {
-        radius_tolerance: cfg.radius_tolerance,
-        min_confidence: cfg.min_confidence,
-        ..RimPrior::of(&t.nozzle)
-    };
-    let rim = search.find(&prior, cfg.seed).ok()?;
-    let tried = vec![TargetTrial {
-        target: t.name.clone(),
-        exit_radius_m: t.nozzle.exit_radius,
-        confidence: Some(rim.confidence),
-        rejected: None,
-    }];
-    Some((t.clone(), rim, TargetSelection { choice: cfg.target_choice, chosen: t.name.clone(), tried }))
+    let found = search.find(&rim_prior(cfg, t), cfg.seed);
+    let tried = vec![trial(t, &found)];
+    Some((t.clone(), found.ok()?, TargetSelection { choice: cfg.target_choice, chosen: t.name.clone(), tried }))
 }
 
-/// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
-fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, TargetSelection), PlanError> {
-    let prior = |t: &Target| RimPrior {
-        radius_tolerance: cfg.radius_tolerance,
-        min_confidence: cfg.min_confidence,
-        ..RimPrior::of(&t.nozzle)
-    };
-    let trial = |t: &Target, r: &Result<Rim, NoRim>| TargetTrial {
+/// The rim prior the configuration gives for target `t`.
+fn rim_prior(cfg: &PlanConfig, t: &Target) -> RimPrior {
+    RimPrior { radius_tolerance: cfg.radius_tolerance, min_confidence: cfg.min_confidence, ..RimPrior::of(&t.nozzle) }
+}
+
+/// What trying target `t` gave, for the report.
+fn trial(t: &Target, r: &Result<Rim, NoRim>) -> TargetTrial {
+    TargetTrial {
         target: t.name.clone(),
         exit_radius_m: t.nozzle.exit_radius,
         confidence: r.as_ref().ok().map(|r| r.confidence),
         rejected: r.as_ref().err().map(NoRim::kind),
-    };
+    }
+}
+
+/// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
+fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, TargetSelection), PlanError> {
+    let prior = |t: &Target| rim_prior(cfg, t);
     let others: Vec<&Target> = cfg.known_targets.iter().filter(|t| t.name != cfg.target.name).collect();
     // One edge extraction for every prior tried.
     let search = segment::RimSearch::new(cloud);
@@ -1199,15 +1194,14 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     // Only the pixels that can see the region (a sphere about the rim's centre that holds it).
     let reach = ((r + 0.06f64).powi(2) + 0.08f64.powi(2)).sqrt() + 0.01;
     let rows = cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach));
-    let (c, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
+    let (centre, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
     let mut c = PointCloud::from_positions(
         rows.par_iter()
             .flat_map_iter(|row| row.iter())
             .copied()
             .filter(|p| {
                 // The sphere first (f32, camera frame), then the annular region in the rim's frame.
-                let d2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
-                if d2 > reach2 || !is_finite(p) {
+                if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) {
                     return false;
                 }
                 let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);

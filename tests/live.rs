@@ -10,7 +10,9 @@ use std::ptr;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use nozzle_grasp::eval::grasp_error;
 use nozzle_grasp::models;
-use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
+use nozzle_grasp::synth;
+
+mod util;
 use realsense_sys as sys;
 
 /// rs_internal.h (not bound by realsense-sys).
@@ -160,18 +162,8 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     let n: usize = std::env::var("NOZZLE_GRASP_BAG_FRAMES").ok().and_then(|v| v.parse().ok()).unwrap_or(4);
     let scenes: Vec<_> = (0..n)
         .map(|k| {
-            synth::render(&SynthParams {
-                target: t.clone(),
-                distance: 0.75,
-                tilt: 30f64.to_radians() + 0.02 * k as f64,
-                tilt_azimuth: 1.0 + 0.05 * k as f64,
-                closeup: false,
-                background: Background::Lab,
-                resolution: (848, 480),
-                seed: 40 + k as u64,
-                sensor: SensorModel::default(),
-                flaws: Default::default(),
-            })
+            let tilt = 30f64.to_radians() + 0.02 * k as f64;
+            synth::render(&util::lab_scene(&t, 0.75, tilt, 1.0 + 0.05 * k as f64, (848, 480), 40 + k as u64))
         })
         .collect();
     let dir = tempfile::tempdir().unwrap();

@@ -1,6 +1,8 @@
 //! The planner end to end on synthetic D435 frames with ground truth (issue 6's accuracy targets), on a frame
 //! with no nozzle, and through the `plan` command.
 
+mod util;
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use nozzle_grasp::cloud::PointCloud;
 use nozzle_grasp::eval::grasp_error;
@@ -224,19 +226,15 @@ fn a_moving_nozzle_is_tracked_and_a_lost_track_is_reacquired() {
     let t = models::target("star24c").unwrap();
     let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
     let frame = |k: usize| {
-        synth::render(&SynthParams {
-            target: t.clone(),
-            distance: 0.75 + 0.008 * k as f64,
-            tilt: (25.0 + k as f64).to_radians(),
-            tilt_azimuth: 0.7,
-            closeup: false,
-            background: Background::Lab,
-            resolution: (848, 480),
-            seed: 40 + k as u64,
-            sensor: SensorModel::default(),
-            flaws: Default::default(),
-        })
-        .cloud()
+        let s = util::lab_scene(
+            &t,
+            0.75 + 0.008 * k as f64,
+            (25.0 + k as f64).to_radians(),
+            0.7,
+            (848, 480),
+            40 + k as u64,
+        );
+        synth::render(&s).cloud()
     };
     let mut tracker = RimTracker::default();
     for k in 0..4 {

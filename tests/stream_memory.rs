@@ -5,7 +5,9 @@ use nozzle_grasp::cloud::PointCloud;
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models;
 use nozzle_grasp::plan::PlanConfig;
-use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
+use nozzle_grasp::synth;
+
+mod util;
 
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
@@ -27,19 +29,15 @@ fn stream_keeps_its_memory(frames: usize) {
     let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
     let clouds: Vec<PointCloud> = (0..4)
         .map(|k| {
-            synth::render(&SynthParams {
-                target: t.clone(),
-                distance: 0.5 + 0.004 * k as f64,
-                tilt: (20.0 + k as f64).to_radians(),
-                tilt_azimuth: 0.3,
-                closeup: false,
-                background: Background::Lab,
-                resolution: (424, 240),
-                seed: 7 + k as u64,
-                sensor: SensorModel::default(),
-                flaws: Default::default(),
-            })
-            .cloud()
+            let s = util::lab_scene(
+                &t,
+                0.5 + 0.004 * k as f64,
+                (20.0 + k as f64).to_radians(),
+                0.3,
+                (424, 240),
+                7 + k as u64,
+            );
+            synth::render(&s).cloud()
         })
         .collect();
     let mut tracker = RimTracker::default();

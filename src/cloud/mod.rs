@@ -45,6 +45,11 @@ pub struct Intrinsics {
     pub height: usize,
 }
 
+/// Squared distance between two points (m², f32): the cheap test before a point's conversion and transform.
+pub fn dist2(p: &[f32; 3], c: &[f32; 3]) -> f32 {
+    (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)
+}
+
 /// A box in normalised image coordinates, [x/z min, y/z min, x/z max, y/z max], from the camera centre.
 pub type ViewBox = [f64; 4];
 

@@ -293,7 +293,7 @@ impl Obstacles {
             None => ([0.0; 3], f32::INFINITY),
         };
         let explained_or_out = |p: &[f32; 3]| {
-            if (p[0] - sc[0]).powi(2) + (p[1] - sc[1]).powi(2) + (p[2] - sc[2]).powi(2) > sr2 {
+            if crate::cloud::dist2(p, &sc) > sr2 {
                 return true;
             }
             let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);

@@ -455,7 +455,6 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     })
 }
 
-/// An orthonormal basis (6 × (6 − r)) of the complement of the span of `dirs`, and r, the span's rank.
 /// sym(K) (gravity and contacts) and M about the COM: the eigenproblem is solved there whatever the reference point.
 fn pencil_about_com(grasp: &Grasp, stiff: &[ContactStiffness]) -> (Matrix6<f64>, Matrix6<f64>) {
     let com = grasp.body.com;
@@ -546,6 +545,7 @@ pub struct Spectrum {
     pub class: StabilityClass,
 }
 
+/// An orthonormal basis (6 × (6 − r)) of the complement of the span of `dirs`, and r, the span's rank.
 fn constraint_complement(dirs: &[Vector6<f64>]) -> (DMatrix<f64>, usize) {
     if dirs.is_empty() {
         return (DMatrix::identity(6, 6), 0);

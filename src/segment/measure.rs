@@ -166,13 +166,15 @@ pub(crate) fn lip_points(
 /// the x of `tangent_basis(axis)`) where one was measured elsewhere ([`ContourFit::oval`]).
 pub(crate) fn lip_radii(pts: &[LipPoint], axis: &Vector3<f64>, oval: [f64; 2]) -> (Vec<f64>, Vec<f64>) {
     let (u, v) = crate::geometry::tangent_basis(axis);
-    let r = |p: &LipPoint| {
-        let th = 2.0 * p.e_r.dot(&v).atan2(p.e_r.dot(&u));
-        p.rho - oval[0] * th.cos() - oval[1] * th.sin()
-    };
+    let r = |p: &LipPoint| p.rho - oval_at(oval, p.e_r.dot(&v).atan2(p.e_r.dot(&u)));
     let outer = pts.iter().filter(|p| p.outer).map(r).collect();
     let inner = pts.iter().filter(|p| !p.outer).map(r).collect();
     (outer, inner)
+}
+
+/// An oval's radial departure (m) at azimuth θ (rad) from its cos 2θ and sin 2θ terms (m).
+fn oval_at(oval: [f64; 2], theta: f64) -> f64 {
+    oval[0] * (2.0 * theta).cos() + oval[1] * (2.0 * theta).sin()
 }
 
 /// The lip's radial departure from the circle per 10° of azimuth (see [`super::Rim::lip_offset_m`]), from
@@ -225,7 +227,7 @@ pub struct LipFit {
 impl LipFit {
     /// The oval's radial departure at azimuth θ (rad) (m).
     pub fn oval_at(&self, theta: f64) -> f64 {
-        self.oval[0] * (2.0 * theta).cos() + self.oval[1] * (2.0 * theta).sin()
+        oval_at(self.oval, theta)
     }
 }
 
@@ -363,13 +365,8 @@ pub fn fit_contour(
     // Without the lip's fit, the contour fits its own oval (cos 2θ, sin 2θ) and centre (cos θ, sin θ) where it sees
     // half the turn: a circle's ρ₀ over an arc of an oval exit is biased by the oval there, and over an arc about a
     // centre off the axis (the circle through both edges of a thick wall) by the offset.
-    let covers_half = {
-        let mut bins = [false; 36];
-        for (_, _, r) in &pts {
-            bins[super::azimuth_bin(r, &bu, &bv)] = true;
-        }
-        super::covered_deg(&bins) >= 180.0
-    };
+    // (The radial vectors are about the centre: their bins are those of points about the origin.)
+    let covers_half = super::covered_deg(&super::arc_bins(pts.iter().map(|p| &p.2), &Vector3::zeros(), axis)) >= 180.0;
     let floor = 3.0 * sensor.sigma(z);
     // Kept only where it is an oval and an offset, not another shape: each within 3 % of the radius.
     let plausible = |f: &ContourSolve| {

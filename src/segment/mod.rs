@@ -529,8 +529,13 @@ pub struct RimSearch<'a> {
 impl<'a> RimSearch<'a> {
     /// Extracts the edge points of `cloud` (none when it has too few valid points to search).
     pub fn new(cloud: &'a PointCloud) -> Self {
+        Self::in_rect(cloud, None)
+    }
+
+    /// The edge points of the pixels in `rect` only ([`edge_points_in`]).
+    fn in_rect(cloud: &'a PointCloud, rect: Option<[usize; 4]>) -> Self {
         let valid = cloud.valid_count();
-        let edges = if valid < 200 { Vec::new() } else { edge_points(cloud) };
+        let edges = if valid < 200 { Vec::new() } else { edge_points_in(cloud, rect) };
         Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
     }
 
@@ -539,9 +544,7 @@ impl<'a> RimSearch<'a> {
     /// ([`PointCloud::view_rect`]) or the sphere reaches the camera's plane.
     pub fn around(cloud: &'a PointCloud, centre: [f64; 3], radius: f64) -> Option<Self> {
         let rect = cloud.view_rect(&crate::cloud::sphere_view_box(centre, radius)?)?;
-        let valid = cloud.valid_count();
-        let edges = if valid < 200 { Vec::new() } else { edge_points_in(cloud, Some(rect)) };
-        Some(Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) })
+        Some(Self::in_rect(cloud, Some(rect)))
     }
 
     /// The rim for `prior`, as [`find_rim`].

@@ -200,7 +200,7 @@ impl<'a> View<'a> {
         let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
         rows.into_iter()
             .flatten()
-            .filter(move |p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2) < r2)
+            .filter(move |p| crate::cloud::dist2(p, &c) < r2)
             .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
     }
     /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
