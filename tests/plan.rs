@@ -1,7 +1,7 @@
 //! The planner end to end on synthetic D435 frames with ground truth (issue 6's accuracy targets), on a frame
 //! with no nozzle, and through the `plan` command.
 
-mod util;
+use crate::util;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use nozzle_grasp::cloud::PointCloud;
