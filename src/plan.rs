@@ -106,7 +106,16 @@ impl Prefilter {
 
     /// A copy of `cloud` with the filtered-out points invalid, and how many valid points were invalidated.
     pub fn apply(&self, cloud: &PointCloud) -> (PointCloud, usize) {
+        let (c, _, removed) = self.apply_with_scene(cloud);
+        (c, removed)
+    }
+
+    /// [`Self::apply`], and the scene the depth edges are judged in: `cloud` less the outliers only (an outlier is
+    /// a speckle, a hole in the image; a point outside the range or box is still part of the scene), `None` when
+    /// that is `cloud` itself.
+    pub fn apply_with_scene(&self, cloud: &PointCloud) -> (PointCloud, Option<PointCloud>, usize) {
         let mut c = cloud.clone();
+        let mut scene: Option<PointCloud> = None;
         let before = c.valid_count();
         let invalid = [f32::NAN; 3];
         let inside = |p: &[f32; 3]| {
@@ -123,12 +132,14 @@ impl Prefilter {
             let idx: Vec<usize> = (0..c.positions.len()).filter(|&i| is_finite(&c.positions[i])).collect();
             let pts: Vec<[f32; 3]> = idx.iter().map(|&i| c.positions[i]).collect();
             let keep = filter::statistical_inliers(&pts, k, ratio as f32);
+            let scene = scene.get_or_insert_with(|| cloud.clone());
             for (&i, _) in idx.iter().zip(&keep).filter(|(_, k)| !**k) {
                 c.positions[i] = invalid;
+                scene.positions[i] = invalid;
             }
         }
         let removed = before - c.valid_count();
-        (c, removed)
+        (c, scene, removed)
     }
 }
 
@@ -598,9 +609,15 @@ const TRACK_REACH: (f64, f64) = (1.4, 0.03);
 /// The tracked rim stage: the hinted target's rim searched for in the hinted rim's image region only (the same
 /// search and verification, on fewer edge points). `None` when the hint names no known target, the cloud has no
 /// image to cut, or no rim verifies there.
-fn track_target(cloud: &PointCloud, cfg: &PlanConfig, hint: &RimHint) -> Option<(Target, Rim, TargetSelection)> {
+fn track_target(
+    cloud: &PointCloud,
+    scene: &PointCloud,
+    cfg: &PlanConfig,
+    hint: &RimHint,
+) -> Option<(Target, Rim, TargetSelection)> {
     let t = std::iter::once(&cfg.target).chain(&cfg.known_targets).find(|t| t.name == hint.target)?;
-    let search = segment::RimSearch::around(cloud, hint.center, TRACK_REACH.0 * hint.radius + TRACK_REACH.1)?;
+    let reach = TRACK_REACH.0 * hint.radius + TRACK_REACH.1;
+    let search = segment::RimSearch::around(cloud, scene, hint.center, reach)?;
     let found = search.find(&rim_prior(cfg, t), cfg.seed);
     let tried = vec![trial(t, &found)];
     Some((t.clone(), found.ok()?, TargetSelection { choice: cfg.target_choice, chosen: t.name.clone(), tried }))
@@ -622,11 +639,15 @@ fn trial(t: &Target, r: &Result<Rim, NoRim>) -> TargetTrial {
 }
 
 /// The rim stage with the target choice: the target to plan with, its rim, and how it was chosen.
-fn choose_target(cloud: &PointCloud, cfg: &PlanConfig) -> Result<(Target, Rim, TargetSelection), PlanError> {
+fn choose_target(
+    cloud: &PointCloud,
+    scene: &PointCloud,
+    cfg: &PlanConfig,
+) -> Result<(Target, Rim, TargetSelection), PlanError> {
     let prior = |t: &Target| rim_prior(cfg, t);
     let others: Vec<&Target> = cfg.known_targets.iter().filter(|t| t.name != cfg.target.name).collect();
-    // One edge extraction for every prior tried.
-    let search = segment::RimSearch::new(cloud);
+    // One edge extraction for every prior tried, the edges judged in the unfiltered scene.
+    let search = segment::RimSearch::prefiltered(cloud, scene);
     let find_all =
         |ts: &[&Target]| -> Vec<Result<Rim, NoRim>> { ts.iter().map(|t| search.find(&prior(t), cfg.seed)).collect() };
     match cfg.target_choice {
@@ -774,18 +795,18 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let t_all = Instant::now();
     let mut timing = Timing::default();
     let t = Instant::now();
-    let filtered;
-    let (cloud, prefiltered) = if cfg.prefilter.is_empty() {
-        (cloud, 0)
+    let (filtered, despeckled);
+    let (cloud, scene, prefiltered) = if cfg.prefilter.is_empty() {
+        (cloud, cloud, 0)
     } else {
-        let (c, n) = cfg.prefilter.apply(cloud);
-        filtered = c;
-        (&filtered, n)
+        let (c, s, n) = cfg.prefilter.apply_with_scene(cloud);
+        (filtered, despeckled) = (c, s);
+        (&filtered, despeckled.as_ref().unwrap_or(cloud), n)
     };
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
     let t = Instant::now();
-    let tracked = hint.and_then(|h| track_target(cloud, cfg, h));
+    let tracked = hint.and_then(|h| track_target(cloud, scene, cfg, h));
     let rim_search = match (hint, &tracked) {
         (None, _) => RimSearchKind::Full,
         (Some(_), Some(_)) => RimSearchKind::Tracked,
@@ -793,7 +814,7 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     };
     let (model, rim, selection) = match tracked {
         Some(found) => found,
-        None => choose_target(cloud, cfg)?,
+        None => choose_target(cloud, scene, cfg)?,
     };
     timing.segment = ms(t);
     let counts = Counts { prefiltered, ..Default::default() };

@@ -150,3 +150,37 @@ fn eval_prints_a_table_and_json_over_a_folder() {
     let o = std::process::Command::new(bin).args(["eval", "/nonexistent"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn a_prefilter_boundary_is_not_a_depth_edge() {
+    // A floor tilted away from the camera (z from 0.8 to 1.6 m down the image) cut by a depth range at 1.2 m: the
+    // cut is a line of valid pixels next to invalid ones. Judged by itself the filtered floor has an edge there;
+    // judged in the unfiltered scene it has none, and a real step in the floor is still found.
+    use nozzle_grasp::cloud::{Intrinsics, PointCloud};
+    use nozzle_grasp::plan::Prefilter;
+    let (w, h) = (120usize, 90usize);
+    let intr = Intrinsics { fx: 400.0, fy: 400.0, cx: 59.5, cy: 44.5, width: w, height: h, depth_scale: 0.001 };
+    let mut pos = Vec::with_capacity(w * h);
+    for v in 0..h {
+        // A 20 cm step down (farther) between rows 70 and 71.
+        let z = 0.8 + 0.8 * v as f64 / h as f64 + if v > 70 { 0.2 } else { 0.0 };
+        for u in 0..w {
+            pos.push([
+                ((u as f64 - intr.cx) * z / intr.fx) as f32,
+                ((v as f64 - intr.cy) * z / intr.fy) as f32,
+                z as f32,
+            ]);
+        }
+    }
+    let scene = PointCloud { positions: pos, organized: Some((w, h)), intrinsics: Some(intr), ..Default::default() };
+    let cut = Prefilter { depth_range_m: Some([0.3, 1.2]), ..Default::default() };
+    let (filtered, _) = cut.apply(&scene);
+    let alone = segment::edge_points(&filtered);
+    let judged = segment::edge_points_seen_in(&filtered, &scene, None);
+    assert!(alone.len() > 100, "the cut looks like an edge by itself: {}", alone.len());
+    assert!(judged.is_empty(), "{} edge points at the filter's boundary", judged.len());
+    let wide = Prefilter { depth_range_m: Some([0.3, 5.0]), ..Default::default() };
+    let (all, _) = wide.apply(&scene);
+    let step = segment::edge_points_seen_in(&all, &scene, None);
+    assert!(step.len() > 100 && step.iter().all(|e| e.toward_far == [0, 1]), "{}", step.len());
+}

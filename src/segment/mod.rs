@@ -273,8 +273,20 @@ pub fn edge_points(cloud: &PointCloud) -> Vec<EdgePoint> {
 /// [`edge_points`] of the pixels in `rect` (`[u0, u1, v0, v1]`, as [`PointCloud::view_rect`] gives) only; the
 /// whole image for `None`. The neighbours looked at may lie outside it.
 pub fn edge_points_in(cloud: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgePoint> {
+    edge_points_seen_in(cloud, cloud, rect)
+}
+
+/// [`edge_points_in`] of a prefiltered `cloud`, each judged against its neighbours in the unfiltered `scene` (the
+/// same image): a point the filter kept is an edge point only where the scene has a depth edge, so the boundary of
+/// a depth range or a crop box, which is the filter's and not the scene's, gives none.
+pub fn edge_points_seen_in(cloud: &PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgePoint> {
     use rayon::prelude::*;
-    let (img, w, h) = organized(cloud);
+    let (kept, w, h) = organized(cloud);
+    let (img, ws, hs) = organized(scene);
+    if (ws, hs) != (w, h) || kept.len() != img.len() {
+        // Not the same image: judge the cloud by itself.
+        return edge_points_seen_in(cloud, cloud, rect);
+    }
     let [u0, u1, v0, v1] = rect.unwrap_or([0, w, 0, h]);
     let (u0, u1, v0, v1) = (u0.max(2), u1.min(w.saturating_sub(2)), v0.max(2), v1.min(h.saturating_sub(2)));
     let jump = 0.03f32;
@@ -284,7 +296,7 @@ pub fn edge_points_in(cloud: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgeP
     let row = |v: usize| {
         let mut out = Vec::new();
         for u in u0..u1 {
-            let p = img[v * w + u];
+            let p = kept[v * w + u];
             if !is_finite(&p) {
                 continue;
             }
@@ -529,22 +541,29 @@ pub struct RimSearch<'a> {
 impl<'a> RimSearch<'a> {
     /// Extracts the edge points of `cloud` (none when it has too few valid points to search).
     pub fn new(cloud: &'a PointCloud) -> Self {
-        Self::in_rect(cloud, None)
+        Self::in_rect(cloud, cloud, None)
     }
 
-    /// The edge points of the pixels in `rect` only ([`edge_points_in`]).
-    fn in_rect(cloud: &'a PointCloud, rect: Option<[usize; 4]>) -> Self {
+    /// Like [`Self::new`] for a prefiltered `cloud`, with its edges judged in the unfiltered `scene`
+    /// ([`edge_points_seen_in`]): the filter's own boundary is not a rim.
+    pub fn prefiltered(cloud: &'a PointCloud, scene: &PointCloud) -> Self {
+        Self::in_rect(cloud, scene, None)
+    }
+
+    /// The edge points of the pixels in `rect` only ([`edge_points_seen_in`]).
+    fn in_rect(cloud: &'a PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>) -> Self {
         let valid = cloud.valid_count();
-        let edges = if valid < 200 { Vec::new() } else { edge_points_in(cloud, rect) };
+        let edges = if valid < 200 { Vec::new() } else { edge_points_seen_in(cloud, scene, rect) };
         Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
     }
 
-    /// Like [`Self::new`], with the edge points of the image region that can see a sphere about `centre` of
-    /// `radius` (m) only (tracking: the last frame's rim); `None` where the cloud has no image to cut
-    /// ([`PointCloud::view_rect`]) or the sphere reaches the camera's plane.
-    pub fn around(cloud: &'a PointCloud, centre: [f64; 3], radius: f64) -> Option<Self> {
+    /// Like [`Self::prefiltered`], with the edge points of the image region that can see a sphere about `centre`
+    /// of `radius` (m) only (tracking: the last frame's rim); `None` where the cloud has no image to cut
+    /// ([`PointCloud::view_rect`]) or the sphere reaches the camera's plane. `scene` is `cloud` when nothing was
+    /// filtered.
+    pub fn around(cloud: &'a PointCloud, scene: &PointCloud, centre: [f64; 3], radius: f64) -> Option<Self> {
         let rect = cloud.view_rect(&crate::cloud::sphere_view_box(centre, radius)?)?;
-        Some(Self::in_rect(cloud, Some(rect)))
+        Some(Self::in_rect(cloud, scene, Some(rect)))
     }
 
     /// The rim for `prior`, as [`find_rim`].
