@@ -212,13 +212,20 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
     };
     let cloud_path = cloud_for(truth_path)
         .ok_or_else(|| InputError::invalid(truth_path, "no PREFIX.ply, PREFIX-depth.png or PREFIX.pcd beside it"))?;
-    let mut t = models::target(target.unwrap_or(&target_key(&target_name)))?;
+    let key = target.map_or_else(|| target_key(&target_name), str::to_string);
+    let mut t = models::target(&key)?;
     if let Some(truth) = &truth {
         t = t.with_profile(truth.params.profile).map_err(|e| InputError::invalid(truth_path, e))?;
     }
-    let g = crate::gripper::Gripper::load(gripper)?;
     let cloud = crate::cloud::io::read(&cloud_path, None)?;
-    let cfg = crate::plan::PlanConfig::new(t.clone(), g);
+    // The defaults `plan` and `live` use (the testbed's ψ range and pre-grasp offset), with the truth's profile.
+    let choice =
+        crate::plan::ModelChoice { targets: vec![key], gripper: Some(gripper.to_string()), ..Default::default() };
+    let mut cfg = crate::plan::PlanConfig::resolve(&choice).map_err(|e| match e {
+        crate::plan::ResolveError::Input(e) => e,
+        other => InputError::invalid(truth_path, other.to_string()),
+    })?;
+    cfg.target = t.clone();
     let t0 = std::time::Instant::now();
     let r = crate::plan::plan(&cloud, &cfg);
     let time_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -12,10 +12,11 @@ use crate::cloud::{Intrinsics, PointCloud};
 use crate::models::Target;
 
 /// What is behind the target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Background {
     /// Nothing: empty pixels.
+    #[default]
     None,
     /// A wall 1 m behind the rim, facing the camera.
     Wall,
@@ -210,6 +211,160 @@ pub struct SynthParams {
     pub sensor: SensorModel,
     /// Ovality and dents of the rendered nozzle (none by default).
     pub flaws: Flaws,
+}
+
+/// A scene as `synth` asks for it: every field optional except the target, with the defaults and checks in one
+/// place ([`SceneRequest::resolve`]).
+#[derive(Debug, Clone, Default)]
+pub struct SceneRequest {
+    /// The nozzle profile to render; default the target file's.
+    pub profile: Option<crate::models::NozzleProfile>,
+    /// Wall thickness (m), in (0, 0.1); default the target's.
+    pub wall_thickness: Option<f64>,
+    /// Exit half-angle (degrees); default the target's.
+    pub exit_angle_deg: Option<f64>,
+    /// Image size (px): 848×480 or 1280×720 (the D435's modes the intrinsics know).
+    pub resolution: (usize, usize),
+    /// A close-up of one rim point.
+    pub closeup: bool,
+    /// Distance (m); default seeded ([`seeded_view`]).
+    pub distance: Option<f64>,
+    /// Tilt (degrees) in [0, 85]; default seeded.
+    pub tilt_deg: Option<f64>,
+    /// Background.
+    pub background: Background,
+    /// Random seed.
+    pub seed: u64,
+    /// The clean ray cast without noise or artefacts.
+    pub clean: bool,
+    /// Ovality within ±0.1; default 0.
+    pub ovality: Option<f64>,
+    /// Specular drop-out rate in [0, 1]; default 0.
+    pub specular_dropout: Option<f64>,
+    /// Dents.
+    pub dents: Vec<Dent>,
+}
+
+impl SceneRequest {
+    /// The render parameters for `target`, or which value is out of range.
+    pub fn resolve(&self, target: &Target) -> Result<SynthParams, crate::error::ValueError> {
+        use crate::error::ValueError;
+        let mut target = target.clone();
+        if let Some(p) = self.profile {
+            target = target.with_profile(p).map_err(|e| ValueError(format!("--profile: {e}")))?;
+        }
+        if self.wall_thickness.is_some_and(|w| !(w > 0.0 && w < 0.1)) {
+            return Err(ValueError("--wall-thickness must be in (0, 0.1) m".into()));
+        }
+        target = target
+            .with_contour(self.wall_thickness, self.exit_angle_deg.map(f64::to_radians))
+            .map_err(|e| ValueError(format!("--wall-thickness/--exit-angle-deg: {e}")))?;
+        if !matches!(self.resolution, (848, 480) | (1280, 720)) {
+            let (w, h) = self.resolution;
+            return Err(ValueError(format!("--resolution: expected 848x480 or 1280x720, got {w}x{h}")));
+        }
+        let (distance, tilt, tilt_azimuth) =
+            seeded_view(&target, self.closeup, self.seed, self.distance, self.tilt_deg);
+        if self.ovality.is_some_and(|e| !(-0.1..0.1).contains(&e))
+            || self.specular_dropout.is_some_and(|r| !(0.0..=1.0).contains(&r))
+        {
+            return Err(ValueError("--ovality must be within ±0.1 and --specular-dropout within [0, 1]".into()));
+        }
+        if !(distance > 0.0 && distance.is_finite() && (0.0..=85.0).contains(&tilt)) {
+            return Err(ValueError("--distance must be positive and --tilt-deg within [0, 85]".into()));
+        }
+        Ok(SynthParams {
+            target,
+            distance,
+            tilt: tilt.to_radians(),
+            tilt_azimuth,
+            closeup: self.closeup,
+            background: self.background,
+            resolution: self.resolution,
+            seed: self.seed,
+            sensor: SensorModel {
+                artefacts: !self.clean,
+                specular_dropout: self.specular_dropout.unwrap_or(0.0),
+                ..Default::default()
+            },
+            flaws: Flaws { ovality: self.ovality.unwrap_or(0.0), dents: self.dents.clone() },
+        })
+    }
+}
+
+impl SynthParams {
+    /// A full-view scene of `target` in front of the lab wall and floor at `distance` (m), tilted by `tilt` (rad)
+    /// toward `tilt_azimuth` (rad): the default sensor, no flaws, 848×480, seed 1.
+    pub fn lab(target: &Target, distance: f64, tilt: f64, tilt_azimuth: f64) -> Self {
+        SynthParams {
+            target: target.clone(),
+            distance,
+            tilt,
+            tilt_azimuth,
+            closeup: false,
+            background: Background::Lab,
+            resolution: (848, 480),
+            seed: 1,
+            sensor: SensorModel::default(),
+            flaws: Flaws::default(),
+        }
+    }
+}
+
+/// What [`write_scene`] wrote.
+#[derive(Debug, Clone)]
+pub struct Written {
+    /// The valid points in `PREFIX.ply`.
+    pub points: usize,
+    /// The files written.
+    pub files: Vec<std::path::PathBuf>,
+    /// The truth (a nozzle scene) or `None` (a distractor: `PREFIX.negative.json`).
+    pub truth: Option<Truth>,
+}
+
+/// Renders `p` (a nozzle, or the distractor `negative`) and writes `PREFIX.ply` with its truth (`PREFIX.truth.json`,
+/// or `PREFIX.negative.json` for a distractor), plus the organized `PREFIX.pcd` (`pcd`) and `PREFIX-depth.png` with
+/// its intrinsics (`png`; always for a distractor).
+pub fn write_scene(
+    p: &SynthParams,
+    negative: Option<Distractor>,
+    prefix: &str,
+    pcd: bool,
+    png: bool,
+) -> Result<Written, crate::error::InputError> {
+    use crate::cloud::{filter, io};
+    use crate::error::InputError;
+    let scene = match negative {
+        Some(kind) => render_distractor(kind, p),
+        None => render(p),
+    };
+    let organized = scene.cloud();
+    let mut cloud = organized.clone();
+    filter::remove_invalid(&mut cloud);
+    let mut files = vec![std::path::PathBuf::from(format!("{prefix}.ply"))];
+    io::write_ply(&files[0], &cloud, &[])?;
+    if pcd && negative.is_none() {
+        files.push(format!("{prefix}.pcd").into());
+        io::write_pcd(files.last().expect("pushed"), &organized)?;
+    }
+    if png || negative.is_some() {
+        scene.write_depth(prefix)?;
+        files.push(format!("{prefix}-depth.png").into());
+    }
+    let (path, json) = match negative {
+        Some(kind) => (
+            format!("{prefix}.negative.json"),
+            serde_json::to_string_pretty(&serde_json::json!({ "negative": kind, "rim": null,
+                "target": p.target.name, "note": "a circular edge but no open nozzle: a planner must find no rim",
+                "distance": p.distance, "tilt_deg": p.tilt.to_degrees(), "seed": p.seed,
+                "intrinsics": scene.intrinsics })),
+        ),
+        None => (format!("{prefix}.truth.json"), serde_json::to_string_pretty(&scene.truth)),
+    };
+    std::fs::write(&path, json.expect("serialisable"))
+        .map_err(|e| InputError::invalid(&path, format!("cannot write: {e}")))?;
+    files.push(path.into());
+    Ok(Written { points: cloud.len(), files, truth: negative.is_none().then_some(scene.truth) })
 }
 
 pub use crate::cloud::sensor::d435_intrinsics;

@@ -12,8 +12,8 @@ pub(crate) struct LiveArgs {
     #[arg(long)]
     pub(crate) serial: Option<String>,
     /// Depth resolution WxH (live).
-    #[arg(long, default_value = "848x480")]
-    pub(crate) resolution: String,
+    #[arg(long, default_value = "848x480", value_parser = parse_resolution)]
+    pub(crate) resolution: (usize, usize),
     /// Frame rate (live).
     #[arg(long, default_value_t = 30)]
     pub(crate) fps: usize,
@@ -139,7 +139,7 @@ pub(crate) struct SynthArgs {
     pub(crate) ovality: Option<f64>,
     /// A dent in the rendered wall, AZIMUTH_DEG:BELOW_EXIT_M:DEPTH_M:WIDTH_M (repeatable).
     #[arg(long)]
-    pub(crate) dent: Vec<String>,
+    pub(crate) dent: Vec<nozzle_grasp::synth::Dent>,
     /// Specular drop-out rate on metal near normal incidence, in [0, 1] (default 0).
     #[arg(long)]
     pub(crate) specular_dropout: Option<f64>,
@@ -160,8 +160,8 @@ pub(crate) struct SynthArgs {
     #[arg(long, value_enum, default_value = "none")]
     pub(crate) background: nozzle_grasp::synth::Background,
     /// Resolution: 848x480 or 1280x720.
-    #[arg(long, default_value = "848x480")]
-    pub(crate) resolution: String,
+    #[arg(long, default_value = "848x480", value_parser = parse_resolution)]
+    pub(crate) resolution: (usize, usize),
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub(crate) seed: u64,
@@ -177,6 +177,14 @@ pub(crate) struct SynthArgs {
     /// Output prefix: PREFIX.ply and PREFIX.truth.json are always written.
     #[arg(short = 'o', long = "output")]
     pub(crate) output: PathBuf,
+}
+
+/// `WxH` in pixels (both commands that take a `--resolution`).
+pub(crate) fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
+    s.split_once('x')
+        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+        .filter(|&(w, h)| w > 0 && h > 0)
+        .ok_or_else(|| format!("expected WxH in pixels, e.g. 848x480, got '{s}'"))
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]

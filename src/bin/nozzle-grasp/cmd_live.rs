@@ -7,12 +7,7 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
     use nozzle_grasp::live::{self, Source, SourceOptions};
     use std::io::Write;
     let cfg = plan_config(&a.models)?;
-    let resolution = a
-        .resolution
-        .split_once('x')
-        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-        .ok_or_else(|| input_failure(format!("--resolution: expected WxH, got '{}'", a.resolution)))?;
-    let opts = SourceOptions { bag: a.bag.clone(), serial: a.serial.clone(), resolution, fps: a.fps };
+    let opts = SourceOptions { bag: a.bag.clone(), serial: a.serial.clone(), resolution: a.resolution, fps: a.fps };
     live::install_interrupt_handler();
     let mut source = Source::open(&opts).map_err(|e| input_failure(e.to_string()))?;
     let name = a.bag.as_ref().map_or_else(|| "live".to_string(), |b| b.display().to_string());
