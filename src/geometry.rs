@@ -452,3 +452,30 @@ fn spacing_with(tree: &ImmutableKdTree<f32, 3>, points: &[[f32; 3]]) -> f32 {
     d.sort_by(f32::total_cmp);
     d[d.len() / 2]
 }
+
+/// Writes the valid points of `cloud` with their normals and `g`'s curvatures as a binary PLY (`x y z nx ny nz k1
+/// k2 d1x d1y d1z quality`; CloudCompare and MeshLab do not take NaN coordinates, so invalid points are left out),
+/// and returns how many of them have a curvature estimate.
+pub fn write_ply(
+    path: &std::path::Path,
+    cloud: &PointCloud,
+    g: &LocalGeometry,
+) -> Result<usize, crate::error::InputError> {
+    let keep: Vec<usize> = (0..cloud.len()).filter(|&i| is_finite(&cloud.positions[i])).collect();
+    let out = PointCloud {
+        positions: keep.iter().map(|&i| cloud.positions[i]).collect(),
+        normals: Some(keep.iter().map(|&i| g.normals[i]).collect()),
+        colors: cloud.colors.as_ref().map(|c| keep.iter().map(|&i| c[i]).collect()),
+        ..Default::default()
+    };
+    let col = |f: &dyn Fn(usize) -> f32| -> Vec<f32> { keep.iter().map(|&i| f(i)).collect() };
+    let (k1, k2) = (col(&|i| g.k1[i]), col(&|i| g.k2[i]));
+    let (d1x, d1y, d1z) = (col(&|i| g.d1[i][0]), col(&|i| g.d1[i][1]), col(&|i| g.d1[i][2]));
+    let quality = col(&|i| g.quality[i]);
+    crate::cloud::io::write_ply(
+        path,
+        &out,
+        &[("k1", &k1), ("k2", &k2), ("d1x", &d1x), ("d1y", &d1y), ("d1z", &d1z), ("quality", &quality)],
+    )?;
+    Ok(k1.iter().filter(|k| k.is_finite()).count())
+}

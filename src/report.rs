@@ -235,3 +235,23 @@ pub fn stability_text(s: &crate::score::Stability) -> String {
     }
     out
 }
+
+/// A principal curvature's spread as text (`features --stats`): quantiles and a histogram (1/m) of its finite
+/// values; `None` when it has none.
+pub fn curvature_stats(name: &str, values: &[f32]) -> Option<String> {
+    let f: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        return None;
+    }
+    let q = crate::stats::quantiles(f.iter().map(|&x| x as f64), &[0.0, 0.05, 0.5, 0.95, 1.0]);
+    let mut text = format!(
+        "{name} (1/m): min {:.1}  p5 {:.1}  median {:.1}  p95 {:.1}  max {:.1}\n  histogram",
+        q[0], q[1], q[2], q[3], q[4]
+    );
+    let edges = [-f32::INFINITY, -100.0, -50.0, -20.0, -5.0, 5.0, 20.0, 50.0, 100.0, f32::INFINITY];
+    for w in edges.windows(2) {
+        let c = f.iter().filter(|x| **x >= w[0] && **x < w[1]).count();
+        text += &format!("  [{}, {}): {c}", w[0], w[1]);
+    }
+    Some(text)
+}

@@ -29,6 +29,24 @@ impl PinchSetup {
         let site = self.target.wall_site(self.depth, self.azimuth);
         evaluate_pinch(&self.target.mass.scaled(self.mass_scale), &site, &self.params, opts)
     }
+
+    /// The setup as a report's `input` object (SI units in the key names; the pinch frame named).
+    pub fn describe(&self) -> serde_json::Value {
+        let p = &self.params;
+        serde_json::json!({
+            "target": self.target.name,
+            "target_mass_kg": self.target.mass.mass * self.mass_scale,
+            "force_n": p.force,
+            "finger": p.finger.shape,
+            "finger_material": p.finger.material.name,
+            "wall_material": p.wall_material.name,
+            "nozzle_radius_m": p.hoop_radius,
+            "wall_thickness_m": p.wall_thickness,
+            "psi_rad": p.psi,
+            "depth_m": self.depth,
+            "frame": "pinch: origin mid-wall at the contact, x circumferential, y along the wall toward the exit, z radially outward",
+        })
+    }
 }
 
 /// A swept parameter.

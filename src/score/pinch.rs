@@ -31,6 +31,20 @@ impl std::fmt::Display for FingerShape {
     }
 }
 
+impl std::str::FromStr for FingerShape {
+    type Err = crate::error::ValueError;
+    /// `planar` (any case), or a sphere's radius in metres (positive).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.eq_ignore_ascii_case("planar") {
+            return Ok(Self::Planar);
+        }
+        match s.trim().parse::<f64>() {
+            Ok(radius) if radius > 0.0 && radius.is_finite() => Ok(Self::Sphere { radius }),
+            _ => Err(crate::error::ValueError(format!("expected a positive radius in metres or 'planar', got '{s}'"))),
+        }
+    }
+}
+
 impl FingerShape {
     /// (k_a1, k_a2) (1/m).
     pub fn curvatures(&self) -> [f64; 2] {

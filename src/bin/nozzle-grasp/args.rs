@@ -255,7 +255,7 @@ pub(crate) struct PinchArgs {
     pub(crate) force: f64,
     /// Fingertip sphere radius r_f (m), or "planar" for flat pads (then give --stiffness).
     #[arg(long, default_value = "0.01")]
-    pub(crate) finger_radius: String,
+    pub(crate) finger_radius: FingerShape,
     /// Hoop radius of curvature r of the nozzle wall at the contact (m) (paper Table 1: 0.04).
     #[arg(long, default_value_t = 0.04)]
     pub(crate) nozzle_radius: f64,
@@ -310,4 +310,25 @@ pub(crate) struct SweepArgs {
     pub(crate) plot: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) pinch: PinchArgs,
+}
+
+/// The model flags as the library's [`nozzle_grasp::plan::ModelChoice`], resolved into a configuration there.
+pub(crate) fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure> {
+    let choice = nozzle_grasp::plan::ModelChoice {
+        setup: m.setup.clone(),
+        targets: m.target.clone(),
+        gripper: m.gripper.clone(),
+        psi_range_deg: m.psi_range_deg.as_ref().map(|r| [r[0], r[1]]),
+        force_n: m.force,
+        min_confidence: m.min_confidence,
+        prefilter: nozzle_grasp::plan::Prefilter {
+            depth_range_m: m.depth_range.as_ref().map(|r| [r[0], r[1]]),
+            crop_box_m: m.crop.as_ref().map(|c| [[c[0], c[1], c[2]], [c[3], c[4], c[5]]]),
+            outliers: m.outliers.as_ref().map(|o| (o[0].max(0.0) as usize, o[1])),
+        },
+    };
+    nozzle_grasp::plan::PlanConfig::resolve(&choice).map_err(|e| match e {
+        nozzle_grasp::plan::ResolveError::Input(e) => Failure::from(e),
+        other => input_failure(other.to_string()),
+    })
 }

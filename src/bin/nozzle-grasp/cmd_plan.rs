@@ -73,23 +73,3 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
         Some(k) => Err(Failure { message: String::new(), code: code_of(k) }),
     }
 }
-
-pub(crate) fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfig, Failure> {
-    let choice = nozzle_grasp::plan::ModelChoice {
-        setup: m.setup.clone(),
-        targets: m.target.clone(),
-        gripper: m.gripper.clone(),
-        psi_range_deg: m.psi_range_deg.as_ref().map(|r| [r[0], r[1]]),
-        force_n: m.force,
-        min_confidence: m.min_confidence,
-        prefilter: nozzle_grasp::plan::Prefilter {
-            depth_range_m: m.depth_range.as_ref().map(|r| [r[0], r[1]]),
-            crop_box_m: m.crop.as_ref().map(|c| [[c[0], c[1], c[2]], [c[3], c[4], c[5]]]),
-            outliers: m.outliers.as_ref().map(|o| (o[0].max(0.0) as usize, o[1])),
-        },
-    };
-    nozzle_grasp::plan::PlanConfig::resolve(&choice).map_err(|e| match e {
-        nozzle_grasp::plan::ResolveError::Input(e) => Failure::from(e),
-        other => input_failure(other.to_string()),
-    })
-}

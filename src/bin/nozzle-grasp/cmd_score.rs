@@ -4,14 +4,7 @@ use super::*;
 
 pub(crate) fn pinch_setup(a: &PinchArgs) -> Result<PinchSetup, Failure> {
     let target = models::target(&a.target)?;
-    let shape = if a.finger_radius.eq_ignore_ascii_case("planar") {
-        FingerShape::Planar
-    } else {
-        let r: f64 = a.finger_radius.parse().map_err(|_| {
-            input_failure(format!("--finger-radius: expected metres or 'planar', got '{}'", a.finger_radius))
-        })?;
-        FingerShape::Sphere { radius: r }
-    };
+    let shape = a.finger_radius;
     let stiffness = match a.stiffness.as_deref() {
         Some([kn, kt, kth]) => StiffnessOverride::full(*kn, *kt, *kth),
         _ => StiffnessOverride::default(),
@@ -59,7 +52,7 @@ pub(crate) fn run_score(a: ScoreArgs) -> Result<(), Failure> {
             p.psi.to_degrees(),
             setup.depth
         );
-        (pinch_description(&setup), header, s)
+        (setup.describe(), header, s)
     };
     if a.json {
         let mut v = serde_json::to_value(&stability).expect("serialisable");
@@ -69,23 +62,6 @@ pub(crate) fn run_score(a: ScoreArgs) -> Result<(), Failure> {
         print_stability(&header, &stability);
     }
     Ok(())
-}
-
-pub(crate) fn pinch_description(s: &PinchSetup) -> serde_json::Value {
-    let p = &s.params;
-    serde_json::json!({
-        "target": s.target.name,
-        "target_mass_kg": s.target.mass.mass * s.mass_scale,
-        "force_n": p.force,
-        "finger": p.finger.shape,
-        "finger_material": p.finger.material.name,
-        "wall_material": p.wall_material.name,
-        "nozzle_radius_m": p.hoop_radius,
-        "wall_thickness_m": p.wall_thickness,
-        "psi_rad": p.psi,
-        "depth_m": s.depth,
-        "frame": "pinch: origin mid-wall at the contact, x circumferential, y along the wall toward the exit, z radially outward",
-    })
 }
 
 pub(crate) fn print_stability(header: &str, s: &Stability) {

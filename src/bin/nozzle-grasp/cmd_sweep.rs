@@ -22,7 +22,7 @@ pub(crate) fn run_sweep(a: SweepArgs) -> Result<(), Failure> {
         return Ok(());
     }
     println!(
-        "{}: one-at-a-time sweep around F_n {} N, r_f {}, r {} m, psi {} deg",
+        "{}: one-at-a-time sweep around F_n {} N, fingertip {}, r {} m, psi {} deg",
         nominal.target.name, a.pinch.force, a.pinch.finger_radius, a.pinch.nozzle_radius, a.pinch.psi_deg
     );
     let mut last = None;
