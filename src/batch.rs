@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::cloud::recording::{Format, FrameInfo, Recording, Selection};
 use crate::error::InputError;
 use crate::gripper::Gripper;
 use crate::picture::{self, OverlayOptions};
@@ -10,10 +11,11 @@ use crate::plan::{Plan, PlanConfig, PlanError, plan};
 use crate::report;
 use erased::Ser;
 
-/// Whether a file name is a cloud `plan` reads: `.ply`, `.pcd`, or a depth `.png`.
+/// Whether a file name is a cloud `plan` reads: `.ply`, `.pcd`, a depth `.png`, or a recording (`.bag`, `.db3`,
+/// `.mcap`).
 pub fn is_cloud_file(p: &Path) -> bool {
     let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("").to_ascii_lowercase();
-    name.ends_with(".ply") || name.ends_with(".pcd") || name.ends_with("-depth.png")
+    name.ends_with(".ply") || name.ends_with(".pcd") || name.ends_with("-depth.png") || Format::of(p).is_some()
 }
 
 /// The inputs named by `args`: files as given; folders searched (not recursively) for `*.ply`, `*.pcd` and
@@ -28,7 +30,10 @@ pub fn expand_inputs(args: &[String]) -> Result<Vec<PathBuf>, InputError> {
                 rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| is_cloud_file(p)).collect();
             v.sort();
             if v.is_empty() {
-                return Err(InputError::invalid(p, "no .ply, .pcd or -depth.png files in this folder"));
+                return Err(InputError::invalid(
+                    p,
+                    "no .ply, .pcd, -depth.png, .bag, .db3 or .mcap files in this folder",
+                ));
             }
             out.extend(v);
         } else if !p.exists() && a.contains(['*', '?', '[']) {
@@ -46,6 +51,41 @@ pub fn expand_inputs(args: &[String]) -> Result<Vec<PathBuf>, InputError> {
     Ok(out)
 }
 
+/// One of N equal, contiguous shares of a batch's inputs (`K/N`, K from 1): shares 1..N, run apart and their
+/// outputs concatenated in order, are the whole batch run at once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// This share, 1..=count.
+    pub index: usize,
+    /// How many shares.
+    pub count: usize,
+}
+
+impl Default for Shard {
+    fn default() -> Self {
+        Self { index: 1, count: 1 }
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = crate::error::ValueError;
+    /// `K/N` with 1 ≤ K ≤ N.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let parsed = s.split_once('/').and_then(|(k, n)| Some((k.trim().parse().ok()?, n.trim().parse().ok()?)));
+        match parsed {
+            Some((index, count)) if index >= 1 && index <= count => Ok(Self { index, count }),
+            _ => Err(crate::error::ValueError(format!("expected K/N with 1 ≤ K ≤ N, got '{s}'"))),
+        }
+    }
+}
+
+/// The inputs of `shard`: the `index`-th of `count` contiguous, near-equal blocks of `inputs` (in order).
+pub fn shard<T>(inputs: Vec<T>, shard: Shard) -> Vec<T> {
+    let n = inputs.len();
+    let (lo, hi) = ((shard.index - 1) * n / shard.count, shard.index * n / shard.count);
+    inputs.into_iter().skip(lo).take(hi - lo).collect()
+}
+
 /// Where one input's outputs go (each optional).
 #[derive(Debug, Clone, Default)]
 pub struct Outputs {
@@ -55,11 +95,13 @@ pub struct Outputs {
     pub export_ply: Option<PathBuf>,
 }
 
-/// The outcome for one input.
+/// The outcome for one input (a file, or one frame of a recording).
 #[derive(Debug)]
 pub struct Outcome {
-    /// The input.
+    /// The input file.
     pub input: PathBuf,
+    /// The frame of the recording `input`, when it is one.
+    pub frame: Option<FrameInfo>,
     /// The plan, or why there is none (bad input, no rim, no grasp).
     pub result: Result<Plan, Failure>,
     /// The JSON report (the failure form, with `error.stage` "read", "segment" or "grasp", when there is no plan).
@@ -154,14 +196,38 @@ impl std::fmt::Display for BatchSummary {
 /// An input's file name without its cloud extension, for naming its outputs in a folder.
 pub fn stem(p: &Path) -> String {
     let n = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    n.trim_end_matches(".ply").trim_end_matches(".pcd").trim_end_matches(".png").to_string()
+    let n = n.trim_end_matches(".ply").trim_end_matches(".pcd").trim_end_matches(".png");
+    n.trim_end_matches(".bag").trim_end_matches(".db3").trim_end_matches(".mcap").to_string()
+}
+
+impl Outcome {
+    /// The input as a person reads it: the file, and for a recording's frame its index and time.
+    pub fn name(&self) -> String {
+        match &self.frame {
+            None => self.input.display().to_string(),
+            Some(f) => format!("{} frame {} ({:.3} s)", self.input.display(), f.index, f.offset_s),
+        }
+    }
+
+    /// The stem of this outcome's output files: the input's, with `-fNNNNN` for a recording's frame.
+    pub fn stem(&self) -> String {
+        match &self.frame {
+            None => stem(&self.input),
+            Some(f) => format!("{}-f{:05}", stem(&self.input), f.index),
+        }
+    }
 }
 
 impl Outputs {
     /// The outputs of `input`: the given paths, or with several inputs (`many`) a `STEM.png` / `STEM.ply` in the
     /// given folders.
     pub fn for_input(image: Option<&Path>, export_ply: Option<&Path>, input: &Path, many: bool) -> Self {
-        let place = |p: &Path, ext: &str| if many { p.join(format!("{}.{ext}", stem(input))) } else { p.to_path_buf() };
+        Self::for_stem(image, export_ply, &stem(input), many)
+    }
+
+    /// [`Self::for_input`] by the stem of the files (`STEM.png`, `STEM.ply`).
+    pub fn for_stem(image: Option<&Path>, export_ply: Option<&Path>, stem: &str, many: bool) -> Self {
+        let place = |p: &Path, ext: &str| if many { p.join(format!("{stem}.{ext}")) } else { p.to_path_buf() };
         Self { image: image.map(|p| place(p, "png")), export_ply: export_ply.map(|p| place(p, "ply")) }
     }
 }
@@ -173,7 +239,7 @@ pub fn write_reports(outcomes: &[Outcome], path: &Path, dir: Option<&Path>) -> R
     if let Some(d) = dir {
         for o in outcomes {
             if let Some(text) = &o.json {
-                let p = d.join(format!("{}.json", stem(&o.input)));
+                let p = d.join(format!("{}.json", o.stem()));
                 std::fs::write(&p, format!("{text}\n")).map_err(|e| cannot(&p, e))?;
             }
         }
@@ -190,39 +256,89 @@ pub fn write_reports(outcomes: &[Outcome], path: &Path, dir: Option<&Path>) -> R
 /// Reads, plans and writes the outputs of one input. `pretty` selects indented JSON.
 pub fn run_one(input: &Path, intrinsics: Option<&Path>, cfg: &PlanConfig, out: &Outputs, pretty: bool) -> Outcome {
     let t0 = std::time::Instant::now();
-    let cloud = match crate::cloud::io::read(input, intrinsics) {
-        Ok(c) => c,
-        Err(e) => {
-            let v = serde_json::json!({
-                "input": input.display().to_string(),
-                "grasps": [],
-                "error": { "stage": "read", "reason": e.to_string() },
-            });
-            let json = if pretty { v.pretty() } else { v.compact() };
-            return Outcome { input: input.into(), result: Err(e.into()), json: Some(json) };
-        }
-    };
-    let read_ms = t0.elapsed().as_secs_f64() * 1e3;
+    match crate::cloud::io::read(input, intrinsics) {
+        Ok(cloud) => run_cloud(input, None, &cloud, ms(t0), cfg, out, pretty),
+        Err(e) => read_failure(input, None, e, pretty),
+    }
+}
+
+/// Plans each frame of the recording `input` that `sel` selects, in order, writing each frame's outputs where
+/// `outputs(stem)` says. A recording that cannot be opened, or has no such frames, gives one read failure; a
+/// frame that does not decode ends the recording's outcomes with its read failure.
+pub fn run_recording(
+    input: &Path,
+    sel: &Selection,
+    cfg: &PlanConfig,
+    outputs: &dyn Fn(&str) -> Outputs,
+    pretty: bool,
+) -> Vec<Outcome> {
+    let mut out = Vec::new();
+    let t0 = std::time::Instant::now();
+    let result = Recording::open(input).and_then(|rec| {
+        let mut t_read = t0;
+        rec.for_each_frame(sel, &mut |frame| {
+            let info = frame.info(input);
+            let stem = format!("{}-f{:05}", stem(input), info.index);
+            out.push(run_cloud(input, Some(info), &frame.cloud, ms(t_read), cfg, &outputs(&stem), pretty));
+            t_read = std::time::Instant::now();
+            true
+        })
+    });
+    if let Err(e) = result {
+        out.push(read_failure(input, None, e, pretty));
+    }
+    out
+}
+
+fn ms(t: std::time::Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn read_failure(input: &Path, frame: Option<FrameInfo>, e: InputError, pretty: bool) -> Outcome {
+    let v = serde_json::json!({
+        "input": input.display().to_string(),
+        "frame": frame,
+        "grasps": [],
+        "error": { "stage": "read", "reason": e.to_string() },
+    });
+    let json = if pretty { v.pretty() } else { v.compact() };
+    Outcome { input: input.into(), frame, result: Err(e.into()), json: Some(json) }
+}
+
+/// Plans one cloud read in `read_ms` from `input` (its `frame` for a recording) and writes its outputs.
+fn run_cloud(
+    input: &Path,
+    frame: Option<FrameInfo>,
+    cloud: &crate::cloud::PointCloud,
+    read_ms: f64,
+    cfg: &PlanConfig,
+    out: &Outputs,
+    pretty: bool,
+) -> Outcome {
     let name = input.display().to_string();
     let to_json = |v: &dyn erased::Ser| if pretty { v.pretty() } else { v.compact() };
-    match plan(&cloud, cfg) {
+    match plan(cloud, cfg) {
         Ok(mut p) => {
             p.timing_ms.read = read_ms;
             p.timing_ms.total += read_ms;
             let r = report::Report {
                 input: name,
+                frame: frame.as_ref(),
                 target: p.target_selection.chosen.clone(),
                 gripper: cfg.gripper.name.clone(),
                 plan: &p,
             };
             let json = to_json(&r);
-            let written = write_outputs(&cloud, &p, &cfg.gripper, out);
+            let written = write_outputs(cloud, &p, &cfg.gripper, out);
             let result = written.map(|_| p).map_err(Failure::Input);
-            Outcome { input: input.into(), result, json: Some(json) }
+            Outcome { input: input.into(), frame, result, json: Some(json) }
         }
         Err(e) => {
-            let v = report::failure_json(&name, &cfg.target.name, &cfg.gripper.name, &e);
-            Outcome { input: input.into(), result: Err(Failure::Plan(e)), json: Some(to_json(&v)) }
+            let mut v = report::failure_json(&name, &cfg.target.name, &cfg.gripper.name, &e);
+            if let Some(f) = &frame {
+                v["frame"] = serde_json::to_value(f).expect("serialisable");
+            }
+            Outcome { input: input.into(), frame, result: Err(Failure::Plan(e)), json: Some(to_json(&v)) }
         }
     }
 }

@@ -377,6 +377,7 @@ pub fn frame_json(
     let mut v = match plan {
         Ok(p) => serde_json::to_value(crate::report::Report {
             input: input.into(),
+            frame: None,
             target: target.into(),
             gripper: gripper.into(),
             plan: p,

@@ -9,6 +9,9 @@ use crate::plan::{Plan, PlanError};
 pub struct Report<'a> {
     /// The input file.
     pub input: String,
+    /// The recording's frame, when the input is a recording.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<&'a crate::cloud::recording::FrameInfo>,
     /// Target model name.
     pub target: String,
     /// Gripper model name.

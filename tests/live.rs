@@ -82,8 +82,9 @@ unsafe extern "C" fn ignore(f: *mut sys::rs2_frame, _: *mut c_void) {
     unsafe { sys::rs2_release_frame(f) };
 }
 
-/// Records `frames` (Z16 depth, 1 mm units) with intrinsics `i` into `path`.
-fn record_bag(path: &std::path::Path, frames: &[Vec<u16>], i: &nozzle_grasp::cloud::Intrinsics) {
+/// Records `frames` (Z16 depth, 1 mm units) with intrinsics `i` into `path`, LZ4-compressed when `compress` (as
+/// the RealSense Viewer records).
+fn record_bag(path: &std::path::Path, frames: &[Vec<u16>], i: &nozzle_grasp::cloud::Intrinsics, compress: bool) {
     let mut err = ptr::null_mut();
     // SAFETY: librealsense C calls in their documented order; the pixel buffers outlive the recording.
     unsafe {
@@ -118,7 +119,7 @@ fn record_bag(path: &std::path::Path, frames: &[Vec<u16>], i: &nozzle_grasp::clo
         rs2_software_sensor_add_read_only_option(sensor, sys::rs2_option_RS2_OPTION_DEPTH_UNITS, 0.001, &mut err);
         ok("add_read_only_option", err);
         let file = CString::new(path.to_str().unwrap()).unwrap();
-        let rec = sys::rs2_create_record_device_ex(dev, file.as_ptr(), 0, &mut err);
+        let rec = sys::rs2_create_record_device_ex(dev, file.as_ptr(), compress as c_int, &mut err);
         ok("create_record_device", err);
         let list = sys::rs2_query_sensors(rec, &mut err);
         ok("query_sensors", err);
@@ -169,7 +170,7 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("synthetic.bag");
     let depth: Vec<Vec<u16>> = scenes.iter().map(|s| s.depth.clone()).collect();
-    record_bag(&bag, &depth, &scenes[0].intrinsics);
+    record_bag(&bag, &depth, &scenes[0].intrinsics, false);
     assert!(std::fs::metadata(&bag).unwrap().len() > 100_000, "the bag holds the frames");
     if let Ok(keep) = std::env::var("NOZZLE_GRASP_BAG_OUT") {
         std::fs::copy(&bag, keep).unwrap();
@@ -208,4 +209,44 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     }
     times.sort_by(f64::total_cmp);
     eprintln!("per-frame plan time (ms, this build's profile): {times:?}");
+}
+
+/// The frames of the committed recording fixtures (`tests/fixtures/star13b-256x144.{bag,db3,mcap}`): a STAR-13B
+/// seen whole at 0.32 m in the D435's 256×144 depth mode, drifting 2 mm between its two frames, nothing behind it.
+fn fixture_scenes() -> Vec<synth::Scene> {
+    let t = models::target("star13b").unwrap();
+    (0..2)
+        .map(|k| {
+            let mut p = synth::SynthParams::lab(&t, 0.32 + 0.002 * k as f64, 15f64.to_radians(), 0.5);
+            p.background = synth::Background::None;
+            p.resolution = (256, 144);
+            p.seed = 7 + k as u64;
+            synth::render(&p)
+        })
+        .collect()
+}
+
+/// Rewrites the recording fixtures: the `.bag` through librealsense's recorder (LZ4 chunks, as the Viewer
+/// writes), the `.db3` and `.mcap` through the library's writers, the same three frames in each. Run once by hand
+/// (`cargo test --features realsense --test live -- --ignored write_the_recording_fixtures`) and commit.
+#[test]
+#[ignore]
+fn write_the_recording_fixtures() {
+    use nozzle_grasp::cloud::recording::write::{DepthFrame, write_db3, write_mcap};
+    let scenes = fixture_scenes();
+    let dir = std::path::Path::new("tests/fixtures");
+    std::fs::create_dir_all(dir).unwrap();
+    let depth: Vec<Vec<u16>> = scenes.iter().map(|s| s.depth.clone()).collect();
+    let i = scenes[0].intrinsics;
+    record_bag(&dir.join("star13b-256x144.bag"), &depth, &i, true);
+    // 30 fps stamps from an arbitrary ROS time.
+    let frames: Vec<DepthFrame> = depth
+        .iter()
+        .enumerate()
+        .map(|(k, d)| DepthFrame { stamp_ns: 1_765_000_000_000_000_000 + k as u64 * 33_333_333, depth: d })
+        .collect();
+    write_db3(&dir.join("star13b-256x144.db3"), &frames, &i).unwrap();
+    write_mcap(&dir.join("star13b-256x144.mcap"), &frames, &i).unwrap();
+    let truth: Vec<_> = scenes.iter().map(|s| &s.truth).collect();
+    std::fs::write(dir.join("star13b-256x144.truth.json"), serde_json::to_string_pretty(&truth).unwrap()).unwrap();
 }

@@ -11,6 +11,7 @@ mod ism_claims;
 mod kinematics;
 mod pictures;
 mod plan;
+mod recording;
 mod segment;
 mod synth;
 mod verify;

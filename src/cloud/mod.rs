@@ -4,6 +4,7 @@
 pub mod filter;
 pub mod io;
 pub mod lzf;
+pub mod recording;
 pub mod sensor;
 
 /// A point cloud in the camera optical frame (x right, y down, z forward), metres.

@@ -99,6 +99,44 @@ pub(crate) struct PlanArgs {
     /// Number of grasps to report (best of distinct clusters).
     #[arg(long, default_value_t = 5)]
     pub(crate) top: usize,
+    #[command(flatten)]
+    pub(crate) recording: RecordingArgs,
+    /// Plan only the K-th of N equal shares of the inputs (K from 1), in order: the shares' JSON lines,
+    /// concatenated in K order, are one run's. For batch systems (a Slurm array, a Kubernetes indexed Job).
+    #[arg(long, value_name = "K/N")]
+    pub(crate) shard: Option<nozzle_grasp::batch::Shard>,
+}
+
+/// Which frames of a recording (.bag, .db3, .mcap) to plan.
+#[derive(Args, Clone, Default)]
+pub(crate) struct RecordingArgs {
+    /// The depth topic (sensor_msgs/Image or PointCloud2); default: the recording's only depth topic.
+    #[arg(long)]
+    pub(crate) topic: Option<String>,
+    /// Plan at most this many frames of each recording.
+    #[arg(long)]
+    pub(crate) frames: Option<usize>,
+    /// Plan every K-th frame.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) every: usize,
+    /// Skip frames before this time (s after the topic's first message).
+    #[arg(long)]
+    pub(crate) start: Option<f64>,
+    /// Skip frames after this time (s after the topic's first message).
+    #[arg(long)]
+    pub(crate) end: Option<f64>,
+}
+
+impl RecordingArgs {
+    pub(crate) fn selection(&self) -> nozzle_grasp::cloud::recording::Selection {
+        nozzle_grasp::cloud::recording::Selection {
+            topic: self.topic.clone(),
+            start_s: self.start,
+            end_s: self.end,
+            every: self.every,
+            max_frames: self.frames,
+        }
+    }
 }
 
 #[derive(Args)]

@@ -10,8 +10,10 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     let mut cfg = plan_config(&a.models)?;
     cfg.candidates.include_inferred = a.inferred;
     cfg.top = a.top.max(1);
-    let inputs = batch::expand_inputs(&a.inputs)?;
-    let many = inputs.len() > 1;
+    let inputs = batch::shard(batch::expand_inputs(&a.inputs)?, a.shard.unwrap_or_default());
+    let recording = |p: &PathBuf| nozzle_grasp::cloud::recording::Format::of(p).is_some();
+    // A recording is many inputs, one per frame.
+    let many = inputs.len() != 1 || inputs.iter().any(recording);
     let json_stdout = a.json.as_deref() == Some(Path::new("-"));
     let json_dir = a.json.as_deref().filter(|p| many && (p.is_dir() || p.to_string_lossy().ends_with('/')));
     // With several inputs, per-input outputs go into folders.
@@ -28,11 +30,15 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
         indicatif::ProgressBar::hidden()
     };
     let pretty = !many || json_dir.is_some();
+    let outputs = |stem: &str| Outputs::for_stem(a.image.as_deref(), a.export_ply.as_deref(), stem, many);
+    let sel = a.recording.selection();
     let outcomes: Vec<batch::Outcome> = inputs
         .par_iter()
-        .map(|p| {
-            let out = Outputs::for_input(a.image.as_deref(), a.export_ply.as_deref(), p, many);
-            let o = batch::run_one(p, a.intrinsics.as_deref(), &cfg, &out, pretty);
+        .flat_map_iter(|p| {
+            let o = match recording(p) {
+                true => batch::run_recording(p, &sel, &cfg, &outputs, pretty),
+                false => vec![batch::run_one(p, a.intrinsics.as_deref(), &cfg, &outputs(&batch::stem(p)), pretty)],
+            };
             bar.inc(1);
             o
         })
@@ -55,11 +61,16 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
         FailureKind::NoGrasp => EXIT_NO_GRASP,
     };
     for o in &outcomes {
-        let name = o.input.display().to_string();
+        let name = o.name();
         match &o.result {
             Ok(p) if !many || verbosity == Verbosity::Verbose => human(&report::summary(p, &name)),
             Ok(p) => human(&report::one_line(p, &name).unwrap_or_default()),
+            // A read failure names its file already.
+            Err(f @ batch::Failure::Input(_)) if !many => {
+                return Err(Failure { message: f.to_string(), code: EXIT_INPUT });
+            }
             Err(f) if !many => return Err(Failure { message: format!("{name}: {f}"), code: code_of(f.kind()) }),
+            Err(f @ batch::Failure::Input(_)) => eprintln!("error: {f}"),
             Err(f) => eprintln!("error: {name}: {f}"),
         }
     }
