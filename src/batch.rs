@@ -102,6 +102,8 @@ pub struct Outcome {
     pub input: PathBuf,
     /// The frame of the recording `input`, when it is one.
     pub frame: Option<FrameInfo>,
+    /// Warnings about the input itself (its units), also in its report.
+    pub warnings: Vec<String>,
     /// The plan, or why there is none (bad input, no rim, no grasp).
     pub result: Result<Plan, Failure>,
     /// The JSON report (the failure form, with `error.stage` "read", "segment" or "grasp", when there is no plan).
@@ -201,6 +203,23 @@ pub fn stem(p: &Path) -> String {
 }
 
 impl Outcome {
+    /// Adds a warning to the plan (or, without one, to the failure report), to its JSON and to
+    /// [`Self::warnings`].
+    fn add_warning(&mut self, w: String, pretty: bool) {
+        self.warnings.push(w.clone());
+        let all = match &mut self.result {
+            Ok(p) => {
+                p.warnings.push(w);
+                p.warnings.clone()
+            }
+            Err(_) => self.warnings.clone(),
+        };
+        if let Some(mut v) = self.json.as_deref().and_then(|j| serde_json::from_str::<serde_json::Value>(j).ok()) {
+            v["warnings"] = serde_json::json!(all);
+            self.json = Some(if pretty { v.pretty() } else { v.compact() });
+        }
+    }
+
     /// The input as a person reads it: the file, and for a recording's frame its index and time.
     pub fn name(&self) -> String {
         match &self.frame {
@@ -253,11 +272,32 @@ pub fn write_reports(outcomes: &[Outcome], path: &Path, dir: Option<&Path>) -> R
     Ok(None)
 }
 
-/// Reads, plans and writes the outputs of one input. `pretty` selects indented JSON.
-pub fn run_one(input: &Path, intrinsics: Option<&Path>, cfg: &PlanConfig, out: &Outputs, pretty: bool) -> Outcome {
+/// How to read a point file: the intrinsics of a depth PNG (default `PREFIX-intrinsics.json` beside it) and the
+/// length unit of a PLY's or PCD's coordinates.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReadOptions<'a> {
+    /// Intrinsics JSON for a depth PNG.
+    pub intrinsics: Option<&'a Path>,
+    /// Units of a PLY's or PCD's coordinates (a depth PNG's come from its intrinsics' depth scale).
+    pub units: crate::cloud::Units,
+}
+
+/// Reads, plans and writes the outputs of one input. `pretty` selects indented JSON. Coordinates that look like
+/// the wrong unit ([`crate::cloud::units_warning`]) give a warning in the outcome and its report.
+pub fn run_one(input: &Path, read: &ReadOptions, cfg: &PlanConfig, out: &Outputs, pretty: bool) -> Outcome {
     let t0 = std::time::Instant::now();
-    match crate::cloud::io::read(input, intrinsics) {
-        Ok(cloud) => run_cloud(input, None, &cloud, ms(t0), cfg, out, pretty),
+    match crate::cloud::io::read(input, read.intrinsics) {
+        Ok(mut cloud) => {
+            let point_file = !input.to_string_lossy().to_ascii_lowercase().ends_with(".png");
+            let units = if point_file { read.units } else { crate::cloud::Units::M };
+            let warning = crate::cloud::units_warning(&cloud, units);
+            cloud.to_metres(units);
+            let mut o = run_cloud(input, None, &cloud, ms(t0), cfg, out, pretty);
+            if let Some(w) = warning {
+                o.add_warning(w.to_string(), pretty);
+            }
+            o
+        }
         Err(e) => read_failure(input, None, e, pretty),
     }
 }
@@ -302,7 +342,7 @@ fn read_failure(input: &Path, frame: Option<FrameInfo>, e: InputError, pretty: b
         "error": { "stage": "read", "reason": e.to_string() },
     });
     let json = if pretty { v.pretty() } else { v.compact() };
-    Outcome { input: input.into(), frame, result: Err(e.into()), json: Some(json) }
+    Outcome { input: input.into(), frame, warnings: Vec::new(), result: Err(e.into()), json: Some(json) }
 }
 
 /// Plans one cloud read in `read_ms` from `input` (its `frame` for a recording) and writes its outputs.
@@ -331,14 +371,20 @@ fn run_cloud(
             let json = to_json(&r);
             let written = write_outputs(cloud, &p, &cfg.gripper, out);
             let result = written.map(|_| p).map_err(Failure::Input);
-            Outcome { input: input.into(), frame, result, json: Some(json) }
+            Outcome { input: input.into(), frame, warnings: Vec::new(), result, json: Some(json) }
         }
         Err(e) => {
             let mut v = report::failure_json(&name, &cfg.target.name, &cfg.gripper.name, &e);
             if let Some(f) = &frame {
                 v["frame"] = serde_json::to_value(f).expect("serialisable");
             }
-            Outcome { input: input.into(), frame, result: Err(Failure::Plan(e)), json: Some(to_json(&v)) }
+            Outcome {
+                input: input.into(),
+                frame,
+                warnings: Vec::new(),
+                result: Err(Failure::Plan(e)),
+                json: Some(to_json(&v)),
+            }
         }
     }
 }

@@ -273,3 +273,28 @@ fn fuzz_regressions_are_errors() {
     }
     assert!(n >= 2);
 }
+
+#[test]
+fn a_cloud_in_millimetres_is_named_and_read_with_units_mm() {
+    // The close-up sample scaled to millimetres: read as metres it has no rim and says why it might not; with
+    // --units mm it plans as the original does; the original read as millimetres gets the opposite hint.
+    let src = io::read(Path::new("data/star13b-closeup.ply"), None).unwrap();
+    let mm = PointCloud { positions: src.positions.iter().map(|p| p.map(|x| x * 1000.0)).collect(), ..src.clone() };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mm.ply");
+    io::write_ply(&path, &mm, &[]).unwrap();
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_nozzle-grasp")).arg("plan").args(args).output().unwrap();
+    let o = run(&[path.to_str().unwrap(), "--target", "star13b"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(err.contains("millimetres? pass --units mm") && err.contains("no rim"), "{err}");
+    let o = run(&[path.to_str().unwrap(), "--target", "star13b", "--units", "mm", "--json", "-"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = v["rim"]["radius"].as_f64().unwrap();
+    assert!((r - 0.108).abs() < 0.002, "radius {r} m");
+    let o = run(&["data/star13b-closeup.ply", "--target", "star13b", "--units", "mm", "--json", "-"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["warnings"][0].as_str().unwrap().contains("metres? pass --units m"), "{v}");
+    assert_eq!(nozzle_grasp::cloud::units_warning(&src, nozzle_grasp::cloud::Units::M), None);
+}

@@ -165,3 +165,23 @@ fn shards_concatenated_are_the_whole_batch() {
     let o = Command::new(env!("CARGO_BIN_EXE_nozzle-grasp")).args(["plan", "data", "--shard", "4/3"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn point_clouds_in_a_recording_are_read_as_written_and_planned() {
+    use nozzle_grasp::cloud::recording::write::write_mcap_clouds;
+    let ply = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/star13b-closeup.ply");
+    let cloud = nozzle_grasp::cloud::io::read(&ply, None).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("points.mcap");
+    write_mcap_clouds(&rec, &[(1_000_000_000, &cloud), (1_100_000_000, &cloud)]).unwrap();
+    let frames = Recording::open(&rec).unwrap().frames(&Selection::default()).unwrap();
+    assert_eq!(frames.len(), 2);
+    assert_eq!(frames[1].cloud.positions, cloud.positions, "x, y, z as written");
+    assert!((frames[1].offset_s - 0.1).abs() < 1e-9 && (frames[1].stamp_s - 1.1).abs() < 1e-9);
+    let o = plan_cmd(&[rec.to_str().unwrap(), "--target", "star13b", "--frames", "1", "--json", "-"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().next().unwrap()).unwrap();
+    assert!(!v["grasps"].as_array().unwrap().is_empty(), "{v}");
+    assert_eq!(v["frame"]["topic"], "/camera/camera/depth/color/points");
+}

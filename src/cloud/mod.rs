@@ -139,3 +139,80 @@ impl PointCloud {
 pub fn is_finite(p: &[f32; 3]) -> bool {
     p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
 }
+
+/// The length unit of a point file's coordinates (`--units`): the planner works in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Units {
+    /// Metres (ROS, PCL, the RealSense SDK's exports).
+    #[default]
+    M,
+    /// Millimetres (some scanners and CAD tools).
+    Mm,
+}
+
+impl Units {
+    /// Metres per unit.
+    pub fn metres(self) -> f32 {
+        match self {
+            Units::M => 1.0,
+            Units::Mm => 1e-3,
+        }
+    }
+}
+
+impl PointCloud {
+    /// Rescales the coordinates from `units` to metres (a no-op for metres; the sensor origin scales with them).
+    pub fn to_metres(&mut self, units: Units) {
+        let s = units.metres();
+        if s != 1.0 {
+            for p in &mut self.positions {
+                *p = p.map(|x| x * s);
+            }
+            self.viewpoint = self.viewpoint.map(|x| x * s);
+        }
+    }
+}
+
+/// Why a cloud's coordinates look like the wrong unit: its valid points' depths (5th to 95th percentile, in the
+/// units given) lie where a depth camera cannot see (beyond 20 m or all within 5 cm).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct UnitsWarning {
+    /// The units the coordinates were read in.
+    pub given: Units,
+    /// 5th and 95th percentile of z, in the given units.
+    pub z_span: [f64; 2],
+    /// The units that would make it plausible.
+    pub likely: Units,
+}
+
+impl std::fmt::Display for UnitsWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [lo, hi] = self.z_span;
+        match self.likely {
+            Units::Mm => write!(f, "z spans {lo:.0}–{hi:.0} (read as metres): millimetres? pass --units mm"),
+            Units::M => write!(f, "z spans {lo:.1}–{hi:.1} mm (read as millimetres): metres? pass --units m"),
+        }
+    }
+}
+
+/// A [`UnitsWarning`] when `cloud`'s depths (as read in `given` units, before [`PointCloud::to_metres`]) are
+/// implausible for a depth camera in those units; `None` when they are plausible or there are no valid points.
+pub fn units_warning(cloud: &PointCloud, given: Units) -> Option<UnitsWarning> {
+    let step = (cloud.len() / 20_000).max(1);
+    let z = cloud.positions.iter().step_by(step).filter(|p| is_finite(p)).map(|p| p[2].abs() as f64);
+    let q = crate::stats::quantiles(z, &[0.05, 0.95]);
+    let (lo, hi) = (*q.first()?, *q.get(1)?);
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let metres = |x: f64| x * given.metres() as f64;
+    let likely = if metres(lo) > 20.0 {
+        Units::Mm
+    } else if metres(hi) < 0.05 && given == Units::Mm {
+        Units::M
+    } else {
+        return None;
+    };
+    Some(UnitsWarning { given, z_span: [lo, hi], likely })
+}

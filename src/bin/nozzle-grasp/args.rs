@@ -99,6 +99,9 @@ pub(crate) struct PlanArgs {
     /// Number of grasps to report (best of distinct clusters).
     #[arg(long, default_value_t = 5)]
     pub(crate) top: usize,
+    /// Units of a .ply's or .pcd's coordinates (a depth PNG's come from its intrinsics).
+    #[arg(long, value_enum, default_value = "m")]
+    pub(crate) units: nozzle_grasp::cloud::Units,
     #[command(flatten)]
     pub(crate) recording: RecordingArgs,
     /// Plan only the K-th of N equal shares of the inputs (K from 1), in order: the shares' JSON lines,
@@ -247,6 +250,9 @@ pub(crate) struct FeaturesArgs {
     /// Intrinsics JSON for a depth PNG.
     #[arg(long)]
     pub(crate) intrinsics: Option<PathBuf>,
+    /// Units of a .ply's or .pcd's coordinates; the output is in metres.
+    #[arg(long, value_enum, default_value = "m")]
+    pub(crate) units: nozzle_grasp::cloud::Units,
     /// Output binary PLY with x y z nx ny nz k1 k2 d1x d1y d1z quality.
     #[arg(short = 'o', long = "output")]
     pub(crate) output: PathBuf,

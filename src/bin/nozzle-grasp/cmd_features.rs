@@ -7,6 +7,10 @@ pub(crate) fn run_features(a: FeaturesArgs) -> Result<(), Failure> {
     use nozzle_grasp::geometry::{self, GeometryParams, Neighbourhood};
     let t0 = std::time::Instant::now();
     let mut cloud = cloud::io::read(&a.input, a.intrinsics.as_deref())?;
+    if let Some(w) = cloud::units_warning(&cloud, a.units) {
+        eprintln!("warning: {}: {w}", a.input.display());
+    }
+    cloud.to_metres(a.units);
     let read_ms = t0.elapsed().as_secs_f64() * 1e3;
     let total = cloud.len();
     let valid = cloud.valid_count();

@@ -32,12 +32,13 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     let pretty = !many || json_dir.is_some();
     let outputs = |stem: &str| Outputs::for_stem(a.image.as_deref(), a.export_ply.as_deref(), stem, many);
     let sel = a.recording.selection();
+    let read = batch::ReadOptions { intrinsics: a.intrinsics.as_deref(), units: a.units };
     let outcomes: Vec<batch::Outcome> = inputs
         .par_iter()
         .flat_map_iter(|p| {
             let o = match recording(p) {
                 true => batch::run_recording(p, &sel, &cfg, &outputs, pretty),
-                false => vec![batch::run_one(p, a.intrinsics.as_deref(), &cfg, &outputs(&batch::stem(p)), pretty)],
+                false => vec![batch::run_one(p, &read, &cfg, &outputs(&batch::stem(p)), pretty)],
             };
             bar.inc(1);
             o
@@ -62,6 +63,10 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     };
     for o in &outcomes {
         let name = o.name();
+        // A plan's summary lists its warnings; a failure's are printed here.
+        for w in o.warnings.iter().filter(|_| verbosity != Verbosity::Quiet && o.result.is_err()) {
+            eprintln!("warning: {name}: {w}");
+        }
         match &o.result {
             Ok(p) if !many || verbosity == Verbosity::Verbose => human(&report::summary(p, &name)),
             Ok(p) => human(&report::one_line(p, &name).unwrap_or_default()),

@@ -8,6 +8,8 @@ use super::wire::CdrWriter;
 use crate::cloud::Intrinsics;
 use crate::error::InputError;
 
+/// The point-cloud topic written by [`write_mcap_clouds`], as the ROS 2 RealSense wrapper names it.
+pub const POINTS_TOPIC: &str = "/camera/camera/depth/color/points";
 /// The image topic written, as the ROS 2 RealSense wrapper names it.
 pub const IMAGE_TOPIC: &str = "/camera/camera/depth/image_rect_raw";
 /// The camera-info topic written.
@@ -134,5 +136,48 @@ pub fn write_db3(path: &Path, frames: &[DepthFrame], i: &Intrinsics) -> Result<(
     for f in frames {
         insert(1, f.stamp_ns, image_cdr(f, i)).map_err(bad)?;
     }
+    Ok(())
+}
+
+fn cloud2_cdr(stamp_ns: u64, c: &crate::cloud::PointCloud) -> Vec<u8> {
+    let (w, h) = c.organized.unwrap_or((c.len(), 1));
+    let mut m = CdrWriter::new();
+    m.header(stamp_ns, FRAME_ID);
+    m.u32(h as u32);
+    m.u32(w as u32);
+    m.u32(3);
+    for (k, name) in ["x", "y", "z"].into_iter().enumerate() {
+        m.string(name);
+        m.u32(4 * k as u32);
+        m.u8(7);
+        m.u32(1);
+    }
+    m.u8(0);
+    m.u32(12);
+    m.u32(12 * w as u32);
+    let bytes: Vec<u8> = c.positions.iter().flat_map(|p| p.iter().flat_map(|x| x.to_le_bytes())).collect();
+    m.bytes(&bytes);
+    m.u8(u8::from(c.organized.is_none()));
+    m.buf
+}
+
+/// Writes `clouds` (stamp in ns, points) as `sensor_msgs/msg/PointCloud2` (float32 x, y, z; organized clouds keep
+/// their rows) to an MCAP file.
+pub fn write_mcap_clouds(path: &Path, clouds: &[(u64, &crate::cloud::PointCloud)]) -> Result<(), InputError> {
+    let bad = |e: mcap::McapError| InputError::invalid(path, format!("cannot write MCAP: {e}"));
+    let file = std::fs::File::create(path).map_err(|source| InputError::Io { path: path.into(), source })?;
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(file))
+        .map_err(bad)?;
+    let schema = w.add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"").map_err(bad)?;
+    let channel = w.add_channel(schema, POINTS_TOPIC, "cdr", &Default::default()).map_err(bad)?;
+    for (k, (t, c)) in clouds.iter().enumerate() {
+        let header =
+            mcap::records::MessageHeader { channel_id: channel, sequence: k as u32, log_time: *t, publish_time: *t };
+        w.write_to_known_channel(&header, &cloud2_cdr(*t, c)).map_err(bad)?;
+    }
+    w.finish().map_err(bad)?;
     Ok(())
 }
