@@ -374,6 +374,21 @@ fn run_cloud(
             Outcome { input: input.into(), frame, warnings: Vec::new(), result, json: Some(json) }
         }
         Err(e) => {
+            // The picture a user needs most: what the planner saw, and what it rejected.
+            let pictured = match &out.image {
+                Some(path) => {
+                    let seen = crate::segment::search_view(cloud, &cfg.rim_prior(), cfg.seed);
+                    let img = picture::failure_overlay(cloud, &e, &seen, &OverlayOptions { depth_range: None });
+                    img.save(path).map_err(|err| InputError::invalid(path, format!("cannot write the picture: {err}")))
+                }
+                None => Ok(()),
+            };
+            if let Err(err) = pictured {
+                let v = serde_json::json!({ "input": name, "grasps": [],
+                    "error": { "stage": "write", "reason": err.to_string() } });
+                let json = Some(to_json(&v));
+                return Outcome { input: input.into(), frame, warnings: Vec::new(), result: Err(err.into()), json };
+            }
             let mut v = report::failure_json(&name, &cfg.target.name, &cfg.gripper.name, &e);
             if let Some(f) = &frame {
                 v["frame"] = serde_json::to_value(f).expect("serialisable");

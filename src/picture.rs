@@ -132,9 +132,8 @@ pub struct OverlayOptions {
     pub depth_range: Option<[f64; 2]>,
 }
 
-/// The camera view of a plan: the cloud coloured by depth, the fitted rim, the top grasp's fingers and palm with its
-/// approach arrow, the alternatives fainter with their ranks, and a legend.
-pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &OverlayOptions) -> RgbImage {
+/// The cloud coloured by depth (dimmed, so drawings stand out) in its camera's image, and that camera.
+fn depth_view(cloud: &PointCloud, opts: &OverlayOptions) -> (RgbImage, Intrinsics) {
     let cam = camera_for(cloud);
     let (w, h) = (cam.width as u32, cam.height as u32);
     let mut img = RgbImage::from_pixel(w, h, Rgb([24, 24, 28]));
@@ -172,16 +171,116 @@ pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &Overla
             *c = (*c as f32 * 0.7) as u8;
         }
     }
-    // The rim: the circle through the middle of the rim annulus.
-    let rim = &plan.rim;
+    (img, cam)
+}
+
+fn draw_rim(img: &mut RgbImage, cam: &Intrinsics, rim: &crate::segment::Rim) {
     let ring: Vec<Option<(f32, f32)>> =
-        (0..=180).map(|k| project(&cam, &rim.mid_point(k as f64 * std::f64::consts::TAU / 180.0))).collect();
+        (0..=180).map(|k| project(cam, &rim.mid_point(k as f64 * std::f64::consts::TAU / 180.0))).collect();
     for seg in ring.windows(2) {
         if let [Some(a), Some(b)] = seg {
-            thick_line(&mut img, *a, *b, RIM, 2);
+            thick_line(img, *a, *b, RIM, 2);
         }
     }
-    let wall = rim.wall_thickness;
+}
+
+/// Colour of the depth-edge points in a failure picture.
+pub const EDGES: Rgb<u8> = Rgb([255, 150, 40]);
+/// Colour of the rejected rim hypotheses.
+pub const REJECTED: Rgb<u8> = Rgb([255, 60, 60]);
+
+/// The camera view of a failed plan: the cloud by depth, the depth-edge points and the best rim hypotheses the
+/// search tried (numbered, best first) or the rim that was found, and a legend naming the stage and the test that
+/// rejected them.
+pub fn failure_overlay(
+    cloud: &PointCloud,
+    err: &crate::plan::PlanError,
+    seen: &crate::segment::SearchView,
+    opts: &OverlayOptions,
+) -> RgbImage {
+    use crate::plan::PlanError;
+    let (mut img, cam) = depth_view(cloud, opts);
+    for p in &seen.edges {
+        if let Some((x, y)) = project(&cam, p) {
+            blend(&mut img, x.round() as i64, y.round() as i64, EDGES, 0.9);
+        }
+    }
+    let fnt = font();
+    let rim = match err {
+        PlanError::NoGrasp { rim, .. } => Some(rim),
+        _ => None,
+    };
+    if let Some(r) = rim {
+        draw_rim(&mut img, &cam, r);
+    } else {
+        for (k, c) in seen.circles.iter().enumerate() {
+            let (u, v) = crate::geometry::tangent_basis(&c.normal);
+            let ring: Vec<Option<(f32, f32)>> = (0..=120)
+                .map(|t| {
+                    let a = t as f64 * std::f64::consts::TAU / 120.0;
+                    project(&cam, &(c.centre + (u * a.cos() + v * a.sin()) * c.radius))
+                })
+                .collect();
+            for seg in ring.windows(2) {
+                if let [Some(a), Some(b)] = seg {
+                    thick_line(&mut img, *a, *b, REJECTED, if k == 0 { 2 } else { 1 });
+                }
+            }
+            if let Some((x, y)) = ring.iter().flatten().next() {
+                draw_text_mut(
+                    &mut img,
+                    REJECTED,
+                    *x as i32 + 4,
+                    *y as i32 - 18,
+                    PxScale::from(16.0),
+                    &fnt,
+                    &format!("#{}", k + 1),
+                );
+            }
+        }
+    }
+    let stage = if rim.is_some() { "grasp" } else { "segment" };
+    let mut lines = vec![format!("no plan: stage {stage}")];
+    match err.no_rim() {
+        Some(crate::segment::NoRim::Unverified { failed, confidence, .. }) => {
+            lines.push(format!("hypothesis #1 rejected by the {} test", failed.test.name()));
+            lines.push(format!("confidence {confidence:.2}"));
+        }
+        Some(other) => lines.push(format!("rejected: {}", other.kind())),
+        None => {}
+    }
+    lines.extend(wrap(&err.to_string(), 70));
+    lines.push(format!("{} edge points, {} hypotheses drawn", seen.edges.len(), seen.circles.len()));
+    // Keep the legend off what it explains.
+    let centre = rim.map(|r| Vector3::from(r.center)).or_else(|| seen.circles.first().map(|c| c.centre));
+    text_box(&mut img, &lines, &fnt, centre.and_then(|c| project(&cam, &c)));
+    img
+}
+
+/// `text` broken into lines of at most about `width` characters at spaces.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut out = vec![String::new()];
+    for word in text.split_whitespace() {
+        let last = out.last_mut().expect("one line");
+        if !last.is_empty() && last.chars().count() + 1 + word.chars().count() > width {
+            out.push(word.to_string());
+        } else {
+            if !last.is_empty() {
+                last.push(' ');
+            }
+            last.push_str(word);
+        }
+    }
+    out
+}
+
+/// The camera view of a plan: the cloud coloured by depth, the fitted rim, the top grasp's fingers and palm with its
+/// approach arrow, the alternatives fainter with their ranks, and a legend.
+pub fn overlay(cloud: &PointCloud, plan: &Plan, gripper: &Gripper, opts: &OverlayOptions) -> RgbImage {
+    let (mut img, cam) = depth_view(cloud, opts);
+    // The rim: the circle through the middle of the rim annulus.
+    draw_rim(&mut img, &cam, &plan.rim);
+    let wall = plan.rim.wall_thickness;
     let fnt = font();
     for g in plan.grasps.iter().skip(1).rev() {
         draw_gripper(&mut img, &cam, g, gripper, wall, false);
@@ -235,6 +334,12 @@ fn legend(img: &mut RgbImage, plan: &Plan, fnt: &FontRef<'_>, avoid: Option<(f32
             lines.push(format!("{} alternatives (#2–#{})", plan.grasps.len() - 1, plan.grasps.len()));
         }
     }
+    text_box(img, &lines, fnt, avoid);
+}
+
+/// `lines` on a dark box in the image corner farthest from `avoid` (the first corner without); the second line
+/// in the fingers' colour.
+fn text_box(img: &mut RgbImage, lines: &[String], fnt: &FontRef<'_>, avoid: Option<(f32, f32)>) {
     let scale = PxScale::from(17.0);
     let line_h: i32 = 21;
     let width = lines.iter().map(|l| text_size(scale, fnt, l).0).max().unwrap_or(0) as i64 + 16;

@@ -77,6 +77,12 @@ impl PlanConfig {
         }
     }
 
+    /// The rim prior of the configured target (its exit radius and wall, with this configuration's tolerance and
+    /// confidence), as the rim stage uses it.
+    pub fn rim_prior(&self) -> RimPrior {
+        rim_prior(self, &self.target)
+    }
+
     /// Takes the setup's ψ range and pre-grasp offset, and keeps the setup for reachability.
     pub fn with_setup(mut self, setup: Setup) -> Self {
         self.candidates.psi_range = setup.psi_range;

@@ -530,6 +530,23 @@ pub fn find_rims(cloud: &PointCloud, priors: &[RimPrior], seed: u64) -> Vec<Resu
     priors.iter().map(|p| search.find(p, seed)).collect()
 }
 
+/// What the rim search sees in a frame, for a picture of a failure: its depth-edge points and the best circles
+/// RANSAC finds for a prior (before the arc and verification tests), best first.
+#[derive(Debug, Clone, Default)]
+pub struct SearchView {
+    /// Depth-edge points (m, camera frame).
+    pub edges: Vec<Vector3<f64>>,
+    /// The refined circles, best supported first.
+    pub circles: Vec<CircleFit>,
+}
+
+/// The [`SearchView`] of `cloud` for `prior` (the same edges and seeded RANSAC as [`find_rim`]).
+pub fn search_view(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> SearchView {
+    let edges = edge_points(cloud);
+    let circles = find_circles(&edges, prior, seed);
+    SearchView { edges: edges.into_iter().map(|e| e.p).collect(), circles }
+}
+
 /// A frame prepared once for rim searches with any number of priors: its depth-edge points, sensor and view.
 pub struct RimSearch<'a> {
     valid: usize,
