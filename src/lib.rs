@@ -17,7 +17,6 @@ pub mod geometry;
 pub mod grasp;
 pub mod gripper;
 pub mod kinematics;
-#[cfg(feature = "realsense")]
 pub mod live;
 pub mod models;
 pub mod picture;

@@ -185,3 +185,21 @@ fn point_clouds_in_a_recording_are_read_as_written_and_planned() {
     assert!(!v["grasps"].as_array().unwrap().is_empty(), "{v}");
     assert_eq!(v["frame"]["topic"], "/camera/camera/depth/color/points");
 }
+
+#[test]
+fn live_replays_a_recording_without_librealsense_through_the_tracker() {
+    let f = fixture("bag");
+    let o = Command::new(env!("CARGO_BIN_EXE_nozzle-grasp"))
+        .args(["live", "--replay", f.to_str().unwrap(), "--target", "star13b", "--json-lines", "-"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2, "{err}");
+    assert_eq!(lines[0]["rim_search"], "full");
+    assert_eq!(lines[1]["rim_search"], "tracked", "the second frame is searched around the first's rim");
+    assert!((lines[1]["timestamp_ms"].as_f64().unwrap() - 1000.0 / 30.0).abs() < 1.0, "{}", lines[1]["timestamp_ms"]);
+    assert!(err.contains("2 frames processed") && err.contains("rim tracked on 1"), "{err}");
+}

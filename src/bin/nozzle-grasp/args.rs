@@ -2,13 +2,25 @@
 
 use super::*;
 
-#[cfg(feature = "realsense")]
 #[derive(Args)]
 pub(crate) struct LiveArgs {
-    /// Play back this recording (non-real-time: every frame is processed) instead of a live device.
+    /// Replay this recording (.bag, .db3, .mcap, read without librealsense) through the live loop.
+    #[arg(long, conflicts_with_all = ["bag", "serial"])]
+    pub(crate) replay: Option<PathBuf>,
+    /// The depth topic of --replay; default: its only depth topic.
+    #[arg(long, requires = "replay")]
+    pub(crate) topic: Option<String>,
+    /// Replay from this time (s after the topic's first message).
+    #[arg(long, requires = "replay")]
+    pub(crate) start: Option<f64>,
+    /// Replay up to this time (s after the topic's first message).
+    #[arg(long, requires = "replay")]
+    pub(crate) end: Option<f64>,
+    /// Play back this recording through librealsense (non-real-time: every frame is processed; feature
+    /// `realsense`) instead of a live device.
     #[arg(long)]
     pub(crate) bag: Option<PathBuf>,
-    /// Serial number of the device to open (live).
+    /// Serial number of the device to open (live; feature `realsense`).
     #[arg(long)]
     pub(crate) serial: Option<String>,
     /// Depth resolution WxH (live).

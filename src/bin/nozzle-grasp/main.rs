@@ -16,7 +16,6 @@ mod args;
 mod cmd_eval;
 mod cmd_features;
 mod cmd_ik;
-#[cfg(feature = "realsense")]
 mod cmd_live;
 mod cmd_plan;
 mod cmd_score;
@@ -27,7 +26,6 @@ use args::*;
 use cmd_eval::*;
 use cmd_features::*;
 use cmd_ik::*;
-#[cfg(feature = "realsense")]
 use cmd_live::*;
 use cmd_plan::*;
 use cmd_score::*;
@@ -77,8 +75,8 @@ enum Command {
     Features(FeaturesArgs),
     /// A synthetic D435 depth frame of a nozzle, with ground truth.
     Synth(SynthArgs),
-    /// Live grasp planning from a RealSense D435 or a recorded .bag: one JSON line per processed frame.
-    #[cfg(feature = "realsense")]
+    /// Live grasp planning, frame by frame with tracking: a recording (--replay), or a RealSense D435 or its .bag
+    /// through librealsense (feature realsense). One JSON line per processed frame.
     Live(LiveArgs),
     /// Accuracy of the planner (rim and top grasp) against synthetic ground truth (folders or *.truth.json files).
     Eval(EvalArgs),
@@ -109,7 +107,6 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Plan(a) => run_plan(a, verbosity),
-        #[cfg(feature = "realsense")]
         Command::Live(a) => run_live(a, verbosity),
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),

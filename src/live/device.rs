@@ -1,5 +1,4 @@
-//! Live camera mode (cargo feature `realsense`): depth frames from a RealSense device or a recorded `.bag`, through
-//! librealsense's own pipeline, into the planner's organized-frame path, one report per processed frame.
+//! The RealSense device and librealsense's `.bag` playback (cargo feature `realsense`).
 //!
 //! Built on `realsense-sys` (the C API of the realsense-rust project): realsense-rust's safe wrapper does not give
 //! access to the playback device, which non-real-time playback needs. Playback of a `.bag` is non-real-time, so no
@@ -7,15 +6,15 @@
 //! counts the frames it skipped from the frame numbers.
 
 use std::ffi::{CStr, CString};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::ptr;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use realsense_sys as sys;
 
-use crate::cloud::{Intrinsics, PointCloud, io::depth_to_cloud};
-use crate::plan::Plan;
-pub use crate::track::GraspTracker;
+use std::sync::atomic::Ordering;
+
+use super::{Frame, INTERRUPTED};
+use crate::cloud::{Intrinsics, io::depth_to_cloud};
 
 /// Why the live source stopped or could not start.
 #[derive(Debug, thiserror::Error)]
@@ -47,32 +46,6 @@ pub struct SourceOptions {
     pub resolution: (usize, usize),
     /// Frame rate (live).
     pub fps: usize,
-}
-
-/// One depth frame as an organized cloud.
-#[derive(Debug, Clone)]
-pub struct Frame {
-    /// The organized cloud (camera optical frame, m) with the stream's intrinsics.
-    pub cloud: PointCloud,
-    /// librealsense's frame number.
-    pub number: u64,
-    /// Frame timestamp (ms).
-    pub timestamp_ms: f64,
-}
-
-/// Set by Ctrl-C (SIGINT) once [`install_interrupt_handler`] ran.
-pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigint(_: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::SeqCst);
-}
-
-/// Makes Ctrl-C set [`INTERRUPTED`] instead of killing the process, so the loop can stop cleanly.
-pub fn install_interrupt_handler() {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
-    }
 }
 
 /// Turns an rs2_error into a [`LiveError`] (and frees it).
@@ -362,176 +335,4 @@ impl Drop for Source {
             }
         }
     }
-}
-
-/// The live record for one frame: the plan report plus frame number, timestamp, drops and the tracked choice.
-pub fn frame_json(
-    input: &str,
-    frame: &Frame,
-    dropped: u64,
-    plan: Result<&Plan, &crate::plan::PlanError>,
-    tracked: Option<(usize, bool)>,
-    target: &str,
-    gripper: &str,
-) -> serde_json::Value {
-    let mut v = match plan {
-        Ok(p) => serde_json::to_value(crate::report::Report {
-            input: input.into(),
-            frame: None,
-            target: target.into(),
-            gripper: gripper.into(),
-            plan: p,
-        })
-        .expect("reports serialise"),
-        Err(e) => crate::report::failure_json(input, target, gripper, e),
-    };
-    v["frame"] = frame.number.into();
-    v["timestamp_ms"] = frame.timestamp_ms.into();
-    v["frames_dropped"] = dropped.into();
-    if let Some((k, changed)) = tracked {
-        v["tracked"] = serde_json::json!({ "rank": k + 1, "changed": changed });
-    }
-    v
-}
-
-/// One processed frame, as [`run`] hands it to its caller.
-pub struct FrameOutcome<'a> {
-    /// The frame.
-    pub frame: &'a Frame,
-    /// The plan, or why none.
-    pub result: &'a Result<Plan, crate::plan::PlanError>,
-    /// The tracker's choice: (index into the grasps, changed since the last frame).
-    pub tracked: Option<(usize, bool)>,
-    /// Frames the source has dropped so far.
-    pub dropped: u64,
-}
-
-impl FrameOutcome<'_> {
-    /// The one-line human summary of the frame.
-    pub fn line(&self) -> String {
-        let n = self.frame.number;
-        match (self.result, self.tracked) {
-            (Ok(p), Some((k, changed))) => {
-                let g = &p.grasps[k];
-                format!(
-                    "frame {n}: grasp #{} {}, TCP [{:.1}, {:.1}, {:.1}] mm, ψ {:+.0}°, λ_min {:.3e}, {:.0} ms{}",
-                    k + 1,
-                    if changed { "(new)" } else { "(held)" },
-                    g.pose.position[0] * 1e3,
-                    g.pose.position[1] * 1e3,
-                    g.pose.position[2] * 1e3,
-                    g.psi.to_degrees(),
-                    g.stability.lambda_min,
-                    p.timing_ms.total,
-                    match p.rim_search {
-                        crate::plan::RimSearchKind::Tracked => " (rim tracked)",
-                        crate::plan::RimSearchKind::Reacquired => " (rim lost, reacquired)",
-                        crate::plan::RimSearchKind::Full => "",
-                    }
-                )
-            }
-            (Ok(_), None) => format!("frame {n}: no grasp"),
-            (Err(e), _) => format!("frame {n}: {e}"),
-        }
-    }
-}
-
-/// Which frames [`run`] plans: at most `frames` of them, every `every`-th received.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct RunOptions {
-    /// Stop after this many processed frames.
-    pub frames: Option<usize>,
-    /// Plan every N-th frame received (1: all).
-    pub every: usize,
-    /// Seed each frame's rim search from the last frame's rim ([`crate::track::RimTracker`]).
-    pub track: bool,
-}
-
-/// What a [`run`] did.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct RunSummary {
-    /// Frames received.
-    pub seen: usize,
-    /// Frames planned.
-    pub processed: usize,
-    /// Planned frames with a grasp.
-    pub with_grasp: usize,
-    /// Frames the source dropped.
-    pub dropped: u64,
-    /// Median and 95th percentile of the plan time of frames with a grasp (ms).
-    pub plan_ms: [f64; 2],
-    /// Frames with a grasp whose rim was tracked from the last frame's.
-    pub rim_tracked: usize,
-    /// Median and 95th percentile of their plan time (ms; NaN when none).
-    pub tracked_plan_ms: [f64; 2],
-    /// Stopped by Ctrl-C.
-    pub interrupted: bool,
-}
-
-impl std::fmt::Display for RunSummary {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} frames processed ({} received, {} dropped), grasp on {}; plan time median {:.1} ms, p95 {:.1} ms; \
-             rim tracked on {}{}{}",
-            self.processed,
-            self.seen,
-            self.dropped,
-            self.with_grasp,
-            self.plan_ms[0],
-            self.plan_ms[1],
-            self.rim_tracked,
-            if self.rim_tracked > 0 { format!(" (median {:.1} ms)", self.tracked_plan_ms[0]) } else { String::new() },
-            if self.interrupted { "; interrupted" } else { "" }
-        )
-    }
-}
-
-/// The per-frame loop: plans the selected frames of `source` with `cfg`, keeps the chosen grasp steady with a
-/// [`GraspTracker`], and hands each processed frame to `on_frame`, which returns `false` to stop. Ends at the
-/// source's end, after `opts.frames`, or on Ctrl-C ([`INTERRUPTED`]).
-pub fn run(
-    source: &mut Source,
-    cfg: &crate::plan::PlanConfig,
-    opts: RunOptions,
-    mut on_frame: impl FnMut(&FrameOutcome) -> bool,
-) -> Result<RunSummary, LiveError> {
-    let mut tracker = GraspTracker::default();
-    let mut rims = crate::track::RimTracker::default();
-    rims.disabled = !opts.track;
-    let mut s = RunSummary::default();
-    let (mut times, mut tracked_times) = (Vec::new(), Vec::new());
-    while opts.frames.is_none_or(|n| s.processed < n) {
-        let Some(frame) = source.next_frame()? else { break };
-        s.seen += 1;
-        if (s.seen - 1) % opts.every.max(1) != 0 {
-            continue;
-        }
-        s.processed += 1;
-        let result = rims.plan(&frame.cloud, cfg);
-        let tracked = result.as_ref().ok().and_then(|p| tracker.update(&p.grasps));
-        if let Ok(p) = &result {
-            s.with_grasp += 1;
-            times.push(p.timing_ms.total);
-            if p.rim_search == crate::plan::RimSearchKind::Tracked {
-                s.rim_tracked += 1;
-                tracked_times.push(p.timing_ms.total);
-            }
-        }
-        if !on_frame(&FrameOutcome { frame: &frame, result: &result, tracked, dropped: source.dropped }) {
-            break;
-        }
-    }
-    let q = crate::stats::quantiles(times, &[0.5, 0.95]);
-    s.plan_ms = [q[0], q[1]];
-    let q = crate::stats::quantiles(tracked_times, &[0.5, 0.95]);
-    s.tracked_plan_ms = [q[0], q[1]];
-    s.dropped = source.dropped;
-    s.interrupted = INTERRUPTED.load(Ordering::SeqCst);
-    Ok(s)
-}
-
-/// Whether a path looks like a RealSense recording.
-pub fn is_bag(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bag"))
 }
