@@ -166,8 +166,14 @@ pub(crate) struct EvalArgs {
     #[arg(long, default_value = "robotiq-2f85")]
     pub(crate) gripper: String,
     /// Print JSON (results and summary) instead of the table.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "json_lines")]
     pub(crate) json: bool,
+    /// Print one JSON line per scene (no summary): the lines of `--shard`s concatenate into one run's.
+    #[arg(long)]
+    pub(crate) json_lines: bool,
+    /// Evaluate only the K-th of N equal shares of the scenes, in order (see `plan --shard`).
+    #[arg(long, value_name = "K/N")]
+    pub(crate) shard: Option<nozzle_grasp::batch::Shard>,
     /// No progress bar.
     #[arg(short, long)]
     pub(crate) quiet: bool,

@@ -10,6 +10,7 @@ pub(crate) fn run_eval(a: EvalArgs) -> Result<(), Failure> {
     if scenes.is_empty() {
         return Err(input_failure("no *.truth.json scenes found".into()));
     }
+    let scenes = nozzle_grasp::batch::shard(scenes, a.shard.unwrap_or_default());
     let bar = if !a.quiet && std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(scenes.len() as u64)
     } else {
@@ -24,6 +25,17 @@ pub(crate) fn run_eval(a: EvalArgs) -> Result<(), Failure> {
         })
         .collect();
     bar.finish_and_clear();
+    if a.json_lines {
+        // One line per scene, errors as {"scene", "error"}: shards' lines concatenate into one run's.
+        for r in &results {
+            let v = match r {
+                Ok(r) => serde_json::to_value(r).expect("serialisable"),
+                Err(e) => serde_json::json!({ "error": e }),
+            };
+            println!("{}", serde_json::to_string(&v).expect("serialisable"));
+        }
+        return Ok(());
+    }
     let (ok, bad): (Vec<_>, Vec<_>) = results.into_iter().partition(|r| r.is_ok());
     let ok: Vec<eval::SceneResult> = ok.into_iter().filter_map(Result::ok).collect();
     let summary = eval::summarise(&ok);
