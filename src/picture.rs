@@ -184,10 +184,10 @@ fn draw_rim(img: &mut RgbImage, cam: &Intrinsics, rim: &crate::segment::Rim) {
     }
 }
 
-/// Colour of the depth-edge points in a failure picture.
-pub const EDGES: Rgb<u8> = Rgb([255, 150, 40]);
+/// Colour of the depth-edge points in a failure picture (off the depth colour map's hues).
+pub const EDGES: Rgb<u8> = Rgb([235, 235, 235]);
 /// Colour of the rejected rim hypotheses.
-pub const REJECTED: Rgb<u8> = Rgb([255, 60, 60]);
+pub const REJECTED: Rgb<u8> = Rgb([0, 230, 255]);
 
 /// The camera view of a failed plan: the cloud by depth, the depth-edge points and the best rim hypotheses the
 /// search tried (numbered, best first) or the rim that was found, and a legend naming the stage and the test that

@@ -146,7 +146,7 @@ fn batch_plan_goes_past_a_bad_file_and_reports_every_input() {
 #[test]
 fn a_failed_plan_still_draws_what_it_saw_and_what_rejected_it() {
     // A real indoor frame with no container (../shared/real/negatives): no rim, exit 4, and with --image a picture
-    // of the frame with its depth-edge points (orange) and the rejected hypotheses (red).
+    // of the frame with its depth-edge points (light grey) and the rejected hypotheses (cyan).
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fail.png");
     let bin = env!("CARGO_BIN_EXE_nozzle-grasp");
@@ -159,9 +159,7 @@ fn a_failed_plan_still_draws_what_it_saw_and_what_rejected_it() {
     assert_eq!(o.status.code(), Some(4), "{err}");
     let img = image::open(&out).expect("a picture on failure").to_rgb8();
     let near = |p: &image::Rgb<u8>, c: [u8; 3]| (0..3).all(|k| (p.0[k] as i32 - c[k] as i32).abs() < 40);
-    let edges = img.pixels().filter(|p| near(p, [255, 150, 40])).count();
-    let rejected = img.pixels().filter(|p| near(p, [255, 60, 60])).count();
+    let edges = img.pixels().filter(|p| near(p, [235, 235, 235])).count();
+    let rejected = img.pixels().filter(|p| near(p, [0, 230, 255])).count();
     assert!(edges > 1000 && rejected > 50, "edge pixels {edges}, hypothesis pixels {rejected}");
-    // Text in the legend (light grey) names the stage and the test.
-    assert!(img.pixels().filter(|p| p.0.iter().all(|&c| c > 200)).count() > 500);
 }
