@@ -209,6 +209,25 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     }
     times.sort_by(f64::total_cmp);
     eprintln!("per-frame plan time (ms, this build's profile): {times:?}");
+    // The same bag through librealsense's post-processing: decimation halves each side, the report names the
+    // filters, and the rim is still found on every frame within 3 mm of its radius.
+    let o = std::process::Command::new(bin)
+        .args(["live", "--bag"])
+        .arg(&bag)
+        .args(["--target", "star24c", "--filters", "temporal,decimation,spatial", "--json-lines", "-"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), scenes.len(), "{err}");
+    for (k, v) in lines.iter().enumerate() {
+        assert_eq!(v["depth_filters"], serde_json::json!(["decimation", "spatial", "temporal"]), "applied in order");
+        assert_eq!(v["points"], 424 * 240, "frame {k}: decimated");
+        let r = v["rim"]["radius"].as_f64().unwrap_or(f64::NAN);
+        assert!((r - t.nozzle.exit_radius).abs() < 0.003, "frame {k}: rim radius {r}: {err}");
+    }
 }
 
 /// The frames of the committed recording fixtures (`tests/fixtures/star13b-256x144.{bag,db3,mcap}`): a STAR-13B

@@ -46,6 +46,74 @@ pub struct SourceOptions {
     pub resolution: (usize, usize),
     /// Frame rate (live).
     pub fps: usize,
+    /// librealsense's depth post-processing, applied in [`DepthFilter`]'s order whatever the order given.
+    pub filters: Vec<DepthFilter>,
+}
+
+/// librealsense's depth post-processing blocks, as the RealSense Viewer offers them (default settings), in the
+/// order librealsense recommends applying them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthFilter {
+    /// Decimation (magnitude 2: half the width and height, intrinsics scaled).
+    Decimation,
+    /// Edge-preserving spatial smoothing.
+    Spatial,
+    /// Temporal smoothing over the last frames.
+    Temporal,
+    /// Hole filling from the neighbours.
+    HoleFilling,
+}
+
+/// One processing block with the queue its output goes to.
+struct Block {
+    block: *mut sys::rs2_processing_block,
+    queue: *mut sys::rs2_frame_queue,
+}
+
+impl Block {
+    unsafe fn new(kind: DepthFilter) -> Result<Self, LiveError> {
+        let mut err = ptr::null_mut();
+        // SAFETY: creates a block and a one-frame queue, both released in Drop.
+        unsafe {
+            let block = match kind {
+                DepthFilter::Decimation => sys::rs2_create_decimation_filter_block(&mut err),
+                DepthFilter::Spatial => sys::rs2_create_spatial_filter_block(&mut err),
+                DepthFilter::Temporal => sys::rs2_create_temporal_filter_block(&mut err),
+                DepthFilter::HoleFilling => sys::rs2_create_hole_filling_filter_block(&mut err),
+            };
+            check("rs2_create_*_filter_block", err)?;
+            let queue = sys::rs2_create_frame_queue(1, &mut err);
+            check("rs2_create_frame_queue", err)?;
+            let b = Self { block, queue };
+            sys::rs2_start_processing_queue(block, queue, &mut err);
+            check("rs2_start_processing_queue", err)?;
+            Ok(b)
+        }
+    }
+
+    /// Processes `f` (whose reference it takes) and returns the output frame (to be released by the caller).
+    unsafe fn apply(&self, f: *mut sys::rs2_frame) -> Result<*mut sys::rs2_frame, LiveError> {
+        let mut err = ptr::null_mut();
+        // SAFETY: f is a live frame whose ownership moves to the block; the output is waited for in its queue.
+        unsafe {
+            sys::rs2_process_frame(self.block, f, &mut err);
+            check("rs2_process_frame", err)?;
+            let out = sys::rs2_wait_for_frame(self.queue, 5000, &mut err);
+            check("rs2_wait_for_frame", err)?;
+            Ok(out)
+        }
+    }
+}
+
+impl Drop for Block {
+    fn drop(&mut self) {
+        // SAFETY: each handle was created in new() and is released once.
+        unsafe {
+            sys::rs2_delete_processing_block(self.block);
+            sys::rs2_delete_frame_queue(self.queue);
+        }
+    }
 }
 
 /// Turns an rs2_error into a [`LiveError`] (and frees it).
@@ -72,6 +140,8 @@ pub struct Source {
     playback: Option<*mut sys::rs2_device>,
     opts: SourceOptions,
     last_number: Option<u64>,
+    /// The depth filters, in order.
+    blocks: Vec<Block>,
     /// Frames the live device produced that were not processed (skipped for newer ones).
     pub dropped: u64,
 }
@@ -100,8 +170,15 @@ impl Source {
                 playback: None,
                 opts: opts.clone(),
                 last_number: None,
+                blocks: Vec::new(),
                 dropped: 0,
             };
+            let mut kinds = opts.filters.clone();
+            kinds.sort();
+            kinds.dedup();
+            for k in kinds {
+                s.blocks.push(Block::new(k)?);
+            }
             s.start()?;
             Ok(s)
         }
@@ -271,6 +348,10 @@ impl Source {
                 if check("rs2_is_frame_extendable_to", err).is_err() || is_depth == 0 {
                     sys::rs2_release_frame(f);
                     continue;
+                }
+                let mut f = f;
+                for b in &self.blocks {
+                    f = b.apply(f)?;
                 }
                 let out = Self::copy_depth(f);
                 sys::rs2_release_frame(f);

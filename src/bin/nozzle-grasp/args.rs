@@ -29,6 +29,11 @@ pub(crate) struct LiveArgs {
     /// Frame rate (live).
     #[arg(long, default_value_t = 30)]
     pub(crate) fps: usize,
+    /// librealsense's depth post-processing for --bag and a camera (feature `realsense`), comma-separated,
+    /// applied in the order decimation, spatial, temporal, hole-filling; off by default.
+    #[cfg(feature = "realsense")]
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub(crate) filters: Vec<nozzle_grasp::live::DepthFilter>,
     /// Stop after this many processed frames.
     #[arg(long)]
     pub(crate) frames: Option<usize>,

@@ -19,11 +19,15 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
         None => None,
     };
     let to_stdout = a.json_lines.as_deref() == Some(Path::new("-"));
+    let filters = filters_named(&a);
     let run_opts = live::RunOptions { frames: a.frames, every: a.every, track: !a.no_track };
     let on_frame = |o: &FrameOutcome| {
         if let Some(w) = out.as_mut() {
             let (target, gripper) = (&cfg.target.name, &cfg.gripper.name);
-            let v = live::frame_json(&name, o.frame, o.dropped, o.result.as_ref(), o.tracked, target, gripper);
+            let mut v = live::frame_json(&name, o.frame, o.dropped, o.result.as_ref(), o.tracked, target, gripper);
+            if let Some(f) = &filters {
+                v["depth_filters"] = f.clone();
+            }
             if writeln!(w, "{}", serde_json::to_string(&v).expect("serialisable")).and_then(|_| w.flush()).is_err() {
                 return false;
             }
@@ -61,7 +65,9 @@ fn device(
     name: &str,
 ) -> Result<nozzle_grasp::live::RunSummary, Failure> {
     use nozzle_grasp::live::{self, Source, SourceOptions};
-    let opts = SourceOptions { bag: a.bag.clone(), serial: a.serial.clone(), resolution: a.resolution, fps: a.fps };
+    let filters = a.filters.clone();
+    let opts =
+        SourceOptions { bag: a.bag.clone(), serial: a.serial.clone(), resolution: a.resolution, fps: a.fps, filters };
     let mut source = Source::open(&opts).map_err(|e| input_failure(e.to_string()))?;
     live::run(&mut source, cfg, run_opts, on_frame).map_err(|e| input_failure(format!("{name}: {e}")))
 }
@@ -79,4 +85,18 @@ fn device(
         "{what} needs the `realsense` feature (cargo build --features realsense); without it, replay a recording \
          with --replay REC.bag|REC.db3|REC.mcap"
     )))
+}
+
+/// The depth filters applied, in the order applied, for the report (`None` without any).
+#[cfg(feature = "realsense")]
+fn filters_named(a: &LiveArgs) -> Option<serde_json::Value> {
+    let mut f = a.filters.clone();
+    f.sort();
+    f.dedup();
+    (!f.is_empty() && a.replay.is_none()).then(|| serde_json::to_value(f).expect("serialisable"))
+}
+
+#[cfg(not(feature = "realsense"))]
+fn filters_named(_: &LiveArgs) -> Option<serde_json::Value> {
+    None
 }
