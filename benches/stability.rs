@@ -107,5 +107,28 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The pull resistance of one pinch (an 11-variable cone program per grasp; Clarabel), for a Hertz-patch pinch and
+/// a line-contact (flat pad) pinch with the COM 1.2 m behind the rim.
+fn pull(c: &mut Criterion) {
+    use nozzle_grasp::score::pull::{ContactPatch, PullContact, PullLoad, pull_resistance};
+    let pinch = |patch| {
+        [
+            PullContact { position: [0.188, 0.0, -0.03], normal: [-1.0, 0.0, 0.0], mu: 1.6, patch },
+            PullContact { position: [0.19, 0.0, -0.03], normal: [1.0, 0.0, 0.0], mu: 1.6, patch },
+        ]
+    };
+    let load = PullLoad { mass_kg: 200.0, com: [0.0, 0.0, -1.2], direction: [0.0, 0.0, 1.0], grip_force_n: 150.0 };
+    let mut g = c.benchmark_group("pull resistance");
+    g.throughput(Throughput::Elements(1));
+    for (name, patch) in [
+        ("hertz patch", ContactPatch::Hertz { radius_m: 0.001 }),
+        ("line", ContactPatch::Line { length_m: 0.03, direction: [0.0, 0.0, 1.0] }),
+    ] {
+        let contacts = pinch(patch);
+        g.bench_function(name, |b| b.iter(|| pull_resistance(std::hint::black_box(&contacts), &load).unwrap()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, pull);
 criterion_main!(benches);

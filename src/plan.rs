@@ -53,6 +53,8 @@ pub struct PlanConfig {
     pub known_targets: Vec<Target>,
     /// Number of grasps reported (best of distinct clusters).
     pub top: usize,
+    /// The pull profile each grasp's pull resistance is compared with (`pull.margin`).
+    pub profile: crate::score::pull::PullProfile,
     /// RANSAC seed.
     pub seed: u64,
 }
@@ -73,6 +75,7 @@ impl PlanConfig {
             target_choice: TargetChoice::Given,
             known_targets: Vec::new(),
             top: 5,
+            profile: Default::default(),
             seed: 1,
         }
     }
@@ -431,6 +434,9 @@ pub struct GraspReport {
     pub stability: StabilityReport,
     /// Reachability (`null` when not checked).
     pub reachability: Option<ReachReport>,
+    /// Pull resistance: the largest pull acceleration the contacts hold (`null` when it could not be computed;
+    /// a warning says why).
+    pub pull: Option<PullReport>,
     /// Combined score (module docs).
     pub score: f64,
 }
@@ -1169,6 +1175,21 @@ impl Run<'_> {
             }
             rescored = true;
         }
+        for g in &mut grasps {
+            let (target, gripper, setup) = (scoring.target, &cfg.gripper, cfg.setup.as_ref());
+            match pull_report(g, self.rim, target, gripper, scoring.force, setup, cfg.profile) {
+                Ok(p) => g.pull = Some(p),
+                Err(e) => self
+                    .warnings
+                    .push(format!("grasp at azimuth {:.0}°: no pull resistance: {e}", g.azimuth.to_degrees())),
+            }
+        }
+        if let Some(p) = grasps.first().and_then(|g| g.pull.as_ref()).filter(|p| p.margin < 1.0) {
+            self.warnings.push(format!(
+                "the best grasp would slip under the {} pull: it holds up to {:.2} m/s² (margin {:.2}); pull slower",
+                cfg.profile, p.resistance.a_max_m_s2, p.margin
+            ));
+        }
         if rescored {
             grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
             for (k, g) in grasps.iter_mut().enumerate() {
@@ -1210,7 +1231,110 @@ fn grasp_report(c: &Candidate, s: &Scored, rank: usize, cluster: usize, cfg: &Pl
             score: r.score,
         }),
         score: s.score,
+        pull: None,
     }
+}
+
+/// A grasp's resistance to the pull ([`crate::score::pull`]): the largest acceleration of a rigid pull along
+/// `direction` that its two contacts hold without slipping.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PullReport {
+    /// Pull direction (unit, camera frame).
+    pub direction: [f64; 3],
+    /// Where it came from: `to_base` (toward the setup's robot base), `setup` (the setup's fixed direction) or
+    /// `exit_axis` (straight back out of the exit along the motor axis, without a setup).
+    pub direction_source: &'static str,
+    /// Friction coefficient μ of the finger–wall pair (`models/materials/friction.toml`).
+    pub mu: f64,
+    /// The contact model: `hertz_patch` (spherical tips) or `line` (flat pads on the curved wall).
+    pub contact_model: &'static str,
+    /// The result.
+    #[serde(flatten)]
+    pub resistance: crate::score::pull::PullResistance,
+    /// The profile's peak acceleration (m/s²).
+    pub profile_m_s2: f64,
+    /// a_max over the profile's acceleration: below 1 the grasp slips under that profile (by this model).
+    pub margin: f64,
+}
+
+/// The pull resistance of grasp `g` on `rim` of `target`, with `force` per finger.
+fn pull_report(
+    g: &GraspReport,
+    rim: &Rim,
+    target: &Target,
+    gripper: &Gripper,
+    force: f64,
+    setup: Option<&Setup>,
+    profile: crate::score::pull::PullProfile,
+) -> Result<PullReport, String> {
+    use crate::score::pull::{ContactPatch, PullContact, PullLoad, pull_resistance};
+    let tcp = g.pose.isometry();
+    let origin = tcp.translation.vector;
+    let axis = Vector3::from(rim.axis);
+    let (direction, direction_source) = match setup {
+        Some(st) => {
+            let in_base = st.camera_to_base * tcp;
+            let d = match st.pull {
+                crate::reachability::Pull::ToBase => (-in_base.translation.vector).try_normalize(1e-12),
+                crate::reachability::Pull::Direction(d) => Some(d),
+            };
+            let d = d.map(|d| st.camera_to_base.rotation.inverse() * d).unwrap_or(axis);
+            (d, if matches!(st.pull, crate::reachability::Pull::ToBase) { "to_base" } else { "setup" })
+        }
+        None => (axis, "exit_axis"),
+    };
+    let mu = crate::models::friction(&gripper.pad.material, target.nozzle.material.name.unwrap_or("aluminium"))
+        .map_err(|e| e.to_string())?;
+    let approach = tcp.rotation * Vector3::z();
+    let finger = crate::models::material(&gripper.pad.material).map_err(|e| e.to_string())?;
+    let contact_model = match gripper.pad.shape {
+        FingerShape::Sphere { .. } => "hertz_patch",
+        FingerShape::Planar => "line",
+    };
+    let patch_of = |c: &crate::grasp::ContactPoint| match gripper.pad.shape {
+        FingerShape::Sphere { radius } => {
+            let kappa = [1.0 / radius + c.curvatures[0], 1.0 / radius + c.curvatures[1]];
+            match crate::score::compliance::hertz(kappa, force, &finger, &target.nozzle.material).contact_radius {
+                Some(a) if kappa.iter().all(|k| *k > 0.0) && a > 0.0 => ContactPatch::Hertz { radius_m: a },
+                _ => ContactPatch::Point,
+            }
+        }
+        // The pad bears on the wall along the approach, over the part of it below the exit.
+        FingerShape::Planar => ContactPatch::Line {
+            length_m: gripper.pad.length.min(2.0 * g.insertion_depth).max(1e-3),
+            direction: approach.into(),
+        },
+    };
+    let contacts: Vec<PullContact> = g
+        .contacts
+        .iter()
+        .map(|c| PullContact {
+            position: (Vector3::from(c.position) - origin).into(),
+            // The finger pushes into the wall: against the normal out of the wall material.
+            normal: (-Vector3::from(c.normal)).into(),
+            mu,
+            patch: patch_of(c),
+        })
+        .collect();
+    let com = Vector3::from(rim.center) + axis * target.mass.com.z - origin;
+    let load = PullLoad {
+        mass_kg: target.mass.mass,
+        com: com.into(),
+        direction: direction.normalize().into(),
+        grip_force_n: force,
+    };
+    let resistance = pull_resistance(&contacts, &load).map_err(|e| e.to_string())?;
+    let profile_m_s2 = profile.acceleration();
+    let margin = resistance.a_max_m_s2 / profile_m_s2;
+    Ok(PullReport {
+        direction: direction.normalize().into(),
+        direction_source,
+        mu,
+        contact_model,
+        resistance,
+        profile_m_s2,
+        margin,
+    })
 }
 
 /// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the

@@ -129,6 +129,23 @@ pub fn summary(plan: &Plan, input: &str) -> String {
             }
             None => s.push('\n'),
         }
+        if let Some(p) = &g.pull {
+            let along = match p.direction_source {
+                "to_base" => "toward the robot base",
+                "setup" => "along the setup's pull",
+                _ => "straight out of the exit",
+            };
+            let _ = writeln!(
+                s,
+                "    pull: holds up to {:.2} m/s² {along} (μ {}, {} contacts), margin {:.2} over the {:.1} m/s² profile{}",
+                p.resistance.a_max_m_s2,
+                p.mu,
+                p.contact_model.replace('_', " "),
+                p.margin,
+                p.profile_m_s2,
+                if p.margin < 1.0 { ": would slip" } else { "" }
+            );
+        }
         if g.rank == 1 {
             if let Some(b) = &g.pose_base {
                 let _ = writeln!(s, "    TCP {} mm (base)", v3(&b.position, 1e3));

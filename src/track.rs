@@ -94,6 +94,7 @@ mod tests {
             },
             reachability: None,
             score,
+            pull: None,
         }
     }
 

@@ -260,3 +260,32 @@ fn a_moving_nozzle_is_tracked_and_a_lost_track_is_reacquired() {
     let unknown = RimHint { target: "no-such".into(), ..RimHint::of(&full) };
     assert_eq!(plan_from(&cloud, &cfg, Some(&unknown)).unwrap().rim_search, RimSearchKind::Reacquired);
 }
+
+#[test]
+fn every_reported_grasp_has_a_pull_resistance_within_the_friction_bound() {
+    // data/star24c-lab with flat pads: the pull straight out of the exit, line contacts, μ 1.0 (silicone on
+    // aluminium); a_max is positive and at most the pure-friction bound 2 μ F / m; the margin is a_max over the
+    // profile's acceleration. With 10 mm PLA spheres the contacts are Hertz patches and μ is 0.35.
+    let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+    let t = models::target("star24c").unwrap();
+    for (gripper, model, mu) in [("robotiq-2f85", "line", 1.0), ("robotiq-2f85-sphere10", "hertz_patch", 0.35)] {
+        let g = Gripper::load(gripper).unwrap();
+        let mut cfg = PlanConfig::new(t.clone(), g.clone());
+        cfg.profile = "fast".parse().unwrap();
+        let p = plan(&cloud, &cfg).unwrap();
+        let bound = 2.0 * mu * g.force / t.mass.mass;
+        for gr in &p.grasps {
+            let pull = gr.pull.as_ref().expect("a pull resistance");
+            assert_eq!((pull.contact_model, pull.mu, pull.direction_source), (model, mu, "exit_axis"), "{gripper}");
+            let a = pull.resistance.a_max_m_s2;
+            assert!(a > 0.0 && a <= bound * (1.0 + 1e-6), "{gripper}: a_max {a} vs bound {bound}");
+            assert!((pull.margin - a / 1.0).abs() < 1e-12);
+            let d = nalgebra::Vector3::from(pull.direction).dot(&nalgebra::Vector3::from(p.rim.axis));
+            assert!((d - 1.0).abs() < 1e-9, "pulled along the rim's axis");
+            assert_eq!(pull.resistance.normal_forces_n.len(), 2);
+            let squeeze: f64 = pull.resistance.normal_forces_n.iter().sum();
+            assert!((squeeze - 2.0 * g.force).abs() < 1e-3 * g.force, "the squeeze stays the gripper's");
+        }
+    }
+    assert!("0".parse::<nozzle_grasp::score::pull::PullProfile>().is_err());
+}

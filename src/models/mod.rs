@@ -62,6 +62,32 @@ pub fn material(name: &str) -> Result<Material, InputError> {
     })
 }
 
+const FRICTION_TOML: &str = include_str!("../../models/materials/friction.toml");
+
+/// The friction coefficient μ of two shipped materials in contact (`models/materials/friction.toml`, either
+/// order, names or aliases).
+pub fn friction(a: &str, b: &str) -> Result<f64, InputError> {
+    static TABLE: OnceLock<BTreeMap<String, f64>> = OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        toml::from_str(FRICTION_TOML).expect("models/materials/friction.toml is valid (checked by tests)")
+    });
+    let key = |m: &str| -> Result<String, InputError> { Ok(normalise(material(m)?.name.unwrap_or(m))) };
+    let (a, b) = (key(a)?, key(b)?);
+    table
+        .iter()
+        .find(|(k, _)| {
+            k.split_once('/').is_some_and(|(x, y)| {
+                (normalise(x) == a && normalise(y) == b) || (normalise(x) == b && normalise(y) == a)
+            })
+        })
+        .map(|(_, &mu)| mu)
+        .ok_or_else(|| InputError::UnknownModel {
+            kind: "friction pair",
+            name: format!("{a}/{b}"),
+            known: table.keys().cloned().collect::<Vec<_>>().join(", "),
+        })
+}
+
 /// Names of the shipped materials.
 pub fn material_names() -> Vec<&'static str> {
     material_table().keys().map(String::as_str).collect()

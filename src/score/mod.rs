@@ -10,6 +10,7 @@ pub mod eig;
 pub mod error;
 pub mod ism;
 pub mod pinch;
+pub mod pull;
 
 pub use compliance::{Compliance, ComplianceSource, Material, StiffnessOverride};
 pub use contact::{Contact, ContactModel, ContactStiffness};
