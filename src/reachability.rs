@@ -12,6 +12,33 @@ use crate::kinematics::{IkSolution, PoseSpec, Robot, Unreachable};
 /// The shipped setups: (name, file).
 pub const SETUPS: &[(&str, &str)] = &[("testbed", include_str!("../models/setups/testbed.toml"))];
 
+/// Where [`testbed_for_view`] puts the target's rim centre in the robot base frame (m): 0.55 m in front of the base
+/// and 0.2 m above it, inside the UR5's reach, where the testbed's target arm holds the mock-up (nominal).
+pub const TESTBED_RIM_IN_BASE: [f64; 3] = [0.55, 0.0, 0.2];
+
+/// The testbed setup (`models/setups/testbed.toml`) with its camera moved so that a rim seen at `rim_centre`
+/// (camera frame, m) sits at [`TESTBED_RIM_IN_BASE`]: the camera keeps the testbed's orientation (optical z along
+/// the base's +x), only its position changes; `target` names the target model. Returned as the setup file's TOML,
+/// for a sample's `PREFIX-setup.toml`.
+pub fn testbed_for_view(rim_centre: [f64; 3], target: &str) -> String {
+    let text = SETUPS[0].1;
+    let mut v: toml::Table = toml::from_str(text).expect("the shipped testbed setup is valid (checked by tests)");
+    let q = v["camera_to_base"]["quaternion_xyzw"].as_array().expect("quaternion_xyzw");
+    let q: Vec<f64> = q.iter().map(|x| x.as_float().expect("a number")).collect();
+    let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+    let t = Vector3::from(TESTBED_RIM_IN_BASE) - rot * Vector3::from(rim_centre);
+    let round = |x: f64| (x * 1e6).round() / 1e6;
+    v["camera_to_base"]["translation"] = toml::Value::Array(t.iter().map(|&x| toml::Value::Float(round(x))).collect());
+    v["name"] = toml::Value::String("STAR LAB testbed, placed for this sample's view".into());
+    v["target"] = toml::Value::String(target.into());
+    format!(
+        "# The testbed setup with the camera placed so that this view's rim centre lies {:?} m from the robot base\n\
+         # (written by `nozzle-grasp synth`; the camera keeps the testbed's orientation).\n{}",
+        TESTBED_RIM_IN_BASE,
+        toml::to_string(&v).expect("a TOML table serialises")
+    )
+}
+
 /// The pull direction used for the alignment criterion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub enum Pull {

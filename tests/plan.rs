@@ -289,3 +289,28 @@ fn every_reported_grasp_has_a_pull_resistance_within_the_friction_bound() {
     }
     assert!("0".parse::<nozzle_grasp::score::pull::PullProfile>().is_err());
 }
+
+#[test]
+fn each_sample_has_a_setup_that_reaches_its_rim() {
+    // data/NAME-setup.toml (written by synth): the testbed with its camera placed for that view. Every sample then
+    // plans with reachability: reachable grasps, base-frame poses, and the pull toward the base.
+    for name in ["star24c-lab", "star13b-cone", "star48b-bell-wall", "star13b-closeup", "star48b-closeup"] {
+        let setup = nozzle_grasp::reachability::Setup::load(&format!("data/{name}-setup.toml")).unwrap();
+        let choice =
+            nozzle_grasp::plan::ModelChoice { setup: Some(format!("data/{name}-setup.toml")), ..Default::default() };
+        let cfg = PlanConfig::resolve(&choice).unwrap();
+        assert_eq!(cfg.target.name, models::target(&setup.target).unwrap().name);
+        let cloud =
+            nozzle_grasp::cloud::io::read(std::path::Path::new(&format!("data/{name}-depth.png")), None).unwrap();
+        let p = plan(&cloud, &cfg).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for g in &p.grasps {
+            assert!(g.reachability.as_ref().is_some_and(|r| r.reachable), "{name}");
+            assert!(g.pose_base.is_some(), "{name}");
+            assert_eq!(g.pull.as_ref().unwrap().direction_source, "to_base", "{name}");
+        }
+        // The rim sits where the setup puts it: 0.55 m in front of the base, 0.2 m up.
+        let c = setup.camera_to_base * nalgebra::Point3::from(nalgebra::Vector3::from(p.rim.center));
+        let want = nalgebra::Vector3::from(nozzle_grasp::reachability::TESTBED_RIM_IN_BASE);
+        assert!((c.coords - want).norm() < 0.01, "{name}: rim at {c:?}");
+    }
+}
