@@ -258,6 +258,14 @@ fn fuzz_regressions_are_errors() {
         let path = entry.unwrap().path();
         let bytes = std::fs::read(&path).unwrap();
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        if name.starts_with("recording") {
+            // A whole recording file: it must open to an error or give an error on its frames.
+            let r =
+                nozzle_grasp::cloud::recording::Recording::open(&path).and_then(|rec| rec.frames(&Default::default()));
+            assert!(r.is_err(), "{name} read");
+            n += 1;
+            continue;
+        }
         let r = if name.starts_with("ply") {
             parse_ply(&bytes).map(|_| ())
         } else if name.starts_with("pcd") {

@@ -644,6 +644,48 @@ fn check_bag_sections(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// Walks an MCAP file's records by their lengths and checks each chunk's stated uncompressed size against its
+/// compressed bytes before the `mcap` crate allocates it (a corrupt size would ask for exabytes): a stored chunk
+/// must state its own length, a compressed one at most 20,000 times it (far beyond zstd's or LZ4's ratio on depth
+/// images) and 1 GiB.
+fn check_mcap_chunks(data: &[u8]) -> Result<(), String> {
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    if !data.starts_with(MAGIC) {
+        return Err("not an MCAP file (no magic)".into());
+    }
+    let u64_at = |i: usize| data.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8")));
+    let u32_at = |i: usize| data.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4")));
+    let mut i = MAGIC.len();
+    while i + 9 <= data.len() {
+        let op = data[i];
+        let len = u64_at(i + 1).ok_or("truncated record")?;
+        let body = i + 9;
+        let end = (body as u64).checked_add(len).filter(|&e| e <= data.len() as u64);
+        let Some(end) = end else {
+            // The rest is a truncated record; the reader reports it.
+            return Ok(());
+        };
+        if op == 0x06 {
+            let uncompressed = u64_at(body + 16).ok_or("truncated chunk header")?;
+            let clen = u32_at(body + 28).ok_or("truncated chunk header")? as usize;
+            let compression = data.get(body + 32..body + 32 + clen).ok_or("truncated chunk header")?;
+            let records = u64_at(body + 32 + clen).ok_or("truncated chunk header")?;
+            let plausible = if compression.is_empty() {
+                uncompressed == records
+            } else {
+                uncompressed <= records.saturating_mul(20_000).max(1 << 16) && uncompressed <= 1 << 30
+            };
+            if !plausible {
+                return Err(format!(
+                    "a chunk at byte {i} says it holds {uncompressed} bytes in {records} stored: corrupt"
+                ));
+            }
+        }
+        i = end as usize;
+    }
+    Ok(())
+}
+
 fn scan_db3(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> {
     use rusqlite::{Connection, OpenFlags};
     if !path.is_file() {
@@ -685,21 +727,89 @@ fn scan_db3(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> {
 }
 
 fn scan_mcap(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> {
+    use mcap::records::Record;
     let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
     // SAFETY: the file is only read, and a recording is not expected to change while it is read (as rosbag's
     // reader also assumes); a concurrent truncation would be a bus error, not a wrong answer.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| e.to_string())?;
-    for m in mcap::MessageStream::new(&map).map_err(|e| e.to_string())? {
-        let m = m.map_err(|e| e.to_string())?;
-        let wire = match m.channel.message_encoding.as_str() {
-            "cdr" => Wire::Cdr,
-            "ros1" => Wire::Ros1,
-            other => return Err(format!("topic {}: message encoding {other}, not cdr or ros1", m.channel.topic)),
-        };
-        let tp = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-        if !f(Raw { topic: &m.channel.topic, msg_type: &tp, wire, log_time_ns: m.log_time, data: &m.data }) {
-            return Ok(());
+    check_mcap_chunks(&map)?;
+    let mut schemas: std::collections::HashMap<u16, String> = Default::default();
+    let mut channels: std::collections::HashMap<u16, mcap::records::Channel> = Default::default();
+    // One record (outside or inside a chunk): Some(false) to stop.
+    let mut take = |r: Record, f: &mut dyn FnMut(Raw) -> bool| -> Result<bool, String> {
+        match r {
+            Record::Schema { header, .. } => {
+                schemas.insert(header.id, header.name);
+            }
+            Record::Channel(c) => {
+                channels.insert(c.id, c);
+            }
+            Record::Message { header, data } => {
+                let c = channels.get(&header.channel_id).ok_or("a message on an unknown channel")?;
+                let wire = match c.message_encoding.as_str() {
+                    "cdr" => Wire::Cdr,
+                    "ros1" => Wire::Ros1,
+                    other => return Err(format!("topic {}: message encoding {other}, not cdr or ros1", c.topic)),
+                };
+                let tp = schemas.get(&c.schema_id).map_or("", String::as_str);
+                return Ok(f(Raw { topic: &c.topic, msg_type: tp, wire, log_time_ns: header.log_time, data: &data }));
+            }
+            _ => {}
+        }
+        Ok(true)
+    };
+    // Records one at a time, chunks whole (bounded by the file), each chunk decompressed here into a buffer of its
+    // checked size and its records parsed within it: the mcap crate's streaming chunk reader trusts the lengths
+    // inside a chunk, and a corrupt one made it allocate exabytes (found by the fuzzer).
+    for r in mcap::read::LinearReader::new(&map).map_err(|e| e.to_string())? {
+        match r.map_err(|e| e.to_string())? {
+            Record::Chunk { header, data } => {
+                let raw = decompress_chunk(&header, &data)?;
+                let mut i = 0;
+                while i < raw.len() {
+                    let (op, len) = match (raw.get(i), raw.get(i + 1..i + 9)) {
+                        (Some(&op), Some(l)) => (op, u64::from_le_bytes(l.try_into().expect("8"))),
+                        _ => return Err("a truncated record in a chunk".into()),
+                    };
+                    let end = (i as u64 + 9).checked_add(len).filter(|&e| e <= raw.len() as u64);
+                    let end = end.ok_or("a record longer than its chunk")? as usize;
+                    let rec = mcap::parse_record(op, &raw[i + 9..end]).map_err(|e| e.to_string())?;
+                    if !take(rec, f)? {
+                        return Ok(());
+                    }
+                    i = end;
+                }
+            }
+            other => {
+                if !take(other, f)? {
+                    return Ok(());
+                }
+            }
         }
     }
     Ok(())
+}
+
+/// A chunk's records, decompressed into a buffer of the size it states ([`check_mcap_chunks`] bounds it).
+fn decompress_chunk(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let size = usize::try_from(header.uncompressed_size).map_err(|_| "a chunk too large for memory")?;
+    let raw = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd chunk: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            lz4::Decoder::new(data)
+                .map_err(|e| format!("lz4 chunk: {e}"))?
+                .take(size as u64)
+                .read_to_end(&mut out)
+                .map_err(|e| format!("lz4 chunk: {e}"))?;
+            out
+        }
+        other => return Err(format!("chunk compression '{other}', expected zstd, lz4 or none")),
+    };
+    if raw.len() != size {
+        return Err(format!("a chunk decompressed to {} bytes where it states {size}", raw.len()));
+    }
+    Ok(raw)
 }
