@@ -205,6 +205,22 @@ impl Gripper {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_shipped_gripper_has_a_friction_coefficient_on_every_shipped_wall() {
+        // The pull resistance needs μ for each pad material against each target's wall (friction.toml).
+        for (g, _) in super::GRIPPERS {
+            let pad = super::Gripper::load(g).unwrap().pad.material;
+            for (t, _) in crate::models::TARGETS {
+                let wall = crate::models::target(t).unwrap().nozzle.material.name.unwrap();
+                let mu = crate::models::friction(&pad, wall).unwrap();
+                assert!(mu > 0.0 && mu < 3.0, "{g} on {t}: μ {mu}");
+                assert_eq!(crate::models::friction(wall, &pad).unwrap(), mu, "either order");
+            }
+        }
+        assert_eq!(crate::models::friction("aluminium", "al").unwrap(), 1.6, "the paper's value, aliases too");
+        assert!(crate::models::friction("pla", "pla").is_err(), "an unlisted pair is an error, not a guess");
+    }
+
     use super::*;
 
     #[test]

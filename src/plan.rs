@@ -1283,8 +1283,9 @@ fn pull_report(
         }
         None => (axis, "exit_axis"),
     };
-    let mu = crate::models::friction(&gripper.pad.material, target.nozzle.material.name.unwrap_or("aluminium"))
-        .map_err(|e| e.to_string())?;
+    let wall =
+        target.nozzle.material.name.ok_or("the wall's material has no name, so no μ: name one of materials.toml")?;
+    let mu = crate::models::friction(&gripper.pad.material, wall).map_err(|e| e.to_string())?;
     let approach = tcp.rotation * Vector3::z();
     let finger = crate::models::material(&gripper.pad.material).map_err(|e| e.to_string())?;
     let contact_model = match gripper.pad.shape {
