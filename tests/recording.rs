@@ -203,3 +203,44 @@ fn live_replays_a_recording_without_librealsense_through_the_tracker() {
     assert!((lines[1]["timestamp_ms"].as_f64().unwrap() - 1000.0 / 30.0).abs() < 1.0, "{}", lines[1]["timestamp_ms"]);
     assert!(err.contains("2 frames processed") && err.contains("rim tracked on 1"), "{err}");
 }
+
+#[test]
+fn two_depth_topics_need_a_choice_and_the_error_lists_them() {
+    // The .db3 fixture with a colour image topic beside the depth one: only one has "depth" in its name, so it is
+    // chosen. A second depth-named image topic makes it ambiguous: an error listing both, and --topic chooses.
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("two.db3");
+    std::fs::copy(fixture("db3"), &db).unwrap();
+    let conn = rusqlite::Connection::open(&db).unwrap();
+    conn.execute_batch(
+        "INSERT INTO topics VALUES (3, '/camera/color/image_raw', 'sensor_msgs/msg/Image', 'cdr', '', '');
+         INSERT INTO messages (topic_id, timestamp, data) SELECT 3, timestamp, data FROM messages WHERE topic_id = 1;",
+    )
+    .unwrap();
+    let rec = Recording::open(&db).unwrap();
+    assert_eq!(rec.depth_topic(&Selection::default()).unwrap().name, "/camera/camera/depth/image_rect_raw");
+    conn.execute_batch(
+        "INSERT INTO topics VALUES (4, '/camera/aligned_depth_to_color/image_raw', 'sensor_msgs/msg/Image', 'cdr', '', '');
+         INSERT INTO messages (topic_id, timestamp, data) SELECT 4, timestamp, data FROM messages WHERE topic_id = 1;",
+    )
+    .unwrap();
+    drop(conn);
+    let o = plan_cmd(&[db.to_str().unwrap(), "--target", "star13b"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--topic")
+            && err.contains("/camera/aligned_depth_to_color/image_raw")
+            && err.contains("image_rect_raw"),
+        "{err}"
+    );
+    let o = plan_cmd(&[
+        db.to_str().unwrap(),
+        "--target",
+        "star13b",
+        "--topic",
+        "/camera/camera/depth/image_rect_raw",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
