@@ -665,6 +665,10 @@ fn check_mcap_chunks(data: &[u8]) -> Result<(), String> {
             // The rest is a truncated record; the reader reports it.
             return Ok(());
         };
+        if op == 0x09 && !attachment_fits(&data[body..end as usize]) {
+            // The mcap crate slices an attachment's CRC without checking that it is there (found by the fuzzer).
+            return Err(format!("an attachment record at byte {i} is shorter than its fields: corrupt"));
+        }
         if op == 0x06 {
             let uncompressed = u64_at(body + 16).ok_or("truncated chunk header")?;
             let clen = u32_at(body + 28).ok_or("truncated chunk header")? as usize;
@@ -773,6 +777,9 @@ fn scan_mcap(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> 
                     };
                     let end = (i as u64 + 9).checked_add(len).filter(|&e| e <= raw.len() as u64);
                     let end = end.ok_or("a record longer than its chunk")? as usize;
+                    if op == 0x09 || op == 0x06 {
+                        return Err("an attachment or a chunk inside a chunk".into());
+                    }
                     let rec = mcap::parse_record(op, &raw[i + 9..end]).map_err(|e| e.to_string())?;
                     if !take(rec, f)? {
                         return Ok(());
@@ -788,6 +795,19 @@ fn scan_mcap(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> 
         }
     }
     Ok(())
+}
+
+/// Whether an MCAP attachment record's body holds all its fields: two times, two strings, the data (as long as it
+/// says) and a CRC.
+fn attachment_fits(body: &[u8]) -> bool {
+    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4")) as u64);
+    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8")));
+    let Some(n1) = u32_at(16) else { return false };
+    let i2 = 20 + n1;
+    let Some(n2) = usize::try_from(i2).ok().and_then(u32_at) else { return false };
+    let at = i2 + 4 + n2;
+    let Some(len) = usize::try_from(at).ok().and_then(u64_at) else { return false };
+    (at + 8).checked_add(len).and_then(|x| x.checked_add(4)).is_some_and(|need| need <= body.len() as u64)
 }
 
 /// A chunk's records, decompressed into a buffer of the size it states ([`check_mcap_chunks`] bounds it).
