@@ -220,6 +220,16 @@ impl Outcome {
         }
     }
 
+    /// The error line for a failed outcome (`None` for a plan): a read failure names its file already, a plan
+    /// failure is prefixed with the input's name.
+    pub fn error_message(&self) -> Option<String> {
+        match &self.result {
+            Ok(_) => None,
+            Err(f @ Failure::Input(_)) => Some(f.to_string()),
+            Err(f) => Some(format!("{}: {f}", self.name())),
+        }
+    }
+
     /// The input as a person reads it: the file, and for a recording's frame its index and time.
     pub fn name(&self) -> String {
         match &self.frame {
@@ -280,6 +290,42 @@ pub struct ReadOptions<'a> {
     pub intrinsics: Option<&'a Path>,
     /// Units of a PLY's or PCD's coordinates (a depth PNG's come from its intrinsics' depth scale).
     pub units: crate::cloud::Units,
+}
+
+/// Plans every input in parallel (each file as one outcome, each recording as one per frame, in order), calling
+/// `done` after each input; `outputs(stem)` says where each outcome's picture and PLY go.
+pub fn run_all(
+    inputs: &[PathBuf],
+    read: &ReadOptions,
+    sel: &Selection,
+    cfg: &PlanConfig,
+    outputs: &(dyn Fn(&str) -> Outputs + Sync),
+    pretty: bool,
+    done: &(dyn Fn() + Sync),
+) -> Vec<Outcome> {
+    use rayon::prelude::*;
+    inputs
+        .par_iter()
+        .flat_map_iter(|p| {
+            let o = match Format::of(p) {
+                Some(_) => run_recording(p, sel, cfg, outputs, pretty),
+                None => vec![run_one(p, read, cfg, &outputs(&stem(p)), pretty)],
+            };
+            done();
+            o
+        })
+        .collect()
+}
+
+/// Creates the output folders a batch writes into (`--image DIR`, …), each named by its flag in the error.
+pub fn create_folders(folders: &[(Option<&Path>, &str)]) -> Result<(), InputError> {
+    for (d, flag) in folders {
+        if let Some(d) = d {
+            std::fs::create_dir_all(d)
+                .map_err(|e| InputError::invalid(d, format!("{flag}: cannot create the folder: {e}")))?;
+        }
+    }
+    Ok(())
 }
 
 /// Reads, plans and writes the outputs of one input. `pretty` selects indented JSON. Coordinates that look like
