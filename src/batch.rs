@@ -203,23 +203,6 @@ pub fn stem(p: &Path) -> String {
 }
 
 impl Outcome {
-    /// Adds a warning to the plan (or, without one, to the failure report), to its JSON and to
-    /// [`Self::warnings`].
-    fn add_warning(&mut self, w: String, pretty: bool) {
-        self.warnings.push(w.clone());
-        let all = match &mut self.result {
-            Ok(p) => {
-                p.warnings.push(w);
-                p.warnings.clone()
-            }
-            Err(_) => self.warnings.clone(),
-        };
-        if let Some(mut v) = self.json.as_deref().and_then(|j| serde_json::from_str::<serde_json::Value>(j).ok()) {
-            v["warnings"] = serde_json::json!(all);
-            self.json = Some(if pretty { v.pretty() } else { v.compact() });
-        }
-    }
-
     /// The error line for a failed outcome (`None` for a plan): a read failure names its file already, a plan
     /// failure is prefixed with the input's name.
     pub fn error_message(&self) -> Option<String> {
@@ -336,13 +319,10 @@ pub fn run_one(input: &Path, read: &ReadOptions, cfg: &PlanConfig, out: &Outputs
         Ok(mut cloud) => {
             let point_file = !input.to_string_lossy().to_ascii_lowercase().ends_with(".png");
             let units = if point_file { read.units } else { crate::cloud::Units::M };
-            let warning = crate::cloud::units_warning(&cloud, units);
+            let warnings: Vec<String> =
+                crate::cloud::units_warning(&cloud, units).iter().map(|w| w.to_string()).collect();
             cloud.to_metres(units);
-            let mut o = run_cloud(input, None, &cloud, ms(t0), cfg, out, pretty);
-            if let Some(w) = warning {
-                o.add_warning(w.to_string(), pretty);
-            }
-            o
+            run_cloud(input, None, &cloud, ms(t0), cfg, out, pretty, warnings)
         }
         Err(e) => read_failure(input, None, e, pretty),
     }
@@ -365,7 +345,7 @@ pub fn run_recording(
         rec.for_each_frame(sel, &mut |frame| {
             let info = frame.info(input);
             let stem = format!("{}-f{:05}", stem(input), info.index);
-            out.push(run_cloud(input, Some(info), &frame.cloud, ms(t_read), cfg, &outputs(&stem), pretty));
+            out.push(run_cloud(input, Some(info), &frame.cloud, ms(t_read), cfg, &outputs(&stem), pretty, Vec::new()));
             t_read = std::time::Instant::now();
             true
         })
@@ -391,7 +371,9 @@ fn read_failure(input: &Path, frame: Option<FrameInfo>, e: InputError, pretty: b
     Outcome { input: input.into(), frame, warnings: Vec::new(), result: Err(e.into()), json: Some(json) }
 }
 
-/// Plans one cloud read in `read_ms` from `input` (its `frame` for a recording) and writes its outputs.
+/// Plans one cloud read in `read_ms` from `input` (its `frame` for a recording) and writes its outputs;
+/// `warnings` about the input itself go into the plan's warnings, or the failure report's.
+#[allow(clippy::too_many_arguments)]
 fn run_cloud(
     input: &Path,
     frame: Option<FrameInfo>,
@@ -400,6 +382,7 @@ fn run_cloud(
     cfg: &PlanConfig,
     out: &Outputs,
     pretty: bool,
+    warnings: Vec<String>,
 ) -> Outcome {
     let name = input.display().to_string();
     let to_json = |v: &dyn erased::Ser| if pretty { v.pretty() } else { v.compact() };
@@ -407,6 +390,7 @@ fn run_cloud(
         Ok(mut p) => {
             p.timing_ms.read = read_ms;
             p.timing_ms.total += read_ms;
+            p.warnings.extend(warnings.iter().cloned());
             let r = report::Report {
                 input: name,
                 frame: frame.as_ref(),
@@ -417,7 +401,7 @@ fn run_cloud(
             let json = to_json(&r);
             let written = write_outputs(cloud, &p, &cfg.gripper, out);
             let result = written.map(|_| p).map_err(Failure::Input);
-            Outcome { input: input.into(), frame, warnings: Vec::new(), result, json: Some(json) }
+            Outcome { input: input.into(), frame, warnings, result, json: Some(json) }
         }
         Err(e) => {
             // The picture a user needs most: what the planner saw, and what it rejected.
@@ -433,19 +417,16 @@ fn run_cloud(
                 let v = serde_json::json!({ "input": name, "grasps": [],
                     "error": { "stage": "write", "reason": err.to_string() } });
                 let json = Some(to_json(&v));
-                return Outcome { input: input.into(), frame, warnings: Vec::new(), result: Err(err.into()), json };
+                return Outcome { input: input.into(), frame, warnings, result: Err(err.into()), json };
             }
             let mut v = report::failure_json(&name, &cfg.target.name, &cfg.gripper.name, &e);
             if let Some(f) = &frame {
                 v["frame"] = serde_json::to_value(f).expect("serialisable");
             }
-            Outcome {
-                input: input.into(),
-                frame,
-                warnings: Vec::new(),
-                result: Err(Failure::Plan(e)),
-                json: Some(to_json(&v)),
+            if !warnings.is_empty() {
+                v["warnings"] = serde_json::json!(warnings);
             }
+            Outcome { input: input.into(), frame, warnings, result: Err(Failure::Plan(e)), json: Some(to_json(&v)) }
         }
     }
 }

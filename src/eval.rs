@@ -191,10 +191,6 @@ pub fn collect(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, InputError> {
     Ok(out)
 }
 
-fn target_key(name: &str) -> String {
-    name.split_whitespace().next().unwrap_or(name).to_ascii_lowercase().replace('-', "")
-}
-
 /// Evaluates one scene with the planner (`gripper` by name or path). `target` overrides the truth file's target
 /// name (for custom targets).
 pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) -> Result<SceneResult, InputError> {
@@ -212,7 +208,7 @@ pub fn evaluate_scene(truth_path: &Path, target: Option<&str>, gripper: &str) ->
     };
     let cloud_path = cloud_for(truth_path)
         .ok_or_else(|| InputError::invalid(truth_path, "no PREFIX.ply, PREFIX-depth.png or PREFIX.pcd beside it"))?;
-    let key = target.map_or_else(|| target_key(&target_name), str::to_string);
+    let key = target.map_or_else(|| models::target_key(&target_name), str::to_string);
     let mut t = models::target(&key)?;
     if let Some(truth) = &truth {
         t = t.with_profile(truth.params.profile).map_err(|e| InputError::invalid(truth_path, e))?;

@@ -1273,12 +1273,7 @@ fn pull_report(
     let axis = Vector3::from(rim.axis);
     let (direction, direction_source) = match setup {
         Some(st) => {
-            let in_base = st.camera_to_base * tcp;
-            let d = match st.pull {
-                crate::reachability::Pull::ToBase => (-in_base.translation.vector).try_normalize(1e-12),
-                crate::reachability::Pull::Direction(d) => Some(d),
-            };
-            let d = d.map(|d| st.camera_to_base.rotation.inverse() * d).unwrap_or(axis);
+            let d = st.camera_to_base.rotation.inverse() * st.pull_direction(&(st.camera_to_base * tcp));
             (d, if matches!(st.pull, crate::reachability::Pull::ToBase) { "to_base" } else { "setup" })
         }
         None => (axis, "exit_axis"),

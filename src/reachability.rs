@@ -125,6 +125,17 @@ impl Setup {
         Self::load("testbed").expect("the shipped testbed setup is valid (checked by tests)")
     }
 
+    /// The pull direction (unit, base frame) for a grasp at `tcp_in_base`: toward the base origin, or the setup's
+    /// fixed direction; straight back along the approach when the TCP is at the base origin.
+    pub fn pull_direction(&self, tcp_in_base: &Isometry3<f64>) -> Vector3<f64> {
+        match self.pull {
+            Pull::ToBase => (-tcp_in_base.translation.vector)
+                .try_normalize(1e-12)
+                .unwrap_or_else(|| -(tcp_in_base.rotation * Vector3::z())),
+            Pull::Direction(d) => d,
+        }
+    }
+
     /// Parses a setup TOML (`path` names it in errors).
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, InputError> {
         let f: SetupFile = toml::from_str(text).map_err(|e| InputError::invalid(path, e.to_string()))?;
@@ -330,11 +341,7 @@ fn unreachable(reason: UnreachableReason, alignment_deg: f64) -> Reachability {
 pub fn grasp_reachability(setup: &Setup, tcp_in_base: &Isometry3<f64>) -> Reachability {
     let robot = &setup.robot;
     let approach = tcp_in_base.rotation * Vector3::z();
-    let p = tcp_in_base.translation.vector;
-    let pull = match setup.pull {
-        Pull::ToBase => (-p).try_normalize(1e-12).unwrap_or(-approach),
-        Pull::Direction(d) => d,
-    };
+    let pull = setup.pull_direction(tcp_in_base);
     let alignment = pull.dot(&(-approach)).clamp(-1.0, 1.0).acos();
     let alignment_deg = alignment.to_degrees();
     let flange = |tcp: &Isometry3<f64>| (tcp * robot.tool.inverse()).to_homogeneous();

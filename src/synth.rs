@@ -364,8 +364,7 @@ pub fn write_scene(
     if negative.is_none() {
         // A setup whose robot base sits where the testbed's would for this view (`plan --setup PREFIX-setup.toml`).
         let setup = format!("{prefix}-setup.toml");
-        // The target by its model key ("STAR-48B (long nozzle)" → star48b), as `models::target` takes it.
-        let key = p.target.name.split_whitespace().next().unwrap_or("").to_ascii_lowercase().replace('-', "");
+        let key = crate::models::target_key(&p.target.name);
         std::fs::write(&setup, crate::reachability::testbed_for_view(scene.truth.rim.center, &key))
             .map_err(|e| InputError::invalid(&setup, format!("cannot write: {e}")))?;
         files.push(setup.into());

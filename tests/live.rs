@@ -175,17 +175,12 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     if let Ok(keep) = std::env::var("NOZZLE_GRASP_BAG_OUT") {
         std::fs::copy(&bag, keep).unwrap();
     }
-    let bin = env!("CARGO_BIN_EXE_nozzle-grasp");
-    let o = std::process::Command::new(bin)
-        .args(["live", "--bag"])
-        .arg(&bag)
-        .args(["--target", "star24c", "--json-lines", "-"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    let lines: Vec<serde_json::Value> =
-        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let live = |extra: &[&str]| {
+        let mut args: Vec<&std::ffi::OsStr> = vec!["live".as_ref(), "--bag".as_ref(), bag.as_os_str()];
+        args.extend(["--target", "star24c", "--json-lines", "-"].iter().chain(extra).map(std::ffi::OsStr::new));
+        util::json_lines(&args)
+    };
+    let (lines, err) = live(&[]);
     assert_eq!(lines.len(), scenes.len(), "every recorded frame is processed: {err}");
     let mut times = Vec::new();
     for (k, (v, s)) in lines.iter().zip(&scenes).enumerate() {
@@ -211,16 +206,7 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     eprintln!("per-frame plan time (ms, this build's profile): {times:?}");
     // The same bag through librealsense's post-processing: decimation halves each side, the report names the
     // filters, and the rim is still found on every frame within 3 mm of its radius.
-    let o = std::process::Command::new(bin)
-        .args(["live", "--bag"])
-        .arg(&bag)
-        .args(["--target", "star24c", "--filters", "temporal,decimation,spatial", "--json-lines", "-"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    let lines: Vec<serde_json::Value> =
-        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let (lines, err) = live(&["--filters", "temporal,decimation,spatial"]);
     assert_eq!(lines.len(), scenes.len(), "{err}");
     for (k, v) in lines.iter().enumerate() {
         assert_eq!(v["depth_filters"], serde_json::json!(["decimation", "spatial", "temporal"]), "applied in order");

@@ -54,11 +54,8 @@ fn plan_on_each_recording_prints_one_report_per_frame_with_the_true_rim() {
         serde_json::from_str(&std::fs::read_to_string(fixture("truth.json")).unwrap()).unwrap();
     for ext in ["bag", "db3", "mcap"] {
         let f = fixture(ext);
-        let o = plan_cmd(&[f.to_str().unwrap(), "--target", "star13b", "--json", "-"]);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(o.status.success(), "{ext}: {err}");
-        let lines: Vec<serde_json::Value> =
-            String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let args = ["plan", f.to_str().unwrap(), "--target", "star13b", "--json", "-"];
+        let (lines, err) = crate::util::json_lines(&args.map(std::ffi::OsStr::new));
         assert_eq!(lines.len(), 2, "{ext}: one line per frame");
         for (k, v) in lines.iter().enumerate() {
             assert_eq!(v["frame"]["index"], k as u64, "{ext}");
@@ -189,14 +186,8 @@ fn point_clouds_in_a_recording_are_read_as_written_and_planned() {
 #[test]
 fn live_replays_a_recording_without_librealsense_through_the_tracker() {
     let f = fixture("bag");
-    let o = Command::new(env!("CARGO_BIN_EXE_nozzle-grasp"))
-        .args(["live", "--replay", f.to_str().unwrap(), "--target", "star13b", "--json-lines", "-"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    let lines: Vec<serde_json::Value> =
-        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let args = ["live", "--replay", f.to_str().unwrap(), "--target", "star13b", "--json-lines", "-"];
+    let (lines, err) = crate::util::json_lines(&args.map(std::ffi::OsStr::new));
     assert_eq!(lines.len(), 2, "{err}");
     assert_eq!(lines[0]["rim_search"], "full");
     assert_eq!(lines[1]["rim_search"], "tracked", "the second frame is searched around the first's rim");

@@ -46,6 +46,11 @@ fn material_table() -> &'static BTreeMap<String, MaterialEntry> {
     })
 }
 
+/// The model key of a target's display name, as [`target`] takes it ("STAR-48B (long nozzle)" → `star48b`).
+pub fn target_key(name: &str) -> String {
+    name.split_whitespace().next().unwrap_or(name).to_ascii_lowercase().replace('-', "")
+}
+
 /// Looks up a shipped material by name or alias (case-insensitive).
 pub fn material(name: &str) -> Result<Material, InputError> {
     let table = material_table();

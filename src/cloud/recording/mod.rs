@@ -617,7 +617,7 @@ fn check_bag_sections(path: &Path) -> Result<(), String> {
         .take(4096 + 17)
         .read_to_end(&mut head)
         .map_err(|e| e.to_string())?;
-    let u32_at = |i: usize| head.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4")) as usize);
+    let u32_at = |i: usize| le_u32(&head, i).map(|x| x as usize);
     if !head.starts_with(b"#ROSBAG V2.0\n") {
         return Err("not a ROS 1 bag (no '#ROSBAG V2.0' line)".into());
     }
@@ -644,6 +644,16 @@ fn check_bag_sections(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// The little-endian u32 at byte `i` of `b`, if it is there.
+fn le_u32(b: &[u8], i: usize) -> Option<u32> {
+    b.get(i..i.checked_add(4)?).map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+}
+
+/// The little-endian u64 at byte `i` of `b`, if it is there.
+fn le_u64(b: &[u8], i: usize) -> Option<u64> {
+    b.get(i..i.checked_add(8)?).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+}
+
 /// Walks an MCAP file's records by their lengths and checks each chunk's stated uncompressed size against its
 /// compressed bytes before the `mcap` crate allocates it (a corrupt size would ask for exabytes): a stored chunk
 /// must state its own length, a compressed one at most 20,000 times it (far beyond zstd's or LZ4's ratio on depth
@@ -653,8 +663,7 @@ fn check_mcap_chunks(data: &[u8]) -> Result<(), String> {
     if !data.starts_with(MAGIC) {
         return Err("not an MCAP file (no magic)".into());
     }
-    let u64_at = |i: usize| data.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8")));
-    let u32_at = |i: usize| data.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4")));
+    let (u64_at, u32_at) = (|i| le_u64(data, i), |i| le_u32(data, i));
     let mut i = MAGIC.len();
     while i + 9 <= data.len() {
         let op = data[i];
@@ -771,8 +780,8 @@ fn scan_mcap(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> 
                 let raw = decompress_chunk(&header, &data)?;
                 let mut i = 0;
                 while i < raw.len() {
-                    let (op, len) = match (raw.get(i), raw.get(i + 1..i + 9)) {
-                        (Some(&op), Some(l)) => (op, u64::from_le_bytes(l.try_into().expect("8"))),
+                    let (op, len) = match (raw.get(i), le_u64(&raw, i + 1)) {
+                        (Some(&op), Some(len)) => (op, len),
                         _ => return Err("a truncated record in a chunk".into()),
                     };
                     let end = (i as u64 + 9).checked_add(len).filter(|&e| e <= raw.len() as u64);
@@ -800,8 +809,7 @@ fn scan_mcap(path: &Path, f: &mut dyn FnMut(Raw) -> bool) -> Result<(), String> 
 /// Whether an MCAP attachment record's body holds all its fields: two times, two strings, the data (as long as it
 /// says) and a CRC.
 fn attachment_fits(body: &[u8]) -> bool {
-    let u32_at = |i: usize| body.get(i..i + 4).map(|b| u32::from_le_bytes(b.try_into().expect("4")) as u64);
-    let u64_at = |i: usize| body.get(i..i + 8).map(|b| u64::from_le_bytes(b.try_into().expect("8")));
+    let (u32_at, u64_at) = (|i| le_u32(body, i).map(u64::from), |i| le_u64(body, i));
     let Some(n1) = u32_at(16) else { return false };
     let i2 = 20 + n1;
     let Some(n2) = usize::try_from(i2).ok().and_then(u32_at) else { return false };

@@ -74,17 +74,26 @@ fn check(frames: &[DepthFrame], i: &Intrinsics, path: &Path) -> Result<(), Input
     }
 }
 
+fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> InputError + Copy + '_ {
+    move |e| InputError::invalid(path, format!("cannot write MCAP: {e}"))
+}
+
+/// A new MCAP file at `path` as `ros2 bag record` writes them: profile `ros2`, zstd chunks.
+fn create_mcap(path: &Path) -> Result<mcap::Writer<std::io::BufWriter<std::fs::File>>, InputError> {
+    let file = std::fs::File::create(path).map_err(|source| InputError::Io { path: path.into(), source })?;
+    mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(file))
+        .map_err(mcap_error(path))
+}
+
 /// Writes `frames` with intrinsics `i` to an MCAP file (profile `ros2`, CDR, zstd chunks); the camera info is
 /// written once, before the first frame.
 pub fn write_mcap(path: &Path, frames: &[DepthFrame], i: &Intrinsics) -> Result<(), InputError> {
     check(frames, i, path)?;
-    let bad = |e: mcap::McapError| InputError::invalid(path, format!("cannot write MCAP: {e}"));
-    let file = std::fs::File::create(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(Some(mcap::Compression::Zstd))
-        .create(std::io::BufWriter::new(file))
-        .map_err(bad)?;
+    let bad = mcap_error(path);
+    let mut w = create_mcap(path)?;
     let no_meta = Default::default();
     let image_schema = w.add_schema("sensor_msgs/msg/Image", "ros2msg", b"").map_err(bad)?;
     let info_schema = w.add_schema("sensor_msgs/msg/CameraInfo", "ros2msg", b"").map_err(bad)?;
@@ -164,13 +173,8 @@ fn cloud2_cdr(stamp_ns: u64, c: &crate::cloud::PointCloud) -> Vec<u8> {
 /// Writes `clouds` (stamp in ns, points) as `sensor_msgs/msg/PointCloud2` (float32 x, y, z; organized clouds keep
 /// their rows) to an MCAP file.
 pub fn write_mcap_clouds(path: &Path, clouds: &[(u64, &crate::cloud::PointCloud)]) -> Result<(), InputError> {
-    let bad = |e: mcap::McapError| InputError::invalid(path, format!("cannot write MCAP: {e}"));
-    let file = std::fs::File::create(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(Some(mcap::Compression::Zstd))
-        .create(std::io::BufWriter::new(file))
-        .map_err(bad)?;
+    let bad = mcap_error(path);
+    let mut w = create_mcap(path)?;
     let schema = w.add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"").map_err(bad)?;
     let channel = w.add_channel(schema, POINTS_TOPIC, "cdr", &Default::default()).map_err(bad)?;
     for (k, (t, c)) in clouds.iter().enumerate() {
