@@ -146,7 +146,7 @@ impl Failure {
     pub fn label(&self) -> String {
         match self {
             Failure::Input(_) => "bad input".into(),
-            Failure::Plan(PlanError::NoGrasp { .. }) => "no valid grasp".into(),
+            Failure::Plan(PlanError::NoGrasp { reason, .. }) => format!("no valid grasp ({})", reason.stage()),
             Failure::Plan(PlanError::OtherTarget { likely, .. }) => {
                 format!("no rim (another target's: {}?)", likely.target)
             }

@@ -23,9 +23,9 @@ pub struct Report<'a> {
 
 /// The failure report: which stage stopped, why, and what was found before.
 pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -> serde_json::Value {
-    let (stage, rim, counts) = match err {
-        PlanError::NoGrasp { rim, counts, .. } => ("grasp", Some(rim), Some(counts)),
-        _ => ("segment", None, None),
+    let (stage, declined_by, rim, counts) = match err {
+        PlanError::NoGrasp { rim, counts, reason } => ("grasp", Some(reason.stage()), Some(rim), Some(counts)),
+        _ => ("segment", None, None, None),
     };
     // A hypothesis that failed verification: its test, confidence and evidence.
     let (test, confidence, evidence) = match err.no_rim() {
@@ -46,7 +46,7 @@ pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -
         "rim": rim,
         "grasps": [],
         "counts": counts,
-        "error": { "stage": stage, "reason": err.to_string(), "test": test, "confidence": confidence,
+        "error": { "stage": stage, "declined_by": declined_by, "reason": err.to_string(), "test": test, "confidence": confidence,
                    "evidence": evidence, "likely_target": likely, "targets_tried": tried },
     })
 }

@@ -9,7 +9,7 @@ use nozzle_grasp::eval::grasp_error;
 use nozzle_grasp::grasp::{CollisionParams, Obstacles};
 use nozzle_grasp::gripper::Gripper;
 use nozzle_grasp::models::{self, NozzleProfile};
-use nozzle_grasp::plan::{PlanConfig, PlanError, plan};
+use nozzle_grasp::plan::{NoGraspReason, PlanConfig, PlanError, plan};
 use nozzle_grasp::segment::Rim;
 use nozzle_grasp::synth::{self, Background, SensorModel, SynthParams};
 
@@ -125,7 +125,10 @@ fn plan_is_deterministic_and_a_gripper_too_small_for_the_wall_gives_no_grasp() {
     let text = include_str!("../models/grippers/robotiq-2f85.toml").replace("stroke = 0.085", "stroke = 0.003");
     let tiny = Gripper::from_toml(&text, std::path::Path::new("tiny.toml")).unwrap();
     let e = plan(&cloud, &PlanConfig::new(t, tiny)).unwrap_err();
-    assert!(matches!(e, PlanError::NoGrasp { .. }) && e.to_string().contains("no candidates"), "{e}");
+    assert!(e.to_string().contains("no candidates"), "{e}");
+    let PlanError::NoGrasp { reason, .. } = &e else { panic!("{e}") };
+    assert!(matches!(reason, NoGraspReason::NoCandidates { stroke_m, .. } if *stroke_m == 0.003), "{reason:?}");
+    assert_eq!(reason.stage(), "candidates");
 }
 
 #[test]
@@ -313,4 +316,18 @@ fn each_sample_has_a_setup_that_reaches_its_rim() {
         let want = nalgebra::Vector3::from(nozzle_grasp::reachability::TESTBED_RIM_IN_BASE);
         assert!((c.coords - want).norm() < 0.01, "{name}: rim at {c:?}");
     }
+}
+
+#[test]
+fn a_fingertip_wider_than_the_bell_is_declined_by_the_stability_stage_as_unscorable_not_as_unstable() {
+    // A 0.2 m sphere inside STAR-13B's ~70 mm bell cannot make a single contact (claim 3's limit): every candidate
+    // fails to score, and the reason says so instead of counting them as unstable.
+    let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star13b-cone-depth.png"), None).unwrap();
+    let text = include_str!("../models/grippers/robotiq-2f85-sphere10.toml").replace("radius = 0.010", "radius = 0.2");
+    let big = Gripper::from_toml(&text, std::path::Path::new("big.toml")).unwrap();
+    let e = plan(&cloud, &PlanConfig::new(models::target("star13b").unwrap(), big)).unwrap_err();
+    let PlanError::NoGrasp { reason, counts, .. } = &e else { panic!("{e}") };
+    assert!(matches!(reason, NoGraspReason::Unscorable { .. }), "{e}");
+    assert_eq!((counts.unstable, counts.unscorable), (0, counts.candidates), "{e}");
+    assert_eq!(reason.stage(), "stability");
 }

@@ -14,15 +14,25 @@ pub fn remove_invalid(cloud: &mut PointCloud) -> usize {
     cloud.retain_mask(&keep)
 }
 
+/// Whether the point's z lies in [min, max] (m): the test of [`depth_range`].
+pub fn in_depth_range(p: &[f32; 3], min: f32, max: f32) -> bool {
+    p[2] >= min && p[2] <= max
+}
+
+/// Whether the point lies in the axis-aligned box [lo, hi] (m): the test of [`crop_box`].
+pub fn in_box(p: &[f32; 3], lo: [f32; 3], hi: [f32; 3]) -> bool {
+    (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k])
+}
+
 /// Keeps points whose z lies in [min, max] (m).
 pub fn depth_range(cloud: &mut PointCloud, min: f32, max: f32) -> usize {
-    let keep: Vec<bool> = cloud.positions.iter().map(|p| p[2] >= min && p[2] <= max).collect();
+    let keep: Vec<bool> = cloud.positions.iter().map(|p| in_depth_range(p, min, max)).collect();
     cloud.retain_mask(&keep)
 }
 
 /// Keeps points inside the axis-aligned box [lo, hi] (m, camera frame).
 pub fn crop_box(cloud: &mut PointCloud, lo: [f32; 3], hi: [f32; 3]) -> usize {
-    let keep: Vec<bool> = cloud.positions.iter().map(|p| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k])).collect();
+    let keep: Vec<bool> = cloud.positions.iter().map(|p| in_box(p, lo, hi)).collect();
     cloud.retain_mask(&keep)
 }
 

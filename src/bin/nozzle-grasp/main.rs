@@ -21,6 +21,7 @@ mod cmd_plan;
 mod cmd_score;
 mod cmd_sweep;
 mod cmd_synth;
+mod live_device;
 
 use args::*;
 use cmd_eval::*;
@@ -31,6 +32,7 @@ use cmd_plan::*;
 use cmd_score::*;
 use cmd_sweep::*;
 use cmd_synth::*;
+use live_device::*;
 
 /// Exit code for bad input (unreadable or malformed file, invalid contact, unknown model).
 pub(crate) const EXIT_INPUT: u8 = 2;
@@ -98,12 +100,10 @@ fn main() -> ExitCode {
         libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
     }
     let cli = Cli::parse();
-    let verbosity = if cli.quiet {
-        Verbosity::Quiet
-    } else if cli.verbose {
-        Verbosity::Verbose
-    } else {
-        Verbosity::Normal
+    let verbosity = match (cli.quiet, cli.verbose) {
+        (true, _) => Verbosity::Quiet,
+        (false, true) => Verbosity::Verbose,
+        (false, false) => Verbosity::Normal,
     };
     let result = match cli.command {
         Command::Plan(a) => run_plan(a, verbosity),

@@ -7,10 +7,9 @@
 //! ([`crate::reachability::reachability_score`]), or 1 when reachability is not checked. Stability thus ranks
 //! relative to the best grasp this rim offers, reachability in absolute terms.
 
-use std::collections::BTreeMap;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -24,6 +23,9 @@ use crate::reachability::{Reachability, Setup, grasp_reachability};
 use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, ism::spectrum, pinch_grasp};
 use crate::segment::{self, NoRim, Rim, RimPrior};
 use crate::select::{self, Feature};
+
+mod output;
+pub use output::*;
 
 /// Everything the planner needs besides the cloud.
 #[derive(Debug, Clone)]
@@ -115,24 +117,25 @@ impl Prefilter {
 
     /// A copy of `cloud` with the filtered-out points invalid, and how many valid points were invalidated.
     pub fn apply(&self, cloud: &PointCloud) -> (PointCloud, usize) {
-        let (c, _, removed) = self.apply_with_scene(cloud);
-        (c, removed)
+        let p = self.applied(cloud);
+        (p.cloud.unwrap_or_else(|| cloud.clone()), p.removed)
     }
 
-    /// [`Self::apply`], and the scene the depth edges are judged in: `cloud` less the outliers only (an outlier is
-    /// a speckle, a hole in the image; a point outside the range or box is still part of the scene), `None` when
-    /// that is `cloud` itself.
-    pub fn apply_with_scene(&self, cloud: &PointCloud) -> (PointCloud, Option<PointCloud>, usize) {
+    /// The filters applied to `cloud` (nothing copied when none is set). The points outside the range or box are
+    /// still part of the scene the depth edges are judged in; an outlier is a speckle, a hole in the image, and is
+    /// removed from both.
+    pub fn applied(&self, cloud: &PointCloud) -> Prefiltered {
+        if self.is_empty() {
+            return Prefiltered { cloud: None, scene: None, removed: 0 };
+        }
         let mut c = cloud.clone();
         let mut scene: Option<PointCloud> = None;
         let before = c.valid_count();
         let invalid = [f32::NAN; 3];
+        let f = |v: [f64; 3]| v.map(|x| x as f32);
         let inside = |p: &[f32; 3]| {
-            let z = p[2] as f64;
-            self.depth_range_m.is_none_or(|[lo, hi]| z >= lo && z <= hi)
-                && self
-                    .crop_box_m
-                    .is_none_or(|[lo, hi]| (0..3).all(|k| (p[k] as f64) >= lo[k] && (p[k] as f64) <= hi[k]))
+            self.depth_range_m.is_none_or(|[lo, hi]| filter::in_depth_range(p, lo as f32, hi as f32))
+                && self.crop_box_m.is_none_or(|[lo, hi]| filter::in_box(p, f(lo), f(hi)))
         };
         for p in c.positions.iter_mut().filter(|p| is_finite(p) && !inside(p)) {
             *p = invalid;
@@ -148,7 +151,30 @@ impl Prefilter {
             }
         }
         let removed = before - c.valid_count();
-        (c, scene, removed)
+        Prefiltered { cloud: Some(c), scene, removed }
+    }
+}
+
+/// What [`Prefilter::applied`] made of a cloud: the filtered cloud and the scene, where they differ from it.
+#[derive(Debug, Clone)]
+pub struct Prefiltered {
+    /// The cloud with the filtered-out points invalid; `None`: the cloud itself.
+    pub cloud: Option<PointCloud>,
+    /// The cloud less the outliers only; `None`: the cloud itself.
+    pub scene: Option<PointCloud>,
+    /// Valid points set aside.
+    pub removed: usize,
+}
+
+impl Prefiltered {
+    /// The filtered cloud, `original` where no filter was set.
+    pub fn cloud<'a>(&'a self, original: &'a PointCloud) -> &'a PointCloud {
+        self.cloud.as_ref().unwrap_or(original)
+    }
+
+    /// The scene for judging depth edges, `original` where no outlier was removed.
+    pub fn scene<'a>(&'a self, original: &'a PointCloud) -> &'a PointCloud {
+        self.scene.as_ref().unwrap_or(original)
     }
 }
 
@@ -276,301 +302,6 @@ pub enum TargetChoice {
     Auto,
 }
 
-/// A target's rim as one frame supports it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TargetMatch {
-    /// Target name.
-    pub target: String,
-    /// Inner radius of the verified rim (m).
-    pub radius_m: f64,
-    /// The rim's confidence ([`segment::verify`]).
-    pub confidence: f64,
-}
-
-/// One target tried for a frame: the confidence of its verified rim, or why it has none.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TargetTrial {
-    /// Target name.
-    pub target: String,
-    /// The model's exit radius (m).
-    pub exit_radius_m: f64,
-    /// Confidence of its verified rim; `None` when no rim was found.
-    pub confidence: Option<f64>,
-    /// Why no rim was found ([`NoRim::kind`]); `None` when one was.
-    pub rejected: Option<&'static str>,
-}
-
-/// Which target the plan used and how it was chosen.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TargetSelection {
-    /// Given or chosen from the evidence.
-    pub choice: TargetChoice,
-    /// The target used.
-    pub chosen: String,
-    /// Every target tried, in order (just the chosen one when it was given and found).
-    pub tried: Vec<TargetTrial>,
-}
-
-/// A pose for the report: position (m), unit quaternion [x, y, z, w], rotation matrix (rows), frame name.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PoseReport {
-    /// Position (m).
-    pub position: [f64; 3],
-    /// Orientation as a unit quaternion [x, y, z, w] (w ≥ 0).
-    pub orientation_xyzw: [f64; 4],
-    /// Rotation matrix, rows.
-    pub rotation: [[f64; 3]; 3],
-    /// "camera" (optical: x right, y down, z forward) or "base".
-    pub frame: &'static str,
-}
-
-impl PoseReport {
-    /// From an isometry.
-    pub fn new(iso: &Isometry3<f64>, frame: &'static str) -> Self {
-        let q = iso.rotation.coords;
-        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
-        let r = iso.rotation.to_rotation_matrix();
-        Self {
-            position: iso.translation.vector.into(),
-            orientation_xyzw: [s * q.x, s * q.y, s * q.z, s * q.w],
-            rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)])),
-            frame,
-        }
-    }
-
-    /// Back to an isometry.
-    pub fn isometry(&self) -> Isometry3<f64> {
-        let q = self.orientation_xyzw;
-        Isometry3::from_parts(
-            nalgebra::Translation3::from(Vector3::from(self.position)),
-            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2])),
-        )
-    }
-}
-
-/// Stability of a grasp (docs/report.md shape).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct StabilityReport {
-    /// λ_min of M⁻¹K_o (s⁻²).
-    pub lambda_min: f64,
-    /// All six λ (s⁻²), ascending; `null` for modes a planar pad makes rigid.
-    pub eigenvalues: Vec<Option<f64>>,
-    /// Stability class.
-    pub class: StabilityClass,
-    /// √λ_min / 2π (Hz) when stable.
-    pub softest_mode_hz: Option<f64>,
-    /// The contact model used.
-    pub model: &'static str,
-    /// The mid-wall hoop radius the score used (m).
-    pub hoop_radius_m: f64,
-    /// Whether that radius is the wall's (measured or modelled, see the rim) or the cloud's curvature at the seen
-    /// contacts, used where it disagrees with the wall's by more than its own error bar.
-    pub hoop_radius_source: HoopSource,
-}
-
-/// Where the hoop radius of a grasp's score came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum HoopSource {
-    /// The wall at the rim (`rim.wall`: measured radius, or the model's).
-    Wall,
-    /// The curvature of the cloud at the seen contact(s).
-    ContactCurvature,
-}
-
-/// Reachability of a grasp (docs/report.md shape).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ReachReport {
-    /// Reachable with a feasible approach.
-    pub reachable: bool,
-    /// Joint angles at the grasp (rad).
-    pub joints: Option<[f64; 6]>,
-    /// Smallest manipulability along the approach (m³).
-    pub manipulability: f64,
-    /// Smallest joint-limit margin (rad).
-    pub joint_margin: f64,
-    /// Pull-to-retreat alignment (degrees).
-    pub alignment_deg: f64,
-    /// Reachability score in [0, 1].
-    pub score: f64,
-}
-
-/// The pre-grasp pose.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PregraspReport {
-    /// Position (m), camera frame.
-    pub position: [f64; 3],
-    /// Orientation [x, y, z, w], the grasp's.
-    pub orientation_xyzw: [f64; 4],
-}
-
-/// One grasp of the answer.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct GraspReport {
-    /// 1 = best.
-    pub rank: usize,
-    /// Cluster label.
-    pub cluster: usize,
-    /// TCP pose, camera frame.
-    pub pose: PoseReport,
-    /// TCP pose, base frame (when a setup gives extrinsics).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub pose_base: Option<PoseReport>,
-    /// Pre-grasp, camera frame.
-    pub pregrasp: PregraspReport,
-    /// Gripper yaw ψ (rad).
-    pub psi: f64,
-    /// Contact depth below the exit plane (m).
-    pub insertion_depth: f64,
-    /// Opening before closing (m).
-    pub opening_width: f64,
-    /// Azimuth on the rim (rad, from the rim frame's x).
-    pub azimuth: f64,
-    /// On the observed arc of the rim.
-    pub observed: bool,
-    /// Outer then inner contact.
-    pub contacts: Vec<ContactPoint>,
-    /// Stability.
-    pub stability: StabilityReport,
-    /// Reachability (`null` when not checked).
-    pub reachability: Option<ReachReport>,
-    /// Pull resistance: the largest pull acceleration the contacts hold (`null` when it could not be computed;
-    /// a warning says why).
-    pub pull: Option<PullReport>,
-    /// Combined score (module docs).
-    pub score: f64,
-}
-
-/// Per-stage counts.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct Counts {
-    /// Valid points the prefilter set aside (depth range, box, outliers).
-    pub prefiltered: usize,
-    /// Candidates generated.
-    pub candidates: usize,
-    /// Rejected as unstable (λ_min < 0).
-    pub unstable: usize,
-    /// Rejected as marginal (λ_min within the tolerance of 0: a direction without restoring stiffness).
-    pub marginal: usize,
-    /// Rejected because the score could not be computed (no contact, a NaN spectrum, …; the reason is in the
-    /// error when none is left).
-    pub unscorable: usize,
-    /// Rejected as unreachable, by kind of reason.
-    pub unreachable: BTreeMap<crate::reachability::UnreachableKind, usize>,
-    /// Candidates left for clustering.
-    pub clustered: usize,
-    /// Clusters.
-    pub clusters: usize,
-    /// Collision checks run (best first in each cluster, until one is free).
-    pub collision_checked: usize,
-    /// Rejected by collision, by part, phase and obstacle.
-    pub collision: BTreeMap<crate::grasp::collision::CollisionKind, usize>,
-    /// Grasps reported.
-    pub grasps: usize,
-}
-
-/// Stage times (ms).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct Timing {
-    /// Reading the input (set by the caller).
-    pub read: f64,
-    /// The prefilter ([`Prefilter`]) and counting the valid points.
-    pub filter: f64,
-    /// Local geometry (the curvature cross-check at the reported contacts).
-    pub geometry: f64,
-    /// Rim segmentation.
-    pub segment: f64,
-    /// Candidate generation.
-    pub candidates: f64,
-    /// Stability and reachability.
-    pub score: f64,
-    /// Clustering, collision and ranking.
-    pub select: f64,
-    /// All of the above.
-    pub total: f64,
-}
-
-/// The plan's answer.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Plan {
-    /// Points in the input.
-    pub points: usize,
-    /// Valid points used.
-    pub points_used: usize,
-    /// The target used, and how it was chosen.
-    pub target_selection: TargetSelection,
-    /// The fitted rim.
-    pub rim: Rim,
-    /// How the rim was searched for: the whole frame, or around the last frame's rim ([`plan_from`]).
-    pub rim_search: RimSearchKind,
-    /// Grasps, best first, one per cluster.
-    pub grasps: Vec<GraspReport>,
-    /// Per-stage counts.
-    pub counts: Counts,
-    /// Stage times (ms).
-    pub timing_ms: Timing,
-    /// Things the user should know (planar pads, measured vs model geometry, unchecked reachability).
-    pub warnings: Vec<String>,
-}
-
-/// Why the planner gives no grasp.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlanError {
-    /// Rim segmentation found no rim.
-    #[error("no rim: {0}")]
-    NoRim(NoRim),
-    /// No rim of the given target, but another known target's rim verifies in the frame.
-    #[error(
-        "no rim of {target}: {reason}; but a rim of {:.0} mm verifies as {} (confidence {:.2}): the wrong --target?",
-        likely.radius_m * 1e3, likely.target, likely.confidence
-    )]
-    OtherTarget {
-        /// The given target.
-        target: String,
-        /// Why its rim was not found.
-        reason: Box<NoRim>,
-        /// The known target whose rim the frame supports best.
-        likely: TargetMatch,
-    },
-    /// With [`TargetChoice::Auto`]: no known target's rim verifies.
-    #[error("no rim of any known target: {}", describe_trials(tried))]
-    NoKnownRim {
-        /// Every target tried, with why it failed.
-        tried: Vec<TargetTrial>,
-        /// The failure of the hypothesis closest to passing (the highest confidence), or the first target's.
-        best: Box<NoRim>,
-    },
-    /// A rim, but no valid grasp on it.
-    #[error("no valid grasp: {reason}")]
-    NoGrasp {
-        /// Which stage removed the last candidates, with counts.
-        reason: String,
-        /// The rim found.
-        rim: Box<Rim>,
-        /// Per-stage counts.
-        counts: Box<Counts>,
-    },
-}
-
-fn describe_trials(tried: &[TargetTrial]) -> String {
-    let parts: Vec<String> = tried
-        .iter()
-        .map(|t| format!("{} ({:.0} mm): {}", t.target, t.exit_radius_m * 1e3, t.rejected.unwrap_or("found")))
-        .collect();
-    parts.join("; ")
-}
-
-impl PlanError {
-    /// The rim-stage failure behind this error, if the plan stopped there.
-    pub fn no_rim(&self) -> Option<&NoRim> {
-        match self {
-            PlanError::NoRim(r) => Some(r),
-            PlanError::OtherTarget { reason: r, .. } | PlanError::NoKnownRim { best: r, .. } => Some(r),
-            PlanError::NoGrasp { .. } => None,
-        }
-    }
-}
-
 /// The target whose rim verified with the highest confidence (among equals, the rim nearest its model's radius).
 fn most_confident<'t, 'r>(targets: &[&'t Target], found: &'r [Result<Rim, NoRim>]) -> Option<(&'t Target, &'r Rim)> {
     let err = |(t, r): (&Target, &Rim)| (r.radius / t.nozzle.exit_radius - 1.0).abs();
@@ -600,18 +331,6 @@ impl RimHint {
     pub fn of(plan: &Plan) -> Self {
         Self { target: plan.target_selection.chosen.clone(), center: plan.rim.center, radius: plan.rim.radius }
     }
-}
-
-/// How a plan's rim was found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RimSearchKind {
-    /// The whole frame (no hint).
-    Full,
-    /// Only the image region around the hinted rim, which verified there.
-    Tracked,
-    /// The hinted rim did not verify in its region: the whole frame was searched.
-    Reacquired,
 }
 
 /// The share of the hinted rim's radius, plus a fixed margin (m), that the tracked search's region reaches around
@@ -807,14 +526,8 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let t_all = Instant::now();
     let mut timing = Timing::default();
     let t = Instant::now();
-    let (filtered, despeckled);
-    let (cloud, scene, prefiltered) = if cfg.prefilter.is_empty() {
-        (cloud, cloud, 0)
-    } else {
-        let (c, s, n) = cfg.prefilter.apply_with_scene(cloud);
-        (filtered, despeckled) = (c, s);
-        (&filtered, despeckled.as_ref().unwrap_or(cloud), n)
-    };
+    let prefiltered = cfg.prefilter.applied(cloud);
+    let (cloud, scene) = (prefiltered.cloud(cloud), prefiltered.scene(cloud));
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
     let t = Instant::now();
@@ -829,17 +542,9 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
         None => choose_target(cloud, scene, cfg)?,
     };
     timing.segment = ms(t);
-    let counts = Counts { prefiltered, ..Default::default() };
+    let counts = Counts { prefiltered: prefiltered.removed, ..Default::default() };
     let mut run = Run { cfg, rim: &rim, counts, warnings: Vec::new(), timing };
-    if selection.choice == TargetChoice::Auto {
-        let tried: Vec<&str> = selection.tried.iter().map(|t| t.target.as_str()).collect();
-        run.warnings.push(format!(
-            "target chosen from the frame: {} (rim confidence {:.2}; tried {})",
-            selection.chosen,
-            rim.confidence,
-            tried.join(", ")
-        ));
-    }
+    run.warnings.extend(selection.warning(rim.confidence));
     // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
     let target = measured_target(&model, &rim, &mut run.warnings);
 
@@ -929,7 +634,7 @@ impl<'a> Scoring<'a> {
                     .into(),
             );
         }
-        let scorer = PinchScorer::new(&target.mass).map_err(|e| run.no_grasp(format!("target mass model: {e}")))?;
+        let scorer = PinchScorer::new(&target.mass).map_err(|e| run.no_grasp(NoGraspReason::TargetMass(e)))?;
         Ok(Self { target, scorer, force, finger: g.fingertip(), planar })
     }
 
@@ -970,7 +675,7 @@ impl<'a> Scoring<'a> {
 }
 
 impl Run<'_> {
-    fn no_grasp(&self, reason: String) -> PlanError {
+    fn no_grasp(&self, reason: NoGraspReason) -> PlanError {
         PlanError::NoGrasp { reason, rim: Box::new(self.rim.clone()), counts: Box::new(self.counts.clone()) }
     }
 
@@ -980,13 +685,12 @@ impl Run<'_> {
         let cands = candidates::generate(rim, target, g, &self.cfg.candidates, |a| rim.observed_at(a));
         self.counts.candidates = cands.len();
         if cands.is_empty() {
-            return Err(self.no_grasp(format!(
-                "no candidates: the gripper's stroke {:.0} mm or pad ({:.1} mm long, finger {:.0} mm) does not fit a {:.1} mm wall",
-                g.stroke * 1e3,
-                g.pad.length * 1e3,
-                g.finger.length * 1e3,
-                target.nozzle.wall_thickness * 1e3
-            )));
+            return Err(self.no_grasp(NoGraspReason::NoCandidates {
+                stroke_m: g.stroke,
+                pad_length_m: g.pad.length,
+                finger_length_m: g.finger.length,
+                wall_thickness_m: target.nozzle.wall_thickness,
+            }));
         }
         Ok(cands)
     }
@@ -1001,7 +705,7 @@ impl Run<'_> {
         c.unscorable = all.iter().filter(|s| s.is_err()).count();
         c.marginal = all.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Marginal)).count();
         c.unstable = all.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Unstable)).count();
-        let first_error = all.iter().find_map(|s| s.as_ref().err()).map(|e| e.to_string());
+        let first_error = all.iter().find_map(|s| s.as_ref().err()).cloned();
         let stable: Vec<Scored> = all
             .into_iter()
             .enumerate()
@@ -1011,16 +715,15 @@ impl Run<'_> {
         if stable.is_empty() {
             let c = &self.counts;
             let reason = match first_error {
-                Some(e) if c.unscorable == cands.len() => {
-                    format!("none of the {} candidates could be scored: {e}", cands.len())
+                Some(first) if c.unscorable == cands.len() => {
+                    NoGraspReason::Unscorable { candidates: cands.len(), first }
                 }
-                _ => format!(
-                    "no stable candidate among {}: {} unstable (λ_min < 0), {} marginal (λ_min ≈ 0), {} not scorable",
-                    cands.len(),
-                    c.unstable,
-                    c.marginal,
-                    c.unscorable
-                ),
+                _ => NoGraspReason::NoneStable {
+                    candidates: cands.len(),
+                    unstable: c.unstable,
+                    marginal: c.marginal,
+                    unscorable: c.unscorable,
+                },
             };
             return Err(self.no_grasp(reason));
         }
@@ -1052,8 +755,8 @@ impl Run<'_> {
             }
         }
         if alive.is_empty() {
-            let detail: Vec<String> = self.counts.unreachable.iter().map(|(k, v)| format!("{v} {k}")).collect();
-            return Err(self.no_grasp(format!("all {n} stable candidates are unreachable ({})", detail.join(", "))));
+            let by_kind = self.counts.unreachable.clone();
+            return Err(self.no_grasp(NoGraspReason::Unreachable { stable: n, by_kind }));
         }
         Ok(alive)
     }
@@ -1119,11 +822,8 @@ impl Run<'_> {
             }
         }
         if chosen.is_empty() {
-            let detail: Vec<String> = self.counts.collision.iter().map(|(k, v)| format!("{v} {k}")).collect();
-            let checked = self.counts.collision_checked;
-            return Err(
-                self.no_grasp(format!("every cluster's candidates collide ({checked} checked: {})", detail.join(", ")))
-            );
+            let (checked, by_kind) = (self.counts.collision_checked, self.counts.collision.clone());
+            return Err(self.no_grasp(NoGraspReason::AllCollide { checked, by_kind }));
         }
         chosen.sort_by_key(|&(j, _)| rank_key(j));
         chosen.truncate(self.cfg.top.max(1));
@@ -1233,28 +933,6 @@ fn grasp_report(c: &Candidate, s: &Scored, rank: usize, cluster: usize, cfg: &Pl
         score: s.score,
         pull: None,
     }
-}
-
-/// A grasp's resistance to the pull ([`crate::score::pull`]): the largest acceleration of a rigid pull along
-/// `direction` that its two contacts hold without slipping.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PullReport {
-    /// Pull direction (unit, camera frame).
-    pub direction: [f64; 3],
-    /// Where it came from: `to_base` (toward the setup's robot base), `setup` (the setup's fixed direction) or
-    /// `exit_axis` (straight back out of the exit along the motor axis, without a setup).
-    pub direction_source: &'static str,
-    /// Friction coefficient μ of the finger–wall pair (`models/materials/friction.toml`).
-    pub mu: f64,
-    /// The contact model: `hertz_patch` (spherical tips) or `line` (flat pads on the curved wall).
-    pub contact_model: &'static str,
-    /// The result.
-    #[serde(flatten)]
-    pub resistance: crate::score::pull::PullResistance,
-    /// The profile's peak acceleration (m/s²).
-    pub profile_m_s2: f64,
-    /// a_max over the profile's acceleration: below 1 the grasp slips under that profile (by this model).
-    pub margin: f64,
 }
 
 /// The pull resistance of grasp `g` on `rim` of `target`, with `force` per finger.
