@@ -12,14 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::InputError;
 use crate::score::{FingerShape, Fingertip, StiffnessOverride};
 
-/// The shipped grippers: (name, file).
-pub const GRIPPERS: &[(&str, &str)] = &[
-    ("robotiq-2f85", include_str!("../models/grippers/robotiq-2f85.toml")),
-    ("robotiq-2f85-sphere8", include_str!("../models/grippers/robotiq-2f85-sphere8.toml")),
-    ("robotiq-2f85-sphere10", include_str!("../models/grippers/robotiq-2f85-sphere10.toml")),
-    ("robotiq-2f85-sphere12", include_str!("../models/grippers/robotiq-2f85-sphere12.toml")),
-    ("onrobot-rg2", include_str!("../models/grippers/onrobot-rg2.toml")),
-];
+pub use crate::models::GRIPPERS;
 
 /// The pad (fingertip) that touches the wall.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -83,9 +83,7 @@ struct RobotFile {
     tool: Option<PoseSpec>,
 }
 
-/// The shipped robots: (name, file).
-pub const ROBOTS: &[(&str, &str)] =
-    &[("ur5", include_str!("../models/robots/ur5.toml")), ("ur10", include_str!("../models/robots/ur10.toml"))];
+pub use crate::models::ROBOTS;
 
 /// Why a pose has no (or a degenerate) solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -9,8 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::InputError;
 use crate::kinematics::{IkSolution, PoseSpec, Robot, Unreachable};
 
-/// The shipped setups: (name, file).
-pub const SETUPS: &[(&str, &str)] = &[("testbed", include_str!("../models/setups/testbed.toml"))];
+pub use crate::models::SETUPS;
 
 /// Where [`testbed_for_view`] puts the target's rim centre in the robot base frame (m): 0.55 m in front of the base
 /// and 0.2 m above it, inside the UR5's reach, where the testbed's target arm holds the mock-up (nominal).
@@ -81,10 +80,10 @@ struct GraspFile {
 }
 
 fn default_psi() -> [f64; 2] {
-    [-30.0, 30.0]
+    crate::models::defaults::PSI_RANGE_DEG
 }
 fn default_offset() -> f64 {
-    0.3
+    crate::models::defaults::PREGRASP_OFFSET_M
 }
 
 #[derive(Deserialize)]

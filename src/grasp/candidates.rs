@@ -88,7 +88,7 @@ pub struct CandidateParams {
 impl Default for CandidateParams {
     fn default() -> Self {
         Self {
-            psi_range: [-30f64.to_radians(), 30f64.to_radians()],
+            psi_range: crate::models::defaults::PSI_RANGE_DEG.map(f64::to_radians),
             psi_step: 10f64.to_radians(),
             azimuth_step: 5f64.to_radians(),
             depth_count: 3,

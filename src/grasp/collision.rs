@@ -122,7 +122,12 @@ pub struct CollisionParams {
 
 impl Default for CollisionParams {
     fn default() -> Self {
-        Self { voxel: 0.004, contact_setback: 0.003, min_points: 3, pregrasp_offset: 0.3 }
+        Self {
+            voxel: 0.004,
+            contact_setback: 0.003,
+            min_points: 3,
+            pregrasp_offset: crate::models::defaults::PREGRASP_OFFSET_M,
+        }
     }
 }
 

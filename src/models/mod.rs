@@ -17,7 +17,26 @@ pub use target::{NozzleProfile, Target};
 
 const MATERIALS_TOML: &str = include_str!("../../models/materials/materials.toml");
 
-/// The shipped target files: (name, file content).
+// Every shipped model file is embedded here, and only here: (name, file content). Each kind's type parses its own
+// (`Target::from_toml`, `Gripper`, `Robot`, `Setup`) through [`load_model`].
+
+/// The shipped robots.
+pub const ROBOTS: &[(&str, &str)] =
+    &[("ur5", include_str!("../../models/robots/ur5.toml")), ("ur10", include_str!("../../models/robots/ur10.toml"))];
+
+/// The shipped grippers.
+pub const GRIPPERS: &[(&str, &str)] = &[
+    ("robotiq-2f85", include_str!("../../models/grippers/robotiq-2f85.toml")),
+    ("robotiq-2f85-sphere8", include_str!("../../models/grippers/robotiq-2f85-sphere8.toml")),
+    ("robotiq-2f85-sphere10", include_str!("../../models/grippers/robotiq-2f85-sphere10.toml")),
+    ("robotiq-2f85-sphere12", include_str!("../../models/grippers/robotiq-2f85-sphere12.toml")),
+    ("onrobot-rg2", include_str!("../../models/grippers/onrobot-rg2.toml")),
+];
+
+/// The shipped setups.
+pub const SETUPS: &[(&str, &str)] = &[("testbed", include_str!("../../models/setups/testbed.toml"))];
+
+/// The shipped target files.
 pub const TARGETS: &[(&str, &str)] = &[
     ("star13b", include_str!("../../models/targets/star13b.toml")),
     ("star24c", include_str!("../../models/targets/star24c.toml")),
@@ -131,6 +150,15 @@ pub fn load_model<T>(
 /// TOML file path.
 pub fn target(name_or_path: &str) -> Result<Target, InputError> {
     load_model("target", "targets", TARGETS, name_or_path, |n| normalise(n).replace('-', ""), Target::from_toml)
+}
+
+/// The grasp defaults wherever neither a setup nor a flag gives its own (one place for the candidates, the
+/// collision check's approach and setups without a `[grasp]` section).
+pub mod defaults {
+    /// Gripper yaw range ψ (deg): the paper's ±30° about the nominal ψ = 0.
+    pub const PSI_RANGE_DEG: [f64; 2] = [-30.0, 30.0];
+    /// Pre-grasp offset back along the approach (m): the paper's 0.3 m.
+    pub const PREGRASP_OFFSET_M: f64 = 0.3;
 }
 
 #[cfg(test)]
