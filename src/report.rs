@@ -51,6 +51,14 @@ pub fn failure_json(input: &str, target: &str, gripper: &str, err: &PlanError) -
     })
 }
 
+/// "stiffness 1.00 × pull 0.53 × reach 0.85", the terms checked.
+pub fn score_terms_text(t: &crate::plan::ScoreTerms) -> String {
+    let mut parts = vec![format!("stiffness {:.2}", t.stiffness)];
+    parts.extend(t.pull.map(|p| format!("pull {p:.2}")));
+    parts.extend(t.reach.map(|r| format!("reach {r:.2}")));
+    parts.join(" × ")
+}
+
 fn v3(v: &[f64; 3], scale: f64) -> String {
     format!("[{:.1}, {:.1}, {:.1}]", v[0] * scale, v[1] * scale, v[2] * scale)
 }
@@ -95,11 +103,13 @@ pub fn summary(plan: &Plan, input: &str) -> String {
         let head = if g.rank == 1 { "best grasp" } else { "alternative" };
         let _ = writeln!(
             s,
-            "{head} #{} (cluster {}): score {:.3}, TCP {} mm (camera), q_xyzw [{:.4}, {:.4}, {:.4}, {:.4}], \
+            "{head} #{} (cluster {}): score {:.3} ({}){}, TCP {} mm (camera), q_xyzw [{:.4}, {:.4}, {:.4}, {:.4}], \
              ψ {:+.0}°, depth {:.1} mm, azimuth {:.0}°{}",
             g.rank,
             g.cluster,
             g.score,
+            score_terms_text(&g.score_terms),
+            g.equivalent_to_rank.map(|r| format!(", equivalent to #{r}")).unwrap_or_default(),
             v3(&p.position, 1e3),
             p.orientation_xyzw[0],
             p.orientation_xyzw[1],

@@ -94,6 +94,8 @@ mod tests {
             },
             reachability: None,
             score,
+            score_terms: Default::default(),
+            equivalent_to_rank: None,
             pull: None,
         }
     }

@@ -331,3 +331,53 @@ fn a_fingertip_wider_than_the_bell_is_declined_by_the_stability_stage_as_unscora
     assert_eq!((counts.unstable, counts.unscorable), (0, counts.candidates), "{e}");
     assert_eq!(reason.stage(), "stability");
 }
+
+#[test]
+fn the_score_is_stiffness_times_pull_times_reach_and_only_the_pull_geometry_tells_azimuths_apart() {
+    let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+    let resolve = |setup: Option<&str>, pull: &str| {
+        let choice = nozzle_grasp::plan::ModelChoice {
+            setup: setup.map(String::from),
+            targets: vec!["star24c".into()],
+            pull_direction: pull.parse().unwrap(),
+            ..Default::default()
+        };
+        PlanConfig::resolve(&choice).unwrap()
+    };
+    // Without a setup the pull is along the axis: flat pads give every azimuth the same λ_min and a_max, so the
+    // clusters' best are equivalent by the rim's symmetry and the report says so rather than preferring one.
+    let free = plan(&cloud, &resolve(None, "default")).unwrap();
+    assert!(free.grasps.len() >= 3);
+    for g in &free.grasps {
+        let (t, pull) = (&g.score_terms, g.pull.as_ref().unwrap());
+        assert_eq!(pull.direction_source, "exit_axis");
+        assert!((t.pull.unwrap() - pull.margin / (1.0 + pull.margin)).abs() < 1e-12);
+        assert!(t.reach.is_none());
+        assert!((g.score - t.stiffness * t.pull.unwrap()).abs() < 1e-12, "{t:?}");
+        assert_eq!(g.equivalent_to_rank, (g.rank > 1).then_some(1), "grasp {}", g.rank);
+    }
+    assert!(free.warnings.iter().any(|w| w.contains("are equivalent")), "{:?}", free.warnings);
+    // Toward the robot base the pull's angle to each grasp differs: the ranking follows the combined score, the
+    // pull term differs between the grasps by more than the equivalence tolerance, and the best holds more than
+    // the others (the flat pads' stiffness is the same everywhere).
+    let based = plan(&cloud, &resolve(Some("data/star24c-lab-setup.toml"), "default")).unwrap();
+    let terms: Vec<_> = based.grasps.iter().map(|g| g.score_terms).collect();
+    for (g, t) in based.grasps.iter().zip(&terms) {
+        assert!((g.score - t.combined()).abs() < 1e-12 && t.reach.is_some() && t.pull.is_some(), "{t:?}");
+        assert_eq!(g.pull.as_ref().unwrap().direction_source, "to_base");
+    }
+    assert!(based.grasps.windows(2).all(|w| w[0].score >= w[1].score));
+    let pulls: Vec<f64> = terms.iter().map(|t| t.pull.unwrap()).collect();
+    let spread = pulls.iter().cloned().fold(0.0, f64::max) - pulls.iter().cloned().fold(1.0, f64::min);
+    assert!(spread > 0.01, "pull terms {pulls:?}");
+    let margin = |g: &nozzle_grasp::plan::GraspReport| g.pull.as_ref().unwrap().margin;
+    assert!(based.grasps[1..].iter().all(|g| margin(&based.grasps[0]) > margin(g)), "{pulls:?}");
+    // --pull-dir overrides the setup's: along the axis again, or a given camera-frame direction.
+    let axis = plan(&cloud, &resolve(Some("data/star24c-lab-setup.toml"), "axis")).unwrap();
+    assert!(axis.grasps.iter().all(|g| g.pull.as_ref().unwrap().direction_source == "exit_axis"));
+    let given = plan(&cloud, &resolve(None, "0,0,-2")).unwrap();
+    let p = given.grasps[0].pull.as_ref().unwrap();
+    assert_eq!((p.direction_source, p.direction), ("given", [0.0, 0.0, -1.0]));
+    assert!("0,0,0".parse::<nozzle_grasp::plan::PullDirection>().is_err());
+    assert!("up".parse::<nozzle_grasp::plan::PullDirection>().is_err());
+}

@@ -2,10 +2,13 @@
 //! reachability (when a setup with extrinsics is given) → clustering → collision (best first in each cluster) →
 //! ranked grasps, with per-stage counts and times. The JSON report has the shape of docs/report.md.
 //!
-//! Combined score of a grasp: `(λ_min / λ_best) · s_reach`, with λ_best the largest λ_min among the candidates that
-//! survive stability and reachability, and s_reach the reachability score in [0, 1]
-//! ([`crate::reachability::reachability_score`]), or 1 when reachability is not checked. Stability thus ranks
-//! relative to the best grasp this rim offers, reachability in absolute terms.
+//! Combined score of a grasp ([`ScoreTerms`]): `(λ_min / λ_best) · m / (1 + m) · s_reach`, with λ_best the largest
+//! λ_min among the candidates that survive stability and reachability, m the pull margin a_max / a_profile
+//! ([`crate::score::pull`]) and s_reach the reachability score in [0, 1]
+//! ([`crate::reachability::reachability_score`]); a term not checked counts 1. Stiffness ranks relative to the best
+//! grasp this rim offers, the pull and reachability in absolute terms. The pull term is computed for each cluster's
+//! shortlist, the best (by stiffness · reach) of each (ψ, insertion depth) pair, which is re-ranked with it before
+//! the rest of the cluster; pulled along the axis, one pair's problem is the same at every azimuth and solved once.
 
 use std::time::Instant;
 
@@ -23,9 +26,12 @@ use crate::reachability::{Reachability, Setup, grasp_reachability};
 use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, ism::spectrum, pinch_grasp};
 use crate::segment::{self, NoRim, Rim, RimPrior};
 use crate::select::{self, Feature};
+use pull::Pulling;
 
 mod output;
+mod pull;
 pub use output::*;
+pub use pull::{PullDirection, pull_term};
 
 /// Everything the planner needs besides the cloud.
 #[derive(Debug, Clone)]
@@ -55,8 +61,10 @@ pub struct PlanConfig {
     pub known_targets: Vec<Target>,
     /// Number of grasps reported (best of distinct clusters).
     pub top: usize,
-    /// The pull profile each grasp's pull resistance is compared with (`pull.margin`).
+    /// The pull profile each grasp's pull resistance is compared with (`pull.margin`, the score's pull term).
     pub profile: crate::score::pull::PullProfile,
+    /// Where the pull goes (`--pull-dir`).
+    pub pull_direction: PullDirection,
     /// RANSAC seed.
     pub seed: u64,
 }
@@ -78,6 +86,7 @@ impl PlanConfig {
             known_targets: Vec::new(),
             top: 5,
             profile: Default::default(),
+            pull_direction: PullDirection::Default,
             seed: 1,
         }
     }
@@ -198,6 +207,10 @@ pub struct ModelChoice {
     pub min_confidence: Option<f64>,
     /// Points to ignore.
     pub prefilter: Prefilter,
+    /// The pull profile.
+    pub profile: crate::score::pull::PullProfile,
+    /// Where the pull goes.
+    pub pull_direction: PullDirection,
 }
 
 /// Why a [`ModelChoice`] does not resolve.
@@ -252,6 +265,7 @@ impl PlanConfig {
         cfg.known_targets = known;
         cfg.candidates.psi_range = base.psi_range;
         cfg.collision.pregrasp_offset = base.pregrasp_offset;
+        (cfg.profile, cfg.pull_direction) = (m.profile, m.pull_direction);
         if let Some(s) = given {
             cfg = cfg.with_setup(s);
         }
@@ -553,6 +567,9 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     run.timing.candidates = ms(t);
     let t = Instant::now();
     let scoring = Scoring::new(&mut run, &target)?;
+    let pulling = Pulling::new(cfg, &rim, &target, scoring.force)
+        .map_err(|e| run.warnings.push(format!("no pull resistance, so no pull term in the score: {e}")))
+        .ok();
     let stable = run.stability(&scoring, &cands)?;
     let mut alive = run.reachability(&cands, stable)?;
     run.timing.score = ms(t);
@@ -561,10 +578,10 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let seen = Seen::new(cloud, &rim, &target);
     run.rank(&cands, &mut alive, &seen);
     let seen_ms = ms(t_seen);
-    let chosen = run.select(cloud, &target, &cands, &alive)?;
+    let chosen = run.select(cloud, &target, &cands, &mut alive, pulling.as_ref())?;
     run.timing.select = ms(t) - seen_ms;
     let t = Instant::now();
-    let grasps = run.report(&cands, &alive, &chosen, &seen, &scoring, cloud.viewpoint);
+    let grasps = run.report(&cands, &alive, &chosen, &seen, &scoring, pulling.as_ref());
     run.timing.geometry = ms(t) + seen_ms;
     run.counts.grasps = grasps.len();
     run.timing.total = ms(t_all);
@@ -593,6 +610,10 @@ struct Scored {
     reach: Option<Reachability>,
     /// Combined score (see the module doc).
     score: f64,
+    /// Its terms.
+    terms: ScoreTerms,
+    /// Its pull resistance, once computed (the shortlist of each cluster, [`Run::select`]).
+    pull: Option<PullReport>,
     /// Whether the cloud sees each contact's face (outer, inner).
     observed: [bool; 2],
 }
@@ -710,7 +731,15 @@ impl Run<'_> {
             .into_iter()
             .enumerate()
             .filter_map(|(index, s)| s.ok().filter(|s| s.class == StabilityClass::Stable).map(|s| (index, s)))
-            .map(|(index, stability)| Scored { index, stability, reach: None, score: 0.0, observed: [false; 2] })
+            .map(|(index, stability)| Scored {
+                index,
+                stability,
+                reach: None,
+                score: 0.0,
+                terms: ScoreTerms::default(),
+                pull: None,
+                observed: [false; 2],
+            })
             .collect();
         if stable.is_empty() {
             let c = &self.counts;
@@ -761,16 +790,55 @@ impl Run<'_> {
         Ok(alive)
     }
 
-    /// Combined scores, (λ_min / λ_best) · s_reach, and which contacts the cloud sees.
+    /// The stiffness and reachability terms, their product as the preliminary score (the pull term comes in
+    /// [`Self::select`]), and which contacts the cloud sees.
     fn rank(&mut self, cands: &[Candidate], alive: &mut [Scored], seen: &Seen) {
         let best = alive.iter().map(|s| s.stability.lambda_min).fold(0.0f64, f64::max);
         alive.par_iter_mut().for_each(|s| {
             let l = s.stability.lambda_min.max(0.0);
-            let rel = if best > 0.0 { l / best } else { 0.0 };
-            s.score = rel * s.reach.as_ref().map_or(1.0, |r| r.score);
+            s.terms.stiffness = if best > 0.0 { l / best } else { 0.0 };
+            s.terms.reach = s.reach.as_ref().map(|r| r.score);
+            s.score = s.terms.combined();
             s.observed = cands[s.index].contacts.each_ref().map(|c| seen.sees(c));
         });
         self.counts.clustered = alive.len();
+    }
+
+    /// The pull term of `members` (indices into `alive`) that have none yet, in parallel; a candidate whose pull
+    /// cannot be computed keeps no pull term (the count says how many).
+    fn pull(&mut self, pulling: Option<&Pulling>, cands: &[Candidate], alive: &mut [Scored], members: &[usize]) {
+        let Some(p) = pulling else { return };
+        let todo: Vec<usize> = members.iter().copied().filter(|&j| alive[j].pull.is_none()).collect();
+        // Pulled along the axis, the rim's symmetry makes one (ψ, depth) pair's problem the same at every azimuth
+        // (rotated): solve it once.
+        let key = |j: usize| p.axisymmetric().then(|| pair_key(&cands[alive[j].index]));
+        let mut first_of = std::collections::HashMap::new();
+        let solve: Vec<usize> =
+            todo.iter().copied().filter(|&j| key(j).is_none_or(|k| *first_of.entry(k).or_insert(j) == j)).collect();
+        let solved: std::collections::HashMap<usize, Result<PullReport, crate::score::pull::PullError>> = solve
+            .par_iter()
+            .map(|&j| {
+                let c = &cands[alive[j].index];
+                (j, p.report(&c.tcp, &c.contacts, c.insertion_depth))
+            })
+            .collect();
+        self.counts.pull_computed += solved.len();
+        let results: Vec<_> = todo.iter().map(|&j| (j, solved[&key(j).map_or(j, |k| first_of[&k])].clone())).collect();
+        for (j, r) in results {
+            match r {
+                Ok(rep) => {
+                    alive[j].terms.pull = Some(pull_term(rep.margin));
+                    alive[j].score = alive[j].terms.combined();
+                    alive[j].pull = Some(rep);
+                }
+                Err(e) => {
+                    self.counts.pull_failed += 1;
+                    if self.counts.pull_failed == 1 {
+                        self.warnings.push(format!("no pull resistance for some candidates: {e}"));
+                    }
+                }
+            }
+        }
     }
 
     /// Clusters, then each cluster best first until a collision-free grasp: (index into `alive`, cluster), best
@@ -782,9 +850,10 @@ impl Run<'_> {
         cloud: &PointCloud,
         target: &Target,
         cands: &[Candidate],
-        alive: &[Scored],
+        alive: &mut [Scored],
+        pulling: Option<&Pulling>,
     ) -> Result<Vec<(usize, usize)>, PlanError> {
-        let rank_key = |j: usize| {
+        let rank_key = |alive: &[Scored], j: usize| {
             let s = &alive[j];
             let psi_mdeg = (cands[s.index].psi.abs().to_degrees() * 1e3).round() as i64;
             let unseen = s.observed.iter().filter(|o| !**o).count();
@@ -806,11 +875,28 @@ impl Run<'_> {
             || Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision),
         );
         self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
+        // Each cluster in preliminary order (stiffness · reach); its shortlist, the best of each (ψ, insertion
+        // depth) pair, gets the pull term and is re-ranked by the combined score before the rest.
+        let mut order: Vec<Vec<usize>> = (0..self.counts.clusters)
+            .map(|cl| {
+                let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
+                members.sort_by_key(|&j| rank_key(alive, j));
+                members
+            })
+            .collect();
+        let shortlists: Vec<Vec<usize>> = order.iter().map(|m| shortlist(cands, alive, m)).collect();
+        self.pull(pulling, cands, alive, &shortlists.concat());
+        for (members, short) in order.iter_mut().zip(&shortlists) {
+            let mut head = short.clone();
+            head.sort_by_key(|&j| rank_key(alive, j));
+            let rest = members.iter().copied().filter(|j| !short.contains(j));
+            *members = head.into_iter().chain(rest).collect();
+        }
         let mut chosen = Vec::new();
-        for cl in 0..self.counts.clusters {
-            let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
-            members.sort_by_key(|&j| rank_key(j));
+        for members in order {
+            let cl = labels[members[0]];
             for j in members {
+                self.pull(pulling, cands, alive, &[j]);
                 self.counts.collision_checked += 1;
                 match obstacles.check(&cands[alive[j].index], g, wall) {
                     None => {
@@ -825,7 +911,7 @@ impl Run<'_> {
             let (checked, by_kind) = (self.counts.collision_checked, self.counts.collision.clone());
             return Err(self.no_grasp(NoGraspReason::AllCollide { checked, by_kind }));
         }
-        chosen.sort_by_key(|&(j, _)| rank_key(j));
+        chosen.sort_by_key(|&(j, _)| rank_key(alive, j));
         chosen.truncate(self.cfg.top.max(1));
         Ok(chosen)
     }
@@ -840,7 +926,7 @@ impl Run<'_> {
         chosen: &[(usize, usize)],
         seen: &Seen,
         scoring: &Scoring,
-        view: [f32; 3],
+        pulling: Option<&Pulling>,
     ) -> Vec<GraspReport> {
         let cfg = self.cfg;
         let mut grasps: Vec<GraspReport> = chosen
@@ -848,7 +934,7 @@ impl Run<'_> {
             .enumerate()
             .map(|(rank, &(j, cluster))| grasp_report(&cands[alive[j].index], &alive[j], rank + 1, cluster, cfg))
             .collect();
-        seen.measure(&mut grasps, 0.3 * scoring.target.nozzle.exit_radius, view);
+        seen.measure(&mut grasps, 0.3 * scoring.target.nozzle.exit_radius);
         let mut rescored = false;
         for (g, &(j, _)) in grasps.iter_mut().zip(chosen) {
             let c = &cands[alive[j].index];
@@ -858,7 +944,7 @@ impl Run<'_> {
                 continue;
             }
             if g.stability.lambda_min > 0.0 {
-                g.score *= s.lambda_min / g.stability.lambda_min;
+                g.score_terms.stiffness *= s.lambda_min / g.stability.lambda_min;
             }
             self.warnings.push(format!(
                 "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
@@ -873,16 +959,13 @@ impl Run<'_> {
             for k in &mut g.contacts {
                 k.source.curvature = crate::segment::Source::Measured;
             }
-            rescored = true;
-        }
-        for g in &mut grasps {
-            let (target, gripper, setup) = (scoring.target, &cfg.gripper, cfg.setup.as_ref());
-            match pull_report(g, self.rim, target, gripper, scoring.force, setup, cfg.profile) {
-                Ok(p) => g.pull = Some(p),
-                Err(e) => self
-                    .warnings
-                    .push(format!("grasp at azimuth {:.0}°: no pull resistance: {e}", g.azimuth.to_degrees())),
+            // The measured curvature changes a Hertz patch's size, so the pull goes again on these contacts.
+            if let Some(p) = pulling.and_then(|p| p.report(&g.pose.isometry(), &g.contacts, g.insertion_depth).ok()) {
+                g.score_terms.pull = Some(pull_term(p.margin));
+                g.pull = Some(p);
             }
+            g.score = g.score_terms.combined();
+            rescored = true;
         }
         if let Some(p) = grasps.first().and_then(|g| g.pull.as_ref()).filter(|p| p.margin < 1.0) {
             self.warnings.push(format!(
@@ -896,6 +979,7 @@ impl Run<'_> {
                 g.rank = k + 1;
             }
         }
+        self.warnings.extend(mark_equivalent(&mut grasps));
         grasps
     }
 }
@@ -931,84 +1015,51 @@ fn grasp_report(c: &Candidate, s: &Scored, rank: usize, cluster: usize, cfg: &Pl
             score: r.score,
         }),
         score: s.score,
-        pull: None,
+        score_terms: s.terms,
+        equivalent_to_rank: None,
+        pull: s.pull.clone(),
     }
 }
 
-/// The pull resistance of grasp `g` on `rim` of `target`, with `force` per finger.
-fn pull_report(
-    g: &GraspReport,
-    rim: &Rim,
-    target: &Target,
-    gripper: &Gripper,
-    force: f64,
-    setup: Option<&Setup>,
-    profile: crate::score::pull::PullProfile,
-) -> Result<PullReport, String> {
-    use crate::score::pull::{ContactPatch, PullContact, PullLoad, pull_resistance};
-    let tcp = g.pose.isometry();
-    let origin = tcp.translation.vector;
-    let axis = Vector3::from(rim.axis);
-    let (direction, direction_source) = match setup {
-        Some(st) => {
-            let d = st.camera_to_base.rotation.inverse() * st.pull_direction(&(st.camera_to_base * tcp));
-            (d, if matches!(st.pull, crate::reachability::Pull::ToBase) { "to_base" } else { "setup" })
-        }
-        None => (axis, "exit_axis"),
-    };
-    let wall =
-        target.nozzle.material.name.ok_or("the wall's material has no name, so no μ: name one of materials.toml")?;
-    let mu = crate::models::friction(&gripper.pad.material, wall).map_err(|e| e.to_string())?;
-    let approach = tcp.rotation * Vector3::z();
-    let finger = crate::models::material(&gripper.pad.material).map_err(|e| e.to_string())?;
-    let contact_model = match gripper.pad.shape {
-        FingerShape::Sphere { .. } => "hertz_patch",
-        FingerShape::Planar => "line",
-    };
-    let patch_of = |c: &crate::grasp::ContactPoint| match gripper.pad.shape {
-        FingerShape::Sphere { radius } => {
-            let kappa = [1.0 / radius + c.curvatures[0], 1.0 / radius + c.curvatures[1]];
-            match crate::score::compliance::hertz(kappa, force, &finger, &target.nozzle.material).contact_radius {
-                Some(a) if kappa.iter().all(|k| *k > 0.0) && a > 0.0 => ContactPatch::Hertz { radius_m: a },
-                _ => ContactPatch::Point,
+/// Relative score difference under which two grasps are equivalent (the tie-breaks, not the score, order them).
+pub const EQUIVALENT_SCORE: f64 = 1e-3;
+
+/// Marks each grasp whose score equals the one ranked above it (within [`EQUIVALENT_SCORE`]) as equivalent to the
+/// first of its group, and says so.
+fn mark_equivalent(grasps: &mut [GraspReport]) -> Option<String> {
+    let mut groups = Vec::new();
+    for k in 1..grasps.len() {
+        let (a, b) = (grasps[k - 1].score, grasps[k].score);
+        if (a - b).abs() <= EQUIVALENT_SCORE * a.abs().max(b.abs()) {
+            let head = grasps[k - 1].equivalent_to_rank.unwrap_or(grasps[k - 1].rank);
+            grasps[k].equivalent_to_rank = Some(head);
+            match groups.last_mut() {
+                Some((h, last)) if *h == head => *last = grasps[k].rank,
+                _ => groups.push((head, grasps[k].rank)),
             }
         }
-        // The pad bears on the wall along the approach, over the part of it below the exit.
-        FingerShape::Planar => ContactPatch::Line {
-            length_m: gripper.pad.length.min(2.0 * g.insertion_depth).max(1e-3),
-            direction: approach.into(),
-        },
-    };
-    let contacts: Vec<PullContact> = g
-        .contacts
-        .iter()
-        .map(|c| PullContact {
-            position: (Vector3::from(c.position) - origin).into(),
-            // The finger pushes into the wall: against the normal out of the wall material.
-            normal: (-Vector3::from(c.normal)).into(),
-            mu,
-            patch: patch_of(c),
-        })
-        .collect();
-    let com = Vector3::from(rim.center) + axis * target.mass.com.z - origin;
-    let load = PullLoad {
-        mass_kg: target.mass.mass,
-        com: com.into(),
-        direction: direction.normalize().into(),
-        grip_force_n: force,
-    };
-    let resistance = pull_resistance(&contacts, &load).map_err(|e| e.to_string())?;
-    let profile_m_s2 = profile.acceleration();
-    let margin = resistance.a_max_m_s2 / profile_m_s2;
-    Ok(PullReport {
-        direction: direction.normalize().into(),
-        direction_source,
-        mu,
-        contact_model,
-        resistance,
-        profile_m_s2,
-        margin,
+    }
+    (!groups.is_empty()).then(|| {
+        let g: Vec<String> = groups.iter().map(|(a, b)| format!("{a}–{b}")).collect();
+        format!(
+            "grasps {} are equivalent: their scores agree within {:.1} % (the rim's symmetry about its axis, where the \
+             pull and reach do not tell them apart); among them the order is |ψ|, seen contacts, then azimuth, not a \
+             preference",
+            g.join(", "),
+            EQUIVALENT_SCORE * 100.0
+        )
     })
+}
+
+/// The first member (in `members`' order) of each distinct (ψ, insertion depth) pair.
+fn shortlist(cands: &[Candidate], alive: &[Scored], members: &[usize]) -> Vec<usize> {
+    let mut seen = std::collections::HashSet::new();
+    members.iter().copied().filter(|&j| seen.insert(pair_key(&cands[alive[j].index]))).collect()
+}
+
+/// A candidate's (ψ, insertion depth) pair, as integers (µrad, 0.1 µm).
+fn pair_key(c: &Candidate) -> (i64, i64) {
+    ((c.psi * 1e6).round() as i64, (c.insertion_depth * 1e7).round() as i64)
 }
 
 /// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the
@@ -1089,7 +1140,8 @@ impl Seen {
     }
 
     /// Measures the curvature at the seen contacts of the reported grasps, in one batch.
-    fn measure(&self, grasps: &mut [GraspReport], patch_radius: f64, view: [f32; 3]) {
+    fn measure(&self, grasps: &mut [GraspReport], patch_radius: f64) {
+        let view = self.eye.map(|x| x as f32).into();
         let queries: Vec<[f32; 3]> = grasps
             .iter()
             .flat_map(|g| g.contacts.iter())

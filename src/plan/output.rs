@@ -174,8 +174,31 @@ pub struct GraspReport {
     /// Pull resistance: the largest pull acceleration the contacts hold (`null` when it could not be computed;
     /// a warning says why).
     pub pull: Option<PullReport>,
-    /// Combined score (module docs).
+    /// Combined score: the product of its terms (module docs).
     pub score: f64,
+    /// The terms of the score.
+    pub score_terms: ScoreTerms,
+    /// When this grasp's score equals a higher-ranked one's (within [`super::EQUIVALENT_SCORE`]): that grasp's
+    /// rank. The order among equivalent grasps is the tie-break's (|ψ|, seen contacts, azimuth), not a preference.
+    pub equivalent_to_rank: Option<usize>,
+}
+
+/// The terms of a grasp's combined score, each in [0, 1]; `None` when not checked. The score is their product.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ScoreTerms {
+    /// Stiffness: λ_min over the largest λ_min among the candidates left after stability and reachability.
+    pub stiffness: f64,
+    /// Pull: margin / (1 + margin), margin = a_max over the profile's acceleration ([`super::pull_term`]).
+    pub pull: Option<f64>,
+    /// Reachability score (with a setup).
+    pub reach: Option<f64>,
+}
+
+impl ScoreTerms {
+    /// The combined score: stiffness · pull · reach, an unchecked term counting 1.
+    pub fn combined(&self) -> f64 {
+        self.stiffness * self.pull.unwrap_or(1.0) * self.reach.unwrap_or(1.0)
+    }
 }
 
 /// Per-stage counts.
@@ -202,6 +225,10 @@ pub struct Counts {
     pub collision_checked: usize,
     /// Rejected by collision, by part, phase and obstacle.
     pub collision: BTreeMap<crate::grasp::collision::CollisionKind, usize>,
+    /// Pull resistances computed (each cluster's shortlist, and the candidates checked for collision after it).
+    pub pull_computed: usize,
+    /// Of those, how many could not be computed (the warning gives the first reason).
+    pub pull_failed: usize,
     /// Grasps reported.
     pub grasps: usize,
 }

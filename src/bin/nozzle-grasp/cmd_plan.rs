@@ -9,7 +9,6 @@ pub(crate) fn run_plan(a: PlanArgs, verbosity: Verbosity) -> Result<(), Failure>
     let mut cfg = plan_config(&a.models)?;
     cfg.candidates.include_inferred = a.inferred;
     cfg.top = a.top.max(1);
-    cfg.profile = a.profile;
     let inputs = batch::shard(batch::expand_inputs(&a.inputs)?, a.shard.unwrap_or_default());
     // A recording is many inputs, one per frame.
     let many = inputs.len() != 1 || inputs.iter().any(|p| nozzle_grasp::cloud::recording::Format::of(p).is_some());

@@ -45,6 +45,14 @@ pub(crate) struct ModelArgs {
     /// full frames: a k-d tree over every point).
     #[arg(long, num_args = 2, value_names = ["K", "RATIO"])]
     pub(crate) outliers: Option<Vec<f64>>,
+    /// Pull profile each grasp's pull resistance is compared with (the score's pull term): slow (0.1 m/s²),
+    /// moderate (0.5), fast (1.0), or an acceleration in m/s².
+    #[arg(long, default_value = "moderate")]
+    pub(crate) profile: nozzle_grasp::score::pull::PullProfile,
+    /// Pull direction: default (toward the setup's robot base, else out of the exit along the axis), axis, or
+    /// X,Y,Z in the camera optical frame.
+    #[arg(long, default_value = "default", allow_hyphen_values = true)]
+    pub(crate) pull_dir: nozzle_grasp::plan::PullDirection,
 }
 
 /// Which frames of a recording (.bag, .db3, .mcap) to plan.
@@ -113,6 +121,8 @@ pub(crate) fn plan_config(m: &ModelArgs) -> Result<nozzle_grasp::plan::PlanConfi
             crop_box_m: m.crop.as_ref().map(|c| [[c[0], c[1], c[2]], [c[3], c[4], c[5]]]),
             outliers: m.outliers.as_ref().map(|o| (o[0].max(0.0) as usize, o[1])),
         },
+        profile: m.profile,
+        pull_direction: m.pull_dir,
     };
     nozzle_grasp::plan::PlanConfig::resolve(&choice).map_err(|e| match e {
         nozzle_grasp::plan::ResolveError::Input(e) => Failure::from(e),

@@ -30,10 +30,6 @@ pub(crate) struct PlanArgs {
     /// Number of grasps to report (best of distinct clusters).
     #[arg(long, default_value_t = 5)]
     pub(crate) top: usize,
-    /// Pull profile each grasp's pull resistance is compared with: slow (0.1 m/s²), moderate (0.5), fast (1.0),
-    /// or an acceleration in m/s².
-    #[arg(long, default_value = "moderate")]
-    pub(crate) profile: nozzle_grasp::score::pull::PullProfile,
     /// Units of a .ply's or .pcd's coordinates (a depth PNG's come from its intrinsics).
     #[arg(long, value_enum, default_value = "m")]
     pub(crate) units: nozzle_grasp::cloud::Units,
