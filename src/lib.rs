@@ -26,6 +26,7 @@ pub mod report;
 pub mod score;
 pub mod segment;
 pub mod select;
+pub mod sim;
 pub mod stats;
 pub mod sweep;
 pub mod synth;

@@ -529,3 +529,86 @@ fn sweep_plot_or_reason(rows: &[SweepRow], path: &std::path::Path) -> Result<(),
     let img = RgbImage::from_raw(w, h, buf).ok_or("plot buffer")?;
     img.save(path).map_err(|e| format!("{}: {e}", path.display()))
 }
+
+/// The simulated pulls' slip signals against time, one colour per profile: the planar slip d of each finger
+/// (outer solid, inner thin) in mm, and its pivot dθ in degrees, with the slip threshold dashed. Writes a PNG.
+pub fn pull_plot(runs: &[crate::sim::ProfileRun], path: &std::path::Path) -> Result<(), crate::error::InputError> {
+    pull_plot_or_reason(runs, path).map_err(|m| crate::error::InputError::invalid(path, m))
+}
+
+fn pull_plot_or_reason(runs: &[crate::sim::ProfileRun], path: &std::path::Path) -> Result<(), String> {
+    use plotters::prelude::*;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "font".to_string())?;
+    let first = runs.first().ok_or("nothing to plot")?;
+    let t1 = runs.iter().flat_map(|r| r.run.samples.last()).map(|s| s.t_s).fold(0.0f64, f64::max).max(1e-3);
+    let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
+    let (w, h) = (900u32, 640u32);
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let panels = root.split_evenly((2, 1));
+        let threshold = [first.run.options.slip_m * 1e3, first.run.options.pivot_rad.to_degrees()];
+        for (k, panel) in panels.iter().enumerate() {
+            let value =
+                |s: &crate::sim::Sample, f: usize| if k == 0 { s.d_m[f] * 1e3 } else { s.dtheta_rad[f].to_degrees() };
+            let top = runs
+                .iter()
+                .flat_map(|r| r.run.samples.iter().flat_map(move |s| [value(s, 0), value(s, 1)]))
+                .fold(threshold[k], f64::max)
+                * 1.15;
+            let (caption, unit) = if k == 0 {
+                ("planar slip d of each finger", "d (mm)")
+            } else {
+                ("pivot dθ about the wall normal", "dθ (°)")
+            };
+            let mut chart = ChartBuilder::on(panel)
+                .caption(caption, ("sans-serif", 18))
+                .margin(10)
+                .x_label_area_size(34)
+                .y_label_area_size(64)
+                .build_cartesian_2d(0.0..t1, 0.0..top)
+                .map_err(|e| e.to_string())?;
+            chart
+                .configure_mesh()
+                .x_desc("time from the start of the pull (s)")
+                .y_desc(unit)
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
+                .label_style(("sans-serif", 13))
+                .draw()
+                .map_err(|e| e.to_string())?;
+            for (r, c) in runs.iter().zip(colours.iter().cycle()) {
+                let name = format!("{}: {}", r.profile, if r.run.held { "holds" } else { "slips" });
+                let pts = |f: usize| r.run.samples.iter().map(move |s| (s.t_s, value(s, f))).collect::<Vec<_>>();
+                chart
+                    .draw_series(LineSeries::new(pts(0), c.stroke_width(2)))
+                    .map_err(|e| e.to_string())?
+                    .label(name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+                chart.draw_series(LineSeries::new(pts(1), c.stroke_width(1))).map_err(|e| e.to_string())?;
+            }
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(0.0, threshold[k]), (t1, threshold[k])],
+                    6,
+                    4,
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?
+                .label("slip threshold")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    let img = RgbImage::from_raw(w, h, buf).ok_or("plot buffer")?;
+    img.save(path).map_err(|e| format!("{}: {e}", path.display()))
+}

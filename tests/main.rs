@@ -13,5 +13,6 @@ mod pictures;
 mod plan;
 mod recording;
 mod segment;
+mod simulate;
 mod synth;
 mod verify;

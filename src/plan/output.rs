@@ -451,6 +451,8 @@ pub struct PullReport {
     pub direction_source: &'static str,
     /// Friction coefficient μ of the finger–wall pair (`models/materials/friction.toml`).
     pub mu: f64,
+    /// Grip force per finger it was computed with (N).
+    pub grip_force_n: f64,
     /// The contact model: `hertz_patch` (spherical tips) or `line` (flat pads on the curved wall).
     pub contact_model: &'static str,
     /// The result.

@@ -152,6 +152,7 @@ impl<'a> Pulling<'a> {
             direction: direction.into(),
             direction_source,
             mu: self.mu,
+            grip_force_n: self.force,
             contact_model,
             resistance,
             profile_m_s2,

@@ -41,6 +41,15 @@ pub enum PullProfile {
 }
 
 impl PullProfile {
+    /// Cruise velocity of the pull (m/s): the paper's 0.02, 0.04, 0.06; a given acceleration keeps the moderate one.
+    pub fn velocity(&self) -> f64 {
+        match *self {
+            Self::Slow => 0.02,
+            Self::Fast => 0.06,
+            Self::Moderate | Self::Acceleration(_) => 0.04,
+        }
+    }
+
     /// Peak acceleration (m/s²).
     pub fn acceleration(&self) -> f64 {
         match *self {

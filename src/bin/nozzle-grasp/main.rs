@@ -19,6 +19,7 @@ mod cmd_ik;
 mod cmd_live;
 mod cmd_plan;
 mod cmd_score;
+mod cmd_simulate;
 mod cmd_sweep;
 mod cmd_synth;
 mod live_device;
@@ -30,6 +31,7 @@ use cmd_ik::*;
 use cmd_live::*;
 use cmd_plan::*;
 use cmd_score::*;
+use cmd_simulate::*;
 use cmd_sweep::*;
 use cmd_synth::*;
 use live_device::*;
@@ -45,6 +47,9 @@ pub(crate) const EXIT_NO_RIM: u8 = 4;
 
 /// Exit code of `plan` when a rim is found but no valid grasp.
 pub(crate) const EXIT_NO_GRASP: u8 = 5;
+
+/// Exit code of `simulate` when the grasp slips under a profile.
+pub(crate) const EXIT_SLIPS: u8 = 6;
 
 #[derive(Parser)]
 #[command(
@@ -71,6 +76,8 @@ enum Command {
     Score(ScoreArgs),
     /// One-at-a-time sensitivity analysis of the nozzle pinch around the nominal (paper §2.4, Table 2).
     Sweep(SweepArgs),
+    /// Simulate the paper's 0.3 m pull on a planned grasp (rapier3d): slips per finger, hold (exit 0) or slip (6).
+    Simulate(SimulateArgs),
     /// Inverse kinematics of a UR arm: every closed-form solution of a pose.
     Ik(IkArgs),
     /// Normals and signed principal curvatures (1/m) of a point cloud, written as a PLY for CloudCompare.
@@ -110,6 +117,7 @@ fn main() -> ExitCode {
         Command::Live(a) => run_live(a, verbosity),
         Command::Score(a) => run_score(a),
         Command::Sweep(a) => run_sweep(a),
+        Command::Simulate(a) => run_simulate(a),
         Command::Ik(a) => run_ik(a),
         Command::Features(a) => run_features(a),
         Command::Synth(a) => run_synth(a),

@@ -90,3 +90,33 @@ pub(crate) struct SweepArgs {
     #[command(flatten)]
     pub(crate) pinch: PinchArgs,
 }
+
+#[derive(Args)]
+pub(crate) struct SimulateArgs {
+    /// A report written by `plan --json` (one frame's).
+    pub(crate) report: PathBuf,
+    /// The grasp's rank in the report.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) grasp: usize,
+    /// Pull profiles (repeatable): slow, moderate, fast, or an acceleration in m/s² (default: all three).
+    #[arg(long)]
+    pub(crate) profile: Vec<nozzle_grasp::score::pull::PullProfile>,
+    /// Target model, when the report's is not a shipped one (a name or .toml).
+    #[arg(long)]
+    pub(crate) target: Option<String>,
+    /// Gripper model, when the report's is not a shipped one (a name or .toml).
+    #[arg(long)]
+    pub(crate) gripper: Option<String>,
+    /// Time step (s).
+    #[arg(long, default_value_t = 0.002)]
+    pub(crate) dt: f64,
+    /// Write the result as JSON to this file (`-`: stdout).
+    #[arg(long)]
+    pub(crate) json: Option<PathBuf>,
+    /// Write the time signals as CSV.
+    #[arg(long)]
+    pub(crate) csv: Option<PathBuf>,
+    /// Plot the slip signals to a PNG.
+    #[arg(long)]
+    pub(crate) plot: Option<PathBuf>,
+}
