@@ -601,9 +601,23 @@ pub fn scene_from_report(
     gripper: Option<&str>,
 ) -> Result<ReportGrasp, crate::error::InputError> {
     use crate::error::InputError;
-    let bad = |m: String| InputError::invalid(path, m);
     let text = std::fs::read_to_string(path).map_err(|source| InputError::Io { path: path.into(), source })?;
-    let r: report::Report = serde_json::from_str(&text).map_err(|e| bad(format!("not a plan report: {e}")))?;
+    let value = serde_json::from_str(&text).map_err(|e| InputError::invalid(path, format!("not JSON: {e}")))?;
+    scene_from_json(value, path, rank, target, gripper)
+}
+
+/// [`scene_from_report`] of a report already parsed (`path` names it in errors), e.g.
+/// `serde_json::to_value(report::Report { .. })` of a plan in memory.
+pub fn scene_from_json(
+    value: serde_json::Value,
+    path: &std::path::Path,
+    rank: usize,
+    target: Option<&str>,
+    gripper: Option<&str>,
+) -> Result<ReportGrasp, crate::error::InputError> {
+    use crate::error::InputError;
+    let bad = |m: String| InputError::invalid(path, m);
+    let r: report::Report = serde_json::from_value(value).map_err(|e| bad(format!("not a plan report: {e}")))?;
     let Some(g) = r.grasps.iter().find(|g| g.rank == rank) else {
         let ranks: Vec<String> = r.grasps.iter().map(|g| g.rank.to_string()).collect();
         return Err(bad(format!(
