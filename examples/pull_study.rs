@@ -145,7 +145,7 @@ fn main() {
     }
     println!();
     let names = ["slow", "moderate", "fast"];
-    for k in 0..3 {
+    for (k, name) in names.iter().enumerate() {
         let held = rows.iter().filter(|r| r.held[k]).count();
         let slip: Vec<f64> = rows.iter().map(|r| r.slip_mm[k]).collect();
         let tilt: Vec<f64> = rows.iter().map(|r| r.tilt_deg[k]).collect();
@@ -153,7 +153,7 @@ fn main() {
         let amax: Vec<f64> = rows.iter().map(|r| r.a_max).collect();
         println!(
             "{}: {held}/{} held; Spearman ρ vs max slip: λ_min {:+.2}, a_max {:+.2}; vs max tilt: λ_min {:+.2}, a_max {:+.2}",
-            names[k],
+            name,
             rows.len(),
             spearman(&lam, &slip),
             spearman(&amax, &slip),
@@ -167,10 +167,10 @@ fn main() {
         let tilt = g.iter().map(|r| r.tilt_deg[k]).sum::<f64>() / g.len().max(1) as f64;
         format!("slip {slip:.3} mm, tilt {tilt:.3}°")
     };
-    for k in 0..3 {
+    for (k, name) in names.iter().enumerate() {
         println!(
             "{} by tip: 8 mm {}; 10 mm {}; 12 mm {}; pads {}",
-            names[k],
+            name,
             mean(&|r| r.tip == "8 mm", k),
             mean(&|r| r.tip == "10 mm", k),
             mean(&|r| r.tip == "12 mm", k),
@@ -178,13 +178,13 @@ fn main() {
         );
         println!(
             "{} by force: 100 N {}; 150 N {}",
-            names[k],
+            name,
             mean(&|r| r.force == 100.0, k),
             mean(&|r| r.force == 150.0, k)
         );
         println!(
             "{} by target (spheres): STAR-13B {}; STAR-24C {}; STAR-48B {}",
-            names[k],
+            name,
             mean(&|r| r.target.starts_with("STAR-13B") && r.tip != "pads", k),
             mean(&|r| r.target.starts_with("STAR-24C") && r.tip != "pads", k),
             mean(&|r| r.target.starts_with("STAR-48B") && r.tip != "pads", k)
