@@ -567,9 +567,7 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     run.timing.candidates = ms(t);
     let t = Instant::now();
     let scoring = Scoring::new(&mut run, &target)?;
-    let pulling = Pulling::new(cfg, &rim, &target, scoring.force)
-        .map_err(|e| run.warnings.push(format!("no pull resistance, so no pull term in the score: {e}")))
-        .ok();
+    let pulling = Pulling::new(cfg, &rim, &target, scoring.force).map_err(|e| run.warnings.push(e)).ok();
     let stable = run.stability(&scoring, &cands)?;
     let mut alive = run.reachability(&cands, stable)?;
     run.timing.score = ms(t);
@@ -853,12 +851,6 @@ impl Run<'_> {
         alive: &mut [Scored],
         pulling: Option<&Pulling>,
     ) -> Result<Vec<(usize, usize)>, PlanError> {
-        let rank_key = |alive: &[Scored], j: usize| {
-            let s = &alive[j];
-            let psi_mdeg = (cands[s.index].psi.abs().to_degrees() * 1e3).round() as i64;
-            let unseen = s.observed.iter().filter(|o| !**o).count();
-            (std::cmp::Reverse((s.score * 1e6).round() as i64), psi_mdeg, unseen, j)
-        };
         let frame = rim_frame(self.rim);
         let features: Vec<Feature> = alive
             .iter()
@@ -875,23 +867,7 @@ impl Run<'_> {
             || Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision),
         );
         self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
-        // Each cluster in preliminary order (stiffness · reach); its shortlist, the best of each (ψ, insertion
-        // depth) pair, gets the pull term and is re-ranked by the combined score before the rest.
-        let mut order: Vec<Vec<usize>> = (0..self.counts.clusters)
-            .map(|cl| {
-                let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
-                members.sort_by_key(|&j| rank_key(alive, j));
-                members
-            })
-            .collect();
-        let shortlists: Vec<Vec<usize>> = order.iter().map(|m| shortlist(cands, alive, m)).collect();
-        self.pull(pulling, cands, alive, &shortlists.concat());
-        for (members, short) in order.iter_mut().zip(&shortlists) {
-            let mut head = short.clone();
-            head.sort_by_key(|&j| rank_key(alive, j));
-            let rest = members.iter().copied().filter(|j| !short.contains(j));
-            *members = head.into_iter().chain(rest).collect();
-        }
+        let order = self.cluster_order(pulling, cands, alive, &labels);
         let mut chosen = Vec::new();
         for members in order {
             let cl = labels[members[0]];
@@ -911,9 +887,37 @@ impl Run<'_> {
             let (checked, by_kind) = (self.counts.collision_checked, self.counts.collision.clone());
             return Err(self.no_grasp(NoGraspReason::AllCollide { checked, by_kind }));
         }
-        chosen.sort_by_key(|&(j, _)| rank_key(alive, j));
+        chosen.sort_by_key(|&(j, _)| rank_key(cands, alive, j));
         chosen.truncate(self.cfg.top.max(1));
         Ok(chosen)
+    }
+
+    /// Each cluster's members (indices into `alive`) in the order their collisions are checked: first its
+    /// shortlist, the best by stiffness · reach of each (ψ, insertion depth) pair, with the pull term and ranked by
+    /// the combined score; then the rest in the preliminary order.
+    fn cluster_order(
+        &mut self,
+        pulling: Option<&Pulling>,
+        cands: &[Candidate],
+        alive: &mut [Scored],
+        labels: &[usize],
+    ) -> Vec<Vec<usize>> {
+        let mut order: Vec<Vec<usize>> = (0..self.counts.clusters)
+            .map(|cl| {
+                let mut members: Vec<usize> = (0..alive.len()).filter(|&j| labels[j] == cl).collect();
+                members.sort_by_key(|&j| rank_key(cands, alive, j));
+                members
+            })
+            .collect();
+        let shortlists: Vec<Vec<usize>> = order.iter().map(|m| shortlist(cands, alive, m)).collect();
+        self.pull(pulling, cands, alive, &shortlists.concat());
+        for (members, short) in order.iter_mut().zip(&shortlists) {
+            let mut head = short.clone();
+            head.sort_by_key(|&j| rank_key(cands, alive, j));
+            let rest = members.iter().copied().filter(|j| !short.contains(j));
+            *members = head.into_iter().chain(rest).collect();
+        }
+        order
     }
 
     /// The reported grasps, with the cloud's curvature at their seen contacts; where it disagrees with the wall's
@@ -937,35 +941,7 @@ impl Run<'_> {
         seen.measure(&mut grasps, 0.3 * scoring.target.nozzle.exit_radius);
         let mut rescored = false;
         for (g, &(j, _)) in grasps.iter_mut().zip(chosen) {
-            let c = &cands[alive[j].index];
-            let Some(r) = measured_hoop_radius(&g.contacts, scoring.target.nozzle.wall_thickness) else { continue };
-            let Ok(s) = scoring.score(c, r, HoopSource::ContactCurvature) else { continue };
-            if s.class != StabilityClass::Stable {
-                continue;
-            }
-            if g.stability.lambda_min > 0.0 {
-                g.score_terms.stiffness *= s.lambda_min / g.stability.lambda_min;
-            }
-            self.warnings.push(format!(
-                "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
-                 wall's is {:.1} mm; scored on the measured one (λ_min {:.3e} → {:.3e} s⁻²)",
-                g.azimuth.to_degrees(),
-                r * 1e3,
-                g.stability.hoop_radius_m * 1e3,
-                g.stability.lambda_min,
-                s.lambda_min
-            ));
-            g.stability = s;
-            for k in &mut g.contacts {
-                k.source.curvature = crate::segment::Source::Measured;
-            }
-            // The measured curvature changes a Hertz patch's size, so the pull goes again on these contacts.
-            if let Some(p) = pulling.and_then(|p| p.report(&g.pose.isometry(), &g.contacts, g.insertion_depth).ok()) {
-                g.score_terms.pull = Some(pull_term(p.margin));
-                g.pull = Some(p);
-            }
-            g.score = g.score_terms.combined();
-            rescored = true;
+            rescored |= self.rescore_measured(g, &cands[alive[j].index], scoring, pulling);
         }
         if let Some(p) = grasps.first().and_then(|g| g.pull.as_ref()).filter(|p| p.margin < 1.0) {
             self.warnings.push(format!(
@@ -981,6 +957,45 @@ impl Run<'_> {
         }
         self.warnings.extend(mark_equivalent(&mut grasps));
         grasps
+    }
+
+    /// Re-scores grasp `g` (candidate `c`) on the hoop radius its seen contacts' curvature measures, where that
+    /// disagrees with the wall's by more than its error bar and the grasp stays stable; true when it did.
+    fn rescore_measured(
+        &mut self,
+        g: &mut GraspReport,
+        c: &Candidate,
+        scoring: &Scoring,
+        pulling: Option<&Pulling>,
+    ) -> bool {
+        let Some(r) = measured_hoop_radius(&g.contacts, scoring.target.nozzle.wall_thickness) else { return false };
+        let Ok(s) = scoring.score(c, r, HoopSource::ContactCurvature) else { return false };
+        if s.class != StabilityClass::Stable {
+            return false;
+        }
+        if g.stability.lambda_min > 0.0 {
+            g.score_terms.stiffness *= s.lambda_min / g.stability.lambda_min;
+        }
+        self.warnings.push(format!(
+            "grasp at azimuth {:.0}°: the cloud's curvature at the contact gives a hoop radius of {:.1} mm where the \
+             wall's is {:.1} mm; scored on the measured one (λ_min {:.3e} → {:.3e} s⁻²)",
+            g.azimuth.to_degrees(),
+            r * 1e3,
+            g.stability.hoop_radius_m * 1e3,
+            g.stability.lambda_min,
+            s.lambda_min
+        ));
+        g.stability = s;
+        for k in &mut g.contacts {
+            k.source.curvature = crate::segment::Source::Measured;
+        }
+        // The measured curvature changes a Hertz patch's size, so the pull goes again on these contacts.
+        if let Some(p) = pulling.and_then(|p| p.report(&g.pose.isometry(), &g.contacts, g.insertion_depth).ok()) {
+            g.score_terms.pull = Some(pull_term(p.margin));
+            g.pull = Some(p);
+        }
+        g.score = g.score_terms.combined();
+        true
     }
 }
 
@@ -1049,6 +1064,16 @@ fn mark_equivalent(grasps: &mut [GraspReport]) -> Option<String> {
             EQUIVALENT_SCORE * 100.0
         )
     })
+}
+
+/// The ranking order of candidate `j` of `alive`: the score (to 1e-6) best first; among equal scores (a spherical
+/// tip's K_o does not depend on ψ, claim 4) the smaller |ψ| (the paper's nominal ψ = 0), then contacts the camera
+/// sees (the data backs the model there), then the candidate order.
+fn rank_key(cands: &[Candidate], alive: &[Scored], j: usize) -> (std::cmp::Reverse<i64>, i64, usize, usize) {
+    let s = &alive[j];
+    let psi_mdeg = (cands[s.index].psi.abs().to_degrees() * 1e3).round() as i64;
+    let unseen = s.observed.iter().filter(|o| !**o).count();
+    (std::cmp::Reverse((s.score * 1e6).round() as i64), psi_mdeg, unseen, j)
 }
 
 /// The first member (in `members`' order) of each distinct (ψ, insertion depth) pair.

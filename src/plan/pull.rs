@@ -61,16 +61,17 @@ pub(super) struct Pulling<'a> {
 }
 
 impl<'a> Pulling<'a> {
-    /// `Err` (the reason, for a warning) when the pair has no friction coefficient.
+    /// `Err` (the warning to give) when the pair has no friction coefficient.
     pub(super) fn new(cfg: &'a PlanConfig, rim: &'a Rim, target: &'a Target, force: f64) -> Result<Self, String> {
         let g: &Gripper = &cfg.gripper;
+        let why = |e: String| format!("no pull resistance, so no pull term in the score: {e}");
         let wall = target
             .nozzle
             .material
             .name
-            .ok_or("the wall's material has no name, so no μ: name one of materials.toml")?;
-        let mu = crate::models::friction(&g.pad.material, wall).map_err(|e| e.to_string())?;
-        let finger = crate::models::material(&g.pad.material).map_err(|e| e.to_string())?;
+            .ok_or_else(|| why("the wall's material has no name, so no μ: name one of materials.toml".into()))?;
+        let mu = crate::models::friction(&g.pad.material, wall).map_err(|e| why(e.to_string()))?;
+        let finger = crate::models::material(&g.pad.material).map_err(|e| why(e.to_string()))?;
         Ok(Self { cfg, rim, target, force, mu, finger })
     }
 
