@@ -617,6 +617,9 @@ pub fn scene_from_json(
 ) -> Result<ReportGrasp, crate::error::InputError> {
     use crate::error::InputError;
     let bad = |m: String| InputError::invalid(path, m);
+    if let Some(reason) = value.get("error").and_then(|e| e.get("reason")).and_then(|r| r.as_str()) {
+        return Err(bad(format!("the plan gave no grasp ({reason}): nothing to simulate")));
+    }
     let r: report::Report = serde_json::from_value(value).map_err(|e| bad(format!("not a plan report: {e}")))?;
     let Some(g) = r.grasps.iter().find(|g| g.rank == rank) else {
         let ranks: Vec<String> = r.grasps.iter().map(|g| g.rank.to_string()).collect();

@@ -71,7 +71,19 @@ fn a_weak_grip_slips_and_exits_6_and_a_bad_report_is_named() {
     // Not a report, or no such grasp: exit 2 with the file named.
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"grasps\": 3}").unwrap();
-    for (file, rank, want) in [(&bad, "1", "not a plan report"), (&report, "9", "no grasp of rank 9")] {
+    // A failure report (the plan found no rim) says so.
+    let failed = dir.path().join("failed.json");
+    let o = Command::new(env!("CARGO_BIN_EXE_nozzle-grasp"))
+        .args(["plan", "data/star13b-cone-depth.png", "--target", "star48b", "--json"])
+        .arg(&failed)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(4));
+    for (file, rank, want) in [
+        (&bad, "1", "not a plan report"),
+        (&report, "9", "no grasp of rank 9"),
+        (&failed, "1", "the plan gave no grasp (no rim of STAR-48B"),
+    ] {
         let o = Command::new(env!("CARGO_BIN_EXE_nozzle-grasp"))
             .arg("simulate")
             .arg(file)
