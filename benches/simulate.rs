@@ -12,14 +12,7 @@ fn grasp(file: &str, target: &str, gripper: &str) -> sim::ReportGrasp {
     let choice = ModelChoice { targets: vec![target.into()], gripper: Some(gripper.into()), ..Default::default() };
     let cfg = PlanConfig::resolve(&choice).unwrap();
     let p = plan(&cloud, &cfg).unwrap();
-    let report = nozzle_grasp::report::Report {
-        input: file.into(),
-        frame: None,
-        target: cfg.target.name.clone(),
-        gripper: cfg.gripper.name.clone(),
-        plan: &p,
-    };
-    sim::scene_from_json(serde_json::to_value(&report).unwrap(), std::path::Path::new(file), 1, None, None).unwrap()
+    sim::scene_of_plan(&p, &cfg, file, 1).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -80,17 +80,8 @@ fn main() {
                     eprintln!("{key} {tip} {force} N: no grasp");
                     continue;
                 };
-                let report = nozzle_grasp::report::Report {
-                    input: file.into(),
-                    frame: None,
-                    target: cfg.target.name.clone(),
-                    gripper: cfg.gripper.name.clone(),
-                    plan: &p,
-                };
-                let value = serde_json::to_value(&report).expect("serialisable");
                 for g in &p.grasps {
-                    let path = std::path::Path::new(file);
-                    let grasp = sim::scene_from_json(value.clone(), path, g.rank, None, None).expect("scene");
+                    let grasp = sim::scene_of_plan(&p, &cfg, file, g.rank).expect("scene");
                     let runs = sim::simulate_profiles(&grasp, &profiles, &opts).expect("simulation");
                     let pick = |f: &dyn Fn(&sim::PullRun) -> f64| [0, 1, 2].map(|k| f(&runs[k].run));
                     rows.push(Row {

@@ -630,10 +630,10 @@ pub fn scene_from_json(
     };
     let model = match target {
         Some(t) => crate::models::target(t)?,
-        None => report::shipped(crate::models::TARGETS, &r.target, |t| {
-            crate::models::target(t).map(|m| (m.name.clone(), m))
-        })
-        .ok_or_else(|| bad(format!("target '{}' is not a shipped model: pass --target", r.target)))??,
+        None => crate::models::target(&crate::models::target_key(&r.target))
+            .ok()
+            .filter(|m| m.name == r.target)
+            .ok_or_else(|| bad(format!("target '{}' is not a shipped model: pass --target", r.target)))?,
     };
     let gripper = match gripper {
         Some(name) => crate::gripper::Gripper::load(name)?,
@@ -651,6 +651,24 @@ pub fn scene_from_json(
 const ARC_M: f64 = 0.05;
 const FACET_SPHERE_M: f64 = 0.001;
 const FACET_PAD_M: f64 = 0.005;
+
+/// [`scene_from_report`] of a plan in memory: grasp `rank` of `plan`, made for `input` with `cfg`'s models.
+pub fn scene_of_plan(
+    plan: &crate::plan::Plan,
+    cfg: &crate::plan::PlanConfig,
+    input: &str,
+    rank: usize,
+) -> Result<ReportGrasp, crate::error::InputError> {
+    let report = crate::report::Report {
+        input: input.into(),
+        frame: None,
+        target: cfg.target.name.clone(),
+        gripper: cfg.gripper.name.clone(),
+        plan,
+    };
+    let value = serde_json::to_value(&report).expect("a report serialises");
+    scene_from_json(value, std::path::Path::new(input), rank, None, None)
+}
 
 /// The parts of a plan report the simulation reads.
 mod report {
@@ -674,19 +692,12 @@ mod report {
         axis: [f64; 3],
         radius: f64,
         wall_thickness: f64,
-        exit_half_angle_deg: Option<f64>,
         wall: Option<Wall>,
     }
 
     #[derive(Deserialize)]
     struct Wall {
-        contour: Option<Contour>,
-    }
-
-    #[derive(Deserialize)]
-    struct Contour {
-        half_angle_deg: f64,
-        curvature: f64,
+        contour: Option<crate::segment::measure::ContourFit>,
     }
 
     #[derive(Deserialize)]
@@ -732,21 +743,10 @@ mod report {
         })
     }
 
-    /// The wall's exit curvature c of ρ(d) = r − tan α·d + c·d² (1/m), by a second difference over 2 cm.
-    fn exit_curvature(t: &Target) -> f64 {
-        let h = 0.01;
-        let r = |d: f64| t.nozzle.inner_radius(d);
-        (r(2.0 * h) - 2.0 * r(h) + r(0.0)) / (2.0 * h * h)
-    }
-
-    /// The model with the report's measured exit geometry (the contour where the report measured it).
+    /// The model with the report's measured exit geometry, the contour chosen as the planner chose it.
     pub(super) fn measured(model: &Target, rim: &Rim) -> Target {
         let contour = rim.wall.as_ref().and_then(|w| w.contour.as_ref());
-        let (alpha, c) = match (contour, rim.exit_half_angle_deg) {
-            (Some(c), _) => (c.half_angle_deg.to_radians(), c.curvature),
-            (None, Some(a)) => (a.to_radians(), exit_curvature(model)),
-            (None, None) => (model.nozzle.half_angle(0.0), exit_curvature(model)),
-        };
+        let (alpha, c) = crate::plan::exit_contour(model, contour);
         model.with_exit_geometry(rim.radius, rim.wall_thickness, alpha, c)
     }
 
@@ -835,7 +835,9 @@ mod report {
                 p.grip_force_n.unwrap_or(p.normal_forces_n.iter().sum::<f64>() / p.normal_forces_n.len().max(1) as f64),
             ),
             None => {
-                let wall_material = target.nozzle.material.name.unwrap_or("aluminium");
+                let wall_material = target.nozzle.material.name.ok_or_else(|| {
+                    SimError::Input("no pull in the report and the wall's material has no name, so no μ".into())
+                })?;
                 let mu = crate::models::friction(&gripper.pad.material, wall_material)
                     .map_err(|e| SimError::Input(e.to_string()))?;
                 (dir_tcp(a), mu, gripper.force)

@@ -454,6 +454,18 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// How well a measured exit contour must know its angle (degrees, 1 σ) to place the wall (far frames do not).
+pub const CONTOUR_SIGMA_DEG: f64 = 2.0;
+
+/// The exit contour the wall is placed on, (half-angle (rad), curvature (1/m)): the measured one when it knows its
+/// angle to better than [`CONTOUR_SIGMA_DEG`], else the model's exit angle as a cone.
+pub fn exit_contour(model: &Target, measured: Option<&crate::segment::measure::ContourFit>) -> (f64, f64) {
+    match measured {
+        Some(c) if c.half_angle_sigma_deg < CONTOUR_SIGMA_DEG => (c.half_angle_deg.to_radians(), c.curvature),
+        _ => (model.nozzle.half_angle(0.0), 0.0),
+    }
+}
+
 /// The target with its exit geometry as measured at `rim` (radius, wall thickness, contour), each falling back to
 /// the model's where the frame does not resolve it; warnings say which came from the model and where the measured
 /// geometry departs from it.
@@ -476,9 +488,9 @@ pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) ->
             n.wall_thickness * 1e3
         ));
     }
-    let (alpha, curvature) = match &w.contour {
-        // A contour known to better than 2° (far frames are not) places the normals.
-        Some(c) if c.half_angle_sigma_deg < 2.0 => {
+    let (alpha, curvature) = exit_contour(model, w.contour.as_ref());
+    match &w.contour {
+        Some(c) if c.half_angle_sigma_deg < CONTOUR_SIGMA_DEG => {
             let model_deg = n.half_angle(0.0).to_degrees();
             if (c.half_angle_deg - model_deg).abs() > (3.0 * c.half_angle_sigma_deg).max(2.0) {
                 warnings.push(format!(
@@ -487,16 +499,10 @@ pub fn measured_target(model: &Target, rim: &Rim, warnings: &mut Vec<String>) ->
                     c.half_angle_deg, model.name
                 ));
             }
-            (c.half_angle_deg.to_radians(), c.curvature)
         }
-        _ => {
-            warnings.push(format!(
-                "inner wall contour not measured to 2° in this frame: the {} model's is used",
-                model.name
-            ));
-            (n.half_angle(0.0), 0.0)
-        }
-    };
+        _ => warnings
+            .push(format!("inner wall contour not measured to 2° in this frame: the {} model's is used", model.name)),
+    }
     let r_err = (rim.radius - n.exit_radius) / n.exit_radius;
     if r_err.abs() > 0.05 {
         warnings.push(format!(

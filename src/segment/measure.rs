@@ -7,7 +7,7 @@
 //! pixel footprints along the rim plane's radial direction before the radii are taken as medians.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{EdgePoint, Sensor};
 
@@ -22,7 +22,7 @@ pub enum Source {
 }
 
 /// The inner wall's contour just behind the exit: ρ(d) = ρ₀ − tan(α)·d + c·d² over the fitted depth range.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ContourFit {
     /// ρ₀: the inner wall's radius extrapolated to the exit plane (m).
     pub radius_at_exit: f64,
