@@ -809,10 +809,10 @@ impl Run<'_> {
     }
 
     /// The pull term of `members` (indices into `alive`) that have none yet, in parallel; a candidate whose pull
-    /// cannot be computed keeps no pull term (the count says how many).
+    /// cannot be computed gets a pull term of 0 (the count says how many).
     fn pull(&mut self, pulling: Option<&Pulling>, cands: &[Candidate], alive: &mut [Scored], members: &[usize]) {
         let Some(p) = pulling else { return };
-        let todo: Vec<usize> = members.iter().copied().filter(|&j| alive[j].pull.is_none()).collect();
+        let todo: Vec<usize> = members.iter().copied().filter(|&j| alive[j].terms.pull.is_none()).collect();
         // Pulled along the axis, the rim's symmetry makes one (ψ, depth) pair's problem the same at every azimuth
         // (rotated): solve it once.
         let key = |j: usize| p.axisymmetric().then(|| pair_key(&cands[alive[j].index]));
@@ -835,10 +835,16 @@ impl Run<'_> {
                     alive[j].score = alive[j].terms.combined();
                     alive[j].pull = Some(rep);
                 }
+                // A pull that cannot be computed is not known to hold: its term is 0, so the candidate ranks below
+                // every one whose pull is known (and is not tried again).
                 Err(e) => {
+                    alive[j].terms.pull = Some(0.0);
+                    alive[j].score = alive[j].terms.combined();
                     self.counts.pull_failed += 1;
                     if self.counts.pull_failed == 1 {
-                        self.warnings.push(format!("no pull resistance for some candidates: {e}"));
+                        self.warnings.push(format!(
+                            "no pull resistance for some candidates ({e}): ranked as if they held nothing"
+                        ));
                     }
                 }
             }

@@ -227,7 +227,7 @@ pub struct Counts {
     pub collision: BTreeMap<crate::grasp::collision::CollisionKind, usize>,
     /// Pull resistances computed (each cluster's shortlist, and the candidates checked for collision after it).
     pub pull_computed: usize,
-    /// Of those, how many could not be computed (the warning gives the first reason).
+    /// Of those, how many could not be computed (pull term 0; the warning gives the first reason).
     pub pull_failed: usize,
     /// Grasps reported.
     pub grasps: usize,
