@@ -3,7 +3,7 @@
 
 use linfa::DatasetBase;
 use linfa::traits::{Fit, Predict};
-use linfa_clustering::KMeans;
+use linfa_clustering::{KMeans, KMeansInit};
 use nalgebra::Vector3;
 use ndarray::Array2;
 
@@ -24,7 +24,7 @@ pub fn cluster_count(arc_deg: f64, n: usize) -> usize {
     ((arc_deg / 45.0).round() as usize).clamp(1, 8).min(n)
 }
 
-/// Cluster labels (0..k) for the features; deterministic (linfa's seeded k-means++, several runs).
+/// Cluster labels (0..k) for the features; deterministic: one k-means run (linfa) from [`arc_seeds`].
 pub fn cluster(features: &[Feature], k: usize) -> Vec<usize> {
     if features.is_empty() || k <= 1 {
         return vec![0; features.len()];
@@ -50,8 +50,10 @@ pub fn cluster(features: &[Feature], k: usize) -> Vec<usize> {
         return relabel(&of, distinct);
     }
     let x = Array2::from_shape_vec((distinct, 5), rows).expect("5 columns per feature");
+    let seeds = x.select(ndarray::Axis(0), &arc_seeds(&x, k));
     let data = DatasetBase::from(x.clone());
-    match KMeans::params(k).n_runs(4).max_n_iterations(100).tolerance(1e-6).fit(&data) {
+    let params = KMeans::params(k).init_method(KMeansInit::Precomputed(seeds)).n_runs(1);
+    match params.max_n_iterations(100).tolerance(1e-6).fit(&data) {
         Ok(model) => {
             let by_row = model.predict(&x);
             let labels: Vec<usize> = of.iter().map(|&r| by_row[r]).collect();
@@ -60,6 +62,22 @@ pub fn cluster(features: &[Feature], k: usize) -> Vec<usize> {
         // k-means fails only on degenerate input (fewer distinct points than k): one cluster then.
         Err(_) => vec![0; features.len()],
     }
+}
+
+/// Rows (of `x`: cos, sin of the azimuth first) to start k-means from: the k quantiles of the seen arc, walked in
+/// azimuth from just after its largest gap, so that each cluster starts on its own stretch of rim. The arc, not a
+/// random draw (k-means++ needed four runs to be as good, at four times the cost), sets where clusters begin.
+fn arc_seeds(x: &Array2<f64>, k: usize) -> Vec<usize> {
+    let az: Vec<f64> = x.rows().into_iter().map(|r| r[1].atan2(r[0])).collect();
+    let mut order: Vec<usize> = (0..az.len()).collect();
+    order.sort_by(|&a, &b| az[a].total_cmp(&az[b]).then(a.cmp(&b)));
+    let n = order.len();
+    let gap = |i: usize| {
+        let (a, b) = (az[order[i]], az[order[(i + 1) % n]]);
+        if i + 1 == n { b + std::f64::consts::TAU - a } else { b - a }
+    };
+    let widest = (0..n).max_by(|&i, &j| gap(i).total_cmp(&gap(j)).then(j.cmp(&i))).unwrap_or(0);
+    (0..k).map(|c| order[(widest + 1 + (2 * c + 1) * n / (2 * k)) % n]).collect()
 }
 
 /// Labels renumbered by first appearance, so that they do not depend on k-means' internal order.
@@ -97,5 +115,16 @@ mod tests {
         assert_eq!(cluster_count(360.0, 100), 8);
         assert_eq!(cluster_count(70.0, 100), 2);
         assert_eq!(cluster_count(360.0, 3), 3);
+    }
+
+    #[test]
+    fn an_arc_across_the_branch_cut_splits_into_contiguous_halves() {
+        // 40 places from 150° to 210° (azimuth wraps at ±180°): two clusters, each one contiguous half.
+        let f: Vec<Feature> = (0..40)
+            .map(|i| Feature { azimuth: (150.0 + 1.5 * i as f64).to_radians(), approach: Vector3::z() })
+            .collect();
+        let l = cluster(&f, 2);
+        assert!(l[..20].iter().all(|&x| x == l[0]) && l[20..].iter().all(|&x| x == l[20]), "{l:?}");
+        assert_ne!(l[0], l[20]);
     }
 }
