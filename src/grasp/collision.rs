@@ -19,7 +19,7 @@ use super::candidates::{Candidate, rim_frame};
 use crate::cloud::sensor::Sensor;
 use crate::cloud::{PointCloud, filter, is_finite};
 use crate::gripper::Gripper;
-use crate::models::Target;
+use crate::models::{NozzleProfile, Target};
 use crate::segment::Rim;
 
 /// When in the motion a collision happens.
@@ -297,6 +297,8 @@ impl Obstacles {
             Some(r) => (rim.center.map(|x| x as f32), (r * r) as f32),
             None => ([0.0; 3], f32::INFINITY),
         };
+        // A cone's contour angle is one number: its cosine once, not twice per point.
+        let cone_cos = matches!(n.profile, NozzleProfile::Cone).then(|| n.exit_half_angle.cos());
         let explained_or_out = |p: &[f32; 3]| {
             if crate::cloud::dist2(p, &sc) > sr2 {
                 return true;
@@ -311,9 +313,10 @@ impl Obstacles {
                 return false;
             }
             let d = depth.clamp(0.0, n.length);
-            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / n.half_angle(d).cos() + radial_shift;
+            let cos = cone_cos.unwrap_or_else(|| n.half_angle(d).cos());
+            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / cos + radial_shift;
             let radial = (q.x * q.x + q.y * q.y).sqrt() - mid;
-            let across = radial * n.half_angle(d).cos();
+            let across = radial * cos;
             // Beyond the exit plane only the rim annulus itself counts.
             let above = (-depth).max(0.0);
             (across * across + above * above).sqrt() < band
