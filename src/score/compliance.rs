@@ -107,13 +107,40 @@ pub fn effective_shear_modulus(a: &Material, b: &Material) -> f64 {
     1.0 / ((2.0 - a.poisson_ratio) / a.shear_modulus() + (2.0 - b.poisson_ratio) / b.shear_modulus())
 }
 
+/// x^(1/3), within 0.67 ulp (not always the correctly rounded value that `f64::cbrt` gives, at a third of its
+/// cost, which was half of a spherical pinch's closed-form K_o): a bit-level first guess, a polynomial to 23 bits,
+/// then one Newton step in full precision (the classic FreeBSD/musl scheme). Zero, subnormal, infinite and NaN x go
+/// to `f64::cbrt`.
+pub fn cbrt(x: f64) -> f64 {
+    // 1/cbrt(r) ≈ P(r) on the reduced range, |error| < 2^-23.5.
+    const P: [f64; 5] =
+        [1.87595182427177, -1.8849797954337717, 1.6214297201053545, -0.758397934778766, 0.14599619288661245];
+    // (1023 − 1023/3 − 0.03306235651) · 2^20: the exponent divided by three, bias kept.
+    const B1: u64 = 715_094_163;
+    let bits = x.to_bits();
+    let hx = (bits >> 32) & 0x7fff_ffff;
+    if !(0x0010_0000..0x7ff0_0000).contains(&hx) {
+        return x.cbrt();
+    }
+    let mut t = f64::from_bits((bits & (1 << 63)) | ((hx / 3 + B1) << 32));
+    let r = (t * t) * (t / x);
+    t *= (P[0] + r * (P[1] + r * P[2])) + ((r * r) * r) * (P[3] + r * P[4]);
+    // Round to 21 significant bits so that t·t below is exact.
+    t = f64::from_bits((t.to_bits() + 0x8000_0000) & 0xffff_ffff_c000_0000);
+    let s = t * t;
+    let r = x / s;
+    let w = t + t;
+    let r = (r - t) / (w + r);
+    t + t * r
+}
+
 /// Hertz/Mindlin/Lubkin compliances for relative curvatures κ₁, κ₂ > 0 (1/m) under normal force `f_n` (N):
 /// R_e = (κ₁κ₂)^(−1/2), a = (3 F_n R_e / 4E*)^(1/3), k_n = 2E*a, k_t = 8G*a, k_θ = (16/3)a³/(1/G₁ + 1/G₂).
 pub fn hertz(kappa: [f64; 2], f_n: f64, finger: &Material, object: &Material) -> Compliance {
     let r_e = 1.0 / (kappa[0] * kappa[1]).sqrt();
     let e_star = effective_modulus(finger, object);
     let g_star = effective_shear_modulus(finger, object);
-    let a = (3.0 * f_n * r_e / (4.0 * e_star)).cbrt();
+    let a = cbrt(3.0 * f_n * r_e / (4.0 * e_star));
     Compliance {
         k_n: 2.0 * e_star * a,
         k_t: 8.0 * g_star * a,
@@ -201,5 +228,22 @@ mod tests {
         assert!(with_overrides(None, &o).is_none());
         let g = with_overrides(None, &StiffnessOverride::full(1.0, 2.0, 3.0)).unwrap();
         assert_eq!((g.k_n, g.k_t, g.k_theta, g.source), (1.0, 2.0, 3.0, ComplianceSource::Given));
+    }
+
+    #[test]
+    fn fast_cbrt_is_within_an_ulp_of_the_library_s() {
+        let mut x = 1e-300f64;
+        while x < 1e300 {
+            for y in [x, -x, x * 1.2345678901, x * std::f64::consts::FRAC_1_SQRT_2] {
+                let (ours, lib) = (cbrt(y), y.cbrt());
+                assert!((ours - lib).abs() <= lib.abs() * f64::EPSILON, "cbrt({y}): {ours} vs {lib}");
+            }
+            x *= 1.37;
+        }
+        assert_eq!(cbrt(0.0), 0.0);
+        assert_eq!(cbrt(27.0), 3.0);
+        assert!(cbrt(f64::NAN).is_nan());
+        assert_eq!(cbrt(f64::INFINITY), f64::INFINITY);
+        assert_eq!(cbrt(5e-320), 5e-320f64.cbrt());
     }
 }

@@ -605,6 +605,35 @@ impl Metric {
         a
     }
 
+    /// L⁻¹ S L⁻ᵀ (row arrays, full) for a symmetric S given by each column's nonzeros as (row, value), at most two
+    /// per column (a zero value pads a column with one): the reduction of a sparse K_o in about half the flops of
+    /// [`Self::reduce`].
+    pub fn reduce_sparse(&self, columns: &[[(usize, f64); 2]; 6]) -> eig::Mat6 {
+        let l = &self.l_inv;
+        // B = L⁻¹ S, by columns: column j is Σ value · (column `row` of L⁻¹, zero above `row`).
+        let mut b = [[0.0; 6]; 6];
+        for (bj, col) in b.iter_mut().zip(columns) {
+            for &(m, v) in col {
+                for i in m..6 {
+                    bj[i] += v * l[(i, m)];
+                }
+            }
+        }
+        // A = B L⁻ᵀ: A_ij = Σ_{m ≤ j} B_im L⁻¹_jm, lower triangle mirrored.
+        let mut a = [[0.0; 6]; 6];
+        for i in 0..6 {
+            for j in 0..=i {
+                let mut s = 0.0;
+                for m in 0..=j {
+                    s += b[m][i] * l[(j, m)];
+                }
+                a[i][j] = s;
+                a[j][i] = s;
+            }
+        }
+        a
+    }
+
     /// All six λ, ascending; an error for a non-finite stiffness or a solve that does not converge.
     pub fn eigenvalues(&self, k: &Matrix6<f64>) -> Result<[f64; 6], eig::EigenError> {
         eig::sym6_eigenvalues(&self.reduce(k).data.0)

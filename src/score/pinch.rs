@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use super::compliance::{self, Material, StiffnessOverride};
 use super::contact::{CURVATURE_ZERO_TOL, Contact};
+use super::eig;
 use super::error::{ContactError, ScoreError};
 use super::ism::{self, Grasp, MassProperties, Metric, ScoreOptions, Stability};
 
@@ -238,10 +239,8 @@ impl SiteScorer {
     /// other tips go through the general contact model (planar pads are refused here: their rigid modes need the
     /// constrained problem of [`evaluate_pinch`]).
     pub fn stiffness(&self, p: &PinchParams) -> Result<Matrix6<f64>, ScoreError> {
-        if let FingerShape::Sphere { radius } = p.finger.shape
-            && let Some(k) = sphere_pinch_stiffness(radius, p)
-        {
-            return Ok(k);
+        if let Some(k) = sphere(p) {
+            return Ok(k.matrix());
         }
         let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?;
         let mut k = Matrix6::zeros();
@@ -259,78 +258,144 @@ impl SiteScorer {
 
     /// All six λ (s⁻²), ascending.
     pub fn eigenvalues(&self, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
-        Ok(self.metric.eigenvalues(&self.stiffness(p)?)?)
+        match sphere(p) {
+            Some(k) => Ok(eig::sym6_eigenvalues(&k.reduce(&self.metric))?),
+            None => Ok(self.metric.eigenvalues(&self.stiffness(p)?)?),
+        }
     }
 
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
-        Ok(self.metric.lambda_min(&self.stiffness(p)?)?)
+        match sphere(p) {
+            Some(k) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
+            None => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
+        }
     }
 
-    /// Positive definiteness only (every λ > 0): one 6×6 Cholesky of K_o.
+    /// Positive definiteness only (every λ > 0, as M is): for spherical tips K_o's four blocks, else one 6×6
+    /// Cholesky of sym(K_o).
     pub fn is_stable(&self, p: &PinchParams) -> Result<bool, ScoreError> {
-        Ok(Metric::is_stable(&self.stiffness(p)?))
+        match sphere(p) {
+            Some(k) => Ok(k.is_positive_definite()),
+            None => Ok(Metric::is_stable(&self.stiffness(p)?)),
+        }
     }
 }
 
-/// The pinch's K_o for spherical tips of radius `r_f`, in the pinch frame about the mid-wall point, in closed form.
+/// The closed form's K_o when the tip is a sphere and the pinch in its domain.
+fn sphere(p: &PinchParams) -> Option<SphereStiffness> {
+    match p.finger.shape {
+        FingerShape::Sphere { radius } => sphere_pinch(radius, p),
+        FingerShape::Planar => None,
+    }
+}
+
+/// A spherical-tip pinch's K_o by its nonzero entries (pinch frame, about the mid-wall point): u_x couples only
+/// with θ_y, u_y only with θ_x, and u_z and θ_z stand alone, so K_o is four blocks (2×2, 2×2, 1, 1) and the scoring
+/// core works on those instead of a dense 6×6.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SphereStiffness {
+    /// K_ii (i = x, y, z, θx, θy, θz).
+    diag: [f64; 6],
+    /// K_{x,θy} and K_{θy,x} (not equal: the preload's K is not symmetric).
+    x_ry: [f64; 2],
+    /// K_{y,θx} and K_{θx,y}.
+    y_rx: [f64; 2],
+}
+
+/// The pinch's K_o ([`SphereStiffness`]) for spherical tips of radius `r_f`, in the pinch frame about the mid-wall point, in closed form.
 /// At ψ = 0 every 2×2 block of Eq. 4 is diagonal: with q_a = k_f/(k_f + k_b), g = −k_f k_b/(k_f + k_b),
 /// q_b = k_b/(k_f + k_b): K_tt = diag(F g + k_t, k_t), K_tr = [[0, −F q_a], [F, 0]], K_rt = [[0, 0], [F q_b, 0]],
 /// K_rr = diag(F r_f, F/(k_f + k_b)), K_nn = k_n, K_ss = k_θ. An isotropic tip makes K_o independent of ψ.
 /// Returns `None` when the parameters are out of the valid domain (the general path then reports why).
-fn sphere_pinch_stiffness(r_f: f64, p: &PinchParams) -> Option<Matrix6<f64>> {
+fn sphere_pinch(r_f: f64, p: &PinchParams) -> Option<SphereStiffness> {
     let (r, t, f) = (p.hoop_radius, p.wall_thickness, p.force);
     let (r1, r2) = (r + 0.5 * t, r - 0.5 * t);
     let k_f = 1.0 / r_f;
     if !(r_f > 0.0 && r2 > 0.0 && t >= 0.0 && f > 0.0 && k_f - 1.0 / r2 > CURVATURE_ZERO_TOL * k_f) {
         return None;
     }
+    // E*, G* and Σ1/G as `compliance` defines them, from the two compliances 1/E (one division each; this runs
+    // for every candidate): 1/G = 2(1 + ν)/E.
     let (fm, om) = (&p.finger.material, &p.wall_material);
-    let e_star = compliance::effective_modulus(fm, om);
-    let g_star = compliance::effective_shear_modulus(fm, om);
-    let g_sum = 1.0 / fm.shear_modulus() + 1.0 / om.shear_modulus();
+    let (inv_e1, inv_e2) = (1.0 / fm.youngs_modulus, 1.0 / om.youngs_modulus);
+    let (inv_g1, inv_g2) = (2.0 * (1.0 + fm.poisson_ratio) * inv_e1, 2.0 * (1.0 + om.poisson_ratio) * inv_e2);
+    let inv_e_star = (1.0 - fm.poisson_ratio.powi(2)) * inv_e1 + (1.0 - om.poisson_ratio.powi(2)) * inv_e2;
+    let e_star = 1.0 / inv_e_star;
+    let g_star = 1.0 / ((2.0 - fm.poisson_ratio) * inv_g1 + (2.0 - om.poisson_ratio) * inv_g2);
+    let torsion = 4.0 * f * inv_e_star / (inv_g1 + inv_g2);
     let o = &p.finger.stiffness;
-    let mut k = Matrix6::zeros();
-    // (k_b, position along z, finger-frame sign flips to the pinch frame (x, y, z)).
-    for (k_b, h, d) in [(1.0 / r1, 0.5 * t, [1.0, -1.0, -1.0]), (-1.0 / r2, -0.5 * t, [1.0, 1.0, 1.0])] {
+    let mut k = SphereStiffness { diag: [0.0; 6], x_ry: [0.0; 2], y_rx: [0.0; 2] };
+    // (k_b, position h along z, the sign of the finger frame's y and z in the pinch frame: the outer finger's
+    // frame is (x, −y, −z), the inner one's (x, y, z)).
+    for (k_b, h, sy) in [(1.0 / r1, 0.5 * t, -1.0), (-1.0 / r2, -0.5 * t, 1.0)] {
         // Hertz with κ₁κ₂ = k_f (k_f + k_b); k_θ = (16/3) a³ / Σ1/G = 4 F R_e / (E* Σ1/G).
         let r_e = 1.0 / (k_f * (k_f + k_b)).sqrt();
-        let a = (0.75 * f * r_e / e_star).cbrt();
+        let a = compliance::cbrt(0.75 * f * r_e / e_star);
         let k_n = o.normal.unwrap_or(2.0 * e_star * a);
         let k_t = o.tangential.unwrap_or(8.0 * g_star * a);
-        let k_th = o.torsional.unwrap_or(4.0 * f * r_e / (e_star * g_sum));
+        let k_th = o.torsional.unwrap_or(torsion * r_e);
         let den = 1.0 / (k_f + k_b);
         let (qa, qb, g) = (k_f * den, k_b * den, -k_f * k_b * den);
-        let mut c = Matrix6::zeros();
-        c[(0, 0)] = f * g + k_t;
-        c[(1, 1)] = k_t;
-        c[(2, 2)] = k_n;
-        c[(0, 4)] = -f * qa;
-        c[(1, 3)] = f;
-        c[(4, 0)] = f * qb;
-        c[(3, 3)] = f * r_f;
-        c[(4, 4)] = f * den;
-        c[(5, 5)] = k_th;
-        // Into pinch axes: R = diag(d) on both halves.
-        let s6 = [d[0], d[1], d[2], d[0], d[1], d[2]];
-        for i in 0..6 {
-            for j in 0..6 {
-                c[(i, j)] *= s6[i] * s6[j];
-            }
-        }
-        // About the mid-wall point (contact at z = h): Wᵀ c W with W = I + h e₀e₄ᵀ − h e₁e₃ᵀ (u_x += h θ_y,
-        // u_y −= h θ_x), done as column then row operations.
-        for i in 0..6 {
-            c[(i, 4)] += h * c[(i, 0)];
-            c[(i, 3)] -= h * c[(i, 1)];
-        }
-        for j in 0..6 {
-            c[(4, j)] += h * c[(0, j)];
-            c[(3, j)] -= h * c[(1, j)];
-        }
-        k += c;
+        // The contact's entries in the pinch axes (R = diag(1, s_y, s_y) on both halves flips the x–θy and y–θx
+        // couplings by s_y), then moved to the mid-wall point: Wᵀ c W with W = I + h e₀e₄ᵀ − h e₁e₃ᵀ
+        // (u_x += h θ_y, u_y −= h θ_x).
+        let (c00, c11, c04, c40, c13) = (f * g + k_t, k_t, -f * qa * sy, f * qb * sy, f * sy);
+        let (c33, c44) = (f * r_f, f * den);
+        k.diag[0] += c00;
+        k.diag[1] += c11;
+        k.diag[2] += k_n;
+        k.diag[3] += c33 - h * c13 + h * h * c11;
+        k.diag[4] += c44 + h * (c40 + c04) + h * h * c00;
+        k.diag[5] += k_th;
+        k.x_ry[0] += c04 + h * c00;
+        k.x_ry[1] += c40 + h * c00;
+        k.y_rx[0] += c13 - h * c11;
+        k.y_rx[1] -= h * c11;
     }
     Some(k)
+}
+
+impl SphereStiffness {
+    /// The dense K_o.
+    fn matrix(&self) -> Matrix6<f64> {
+        let mut k = Matrix6::from_diagonal(&self.diag.into());
+        (k[(0, 4)], k[(4, 0)]) = (self.x_ry[0], self.x_ry[1]);
+        (k[(1, 3)], k[(3, 1)]) = (self.y_rx[0], self.y_rx[1]);
+        k
+    }
+
+    /// sym(K_o) as its diagonal and the two couplings (x–θy, y–θx).
+    fn symmetric(&self) -> ([f64; 6], f64, f64) {
+        (self.diag, 0.5 * (self.x_ry[0] + self.x_ry[1]), 0.5 * (self.y_rx[0] + self.y_rx[1]))
+    }
+
+    /// sym(K_o) positive definite: each of its blocks is (the 2×2 ones by their pivot and determinant).
+    fn is_positive_definite(&self) -> bool {
+        let (d, xr, yr) = self.symmetric();
+        // Written so that a NaN fails every test.
+        d[2] > 0.0
+            && d[5] > 0.0
+            && d[0] > 0.0
+            && d[1] > 0.0
+            && d[0] * d[4] - xr * xr > 0.0
+            && d[1] * d[3] - yr * yr > 0.0
+    }
+
+    /// L⁻¹ sym(K_o) L⁻ᵀ for M = L Lᵀ, using K_o's zeros.
+    fn reduce(&self, metric: &Metric) -> eig::Mat6 {
+        let (d, xr, yr) = self.symmetric();
+        // Nonzeros of each column of sym(K_o): (row, value) pairs.
+        let cols = [
+            [(0, d[0]), (4, xr)],
+            [(1, d[1]), (3, yr)],
+            [(2, d[2]), (2, 0.0)],
+            [(3, d[3]), (1, yr)],
+            [(4, d[4]), (0, xr)],
+            [(5, d[5]), (5, 0.0)],
+        ];
+        metric.reduce_sparse(&cols)
+    }
 }
 
 #[cfg(test)]
@@ -404,7 +469,7 @@ mod tests {
             (0.03, 0.035, 0.0, 220.0, -1.0, al),
         ] {
             let p = params(rf, r, t, f, psi, fm);
-            let closed = sphere_pinch_stiffness(rf, &p).unwrap();
+            let closed = sphere_pinch(rf, &p).unwrap().matrix();
             let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), &p).unwrap();
             let mut general = Matrix6::zeros();
             for (i, c) in contacts.iter().enumerate() {
@@ -419,9 +484,42 @@ mod tests {
     fn closed_form_declines_invalid_contacts() {
         let al = models::material("aluminium").unwrap();
         let p = params(0.039, 0.04, 0.002, 180.0, 0.0, al);
-        assert!(sphere_pinch_stiffness(0.039, &p).is_none());
+        assert!(sphere_pinch(0.039, &p).is_none());
         let t = models::target("star24c").unwrap();
         let s = PinchScorer::new(&t.mass).unwrap().at(&t.wall_site(0.01, 0.0)).unwrap();
         assert!(matches!(s.eigenvalues(&p), Err(ScoreError::Contact(ContactError::Singular { index: 1, .. }))));
+    }
+
+    #[test]
+    fn the_block_fast_paths_agree_with_the_dense_reduction_and_cholesky() {
+        let al = models::material("aluminium").unwrap();
+        let pla = models::material("pla").unwrap();
+        let t = models::target("star24c").unwrap();
+        let scorer = PinchScorer::new(&t.mass).unwrap();
+        let mut stable = [0, 0];
+        for i in 0..200 {
+            let x = i as f64 / 200.0;
+            let site = scorer.at(&t.wall_site(0.002 + 0.03 * x, 6.0 * x)).unwrap();
+            let fm = if i % 2 == 0 { al } else { pla };
+            // Forces from 2 N to 400 N and tips from 2 mm to 30 mm.
+            let mut p = params(0.002 + 0.028 * ((i * 7) % 200) as f64 / 200.0, 0.04, 0.002, 2.0 + 398.0 * x, 0.0, fm);
+            // Physical pinches here are all stable; overrides (a soft or negative tangential stiffness, which only
+            // the algebra sees) make indefinite K_o for the positive-definiteness test to tell apart.
+            if i % 3 == 0 {
+                p.finger.stiffness.tangential = Some(-2e4 + 4e4 * x);
+            }
+            let k = site.stiffness(&p).unwrap();
+            let dense = eig::sym6_eigenvalues(&site.metric().reduce(&k).data.0).unwrap();
+            let fast = site.eigenvalues(&p).unwrap();
+            let scale = dense.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for (a, b) in fast.iter().zip(&dense) {
+                assert!((a - b).abs() <= 1e-12 * scale, "{fast:?} vs {dense:?}");
+            }
+            assert!((site.lambda_min(&p).unwrap() - dense[0]).abs() <= 1e-12 * scale);
+            let chol = Metric::is_stable(&k);
+            assert_eq!(site.is_stable(&p).unwrap(), chol, "{dense:?}");
+            stable[chol as usize] += 1;
+        }
+        assert!(stable[0] > 0 && stable[1] > 0, "both kinds of pinch: {stable:?}");
     }
 }
