@@ -58,6 +58,9 @@ fn bench(c: &mut Criterion) {
     g.bench_function("reduce", |b| b.iter(|| at.metric().reduce(black_box(&k))));
     g.bench_function("tridiagonalize", |b| b.iter(|| eig::tridiagonalize(black_box(&reduced))));
     g.bench_function("ql_all_six", |b| b.iter(|| eig::tridiagonal_eigenvalues(black_box(d), black_box(e))));
+    g.bench_function("rational_ql_all_six", |b| {
+        b.iter(|| eig::tridiagonal_eigenvalues_rational(black_box(d), black_box(e)))
+    });
     g.bench_function("laguerre_min", |b| b.iter(|| eig::tridiagonal_min_eigenvalue(black_box(d), black_box(e))));
     g.bench_function("cholesky", |b| b.iter(|| eig::is_positive_definite6(black_box(&reduced))));
     g.finish();

@@ -152,6 +152,90 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> Result<[f64;
     if d.iter().all(|x| x.is_finite()) { Ok(d) } else { Err(EigenError::NonFinite) }
 }
 
+/// Eigenvalues of a symmetric tridiagonal matrix (as for [`tridiagonal_eigenvalues`]), ascending, by the
+/// root-free QL iteration of Pal, Walker and Kahan (EISPACK's `tqlrat`): it works on the squared off-diagonal and
+/// needs one division per rotation on its critical path where the implicit QL needs a square root and a division,
+/// about half the time. Convergence is judged against ε·‖T‖ (absolute), which meets the scoring core's accuracy of
+/// 1e-12·λ_max. `None` for non-finite input or when an eigenvalue takes over 30 sweeps (the caller then uses
+/// [`tridiagonal_eigenvalues`]).
+pub fn tridiagonal_eigenvalues_rational(mut d: [f64; N], e: [f64; N]) -> Option<[f64; N]> {
+    if !(d.iter().chain(&e).all(|x| x.is_finite())) {
+        return None;
+    }
+    let mut e2 = [0.0; N];
+    for i in 0..N - 1 {
+        e2[i] = e[i] * e[i];
+    }
+    let (mut f, mut t, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for l in 0..N {
+        let h = d[l].abs() + e2[l].sqrt();
+        if t < h {
+            t = h;
+            b = f64::EPSILON * t;
+            c = b * b;
+        }
+        let mut m = l;
+        while m < N - 1 && e2[m] > c {
+            m += 1;
+        }
+        // m stays: the block's end is found once (as in `tqlrat`); the sweeps shrink e2[l] until it converges.
+        for sweep in 0.. {
+            if m == l {
+                break;
+            }
+            if sweep == 30 {
+                return None;
+            }
+            // The shift: the eigenvalue of the leading 2×2 block nearer d[l].
+            let s = e2[l].sqrt();
+            let g = d[l];
+            let p = (d[l + 1] - g) / (2.0 * s);
+            let r = p.hypot(1.0);
+            d[l] = s / (p + r.copysign(p));
+            let h = g - d[l];
+            for di in d.iter_mut().skip(l + 1) {
+                *di -= h;
+            }
+            f += h;
+            // One rational QL sweep from m up to l.
+            let mut g = if d[m] == 0.0 { b } else { d[m] };
+            let (mut h, mut s) = (g, 0.0);
+            for i in (l..m).rev() {
+                let p = g * h;
+                let r = p + e2[i];
+                let inv_r = 1.0 / r;
+                e2[i + 1] = s * r;
+                s = e2[i] * inv_r;
+                d[i + 1] = h + s * (h + d[i]);
+                g = d[i] - e2[i] / g;
+                if g == 0.0 {
+                    g = b;
+                }
+                h = g * p * inv_r;
+            }
+            e2[l] = s * g;
+            d[l] = h;
+            // Converged, guarding the test against underflow.
+            if h == 0.0 || e2[l].abs() <= (c / h).abs() {
+                break;
+            }
+            e2[l] *= h;
+            if e2[l] == 0.0 {
+                break;
+            }
+        }
+        // d[..l] holds the eigenvalues found so far, ascending: insert this one.
+        let p = d[l] + f;
+        let mut i = l;
+        while i > 0 && p < d[i - 1] {
+            d[i] = d[i - 1];
+            i -= 1;
+        }
+        d[i] = p;
+    }
+    d.iter().all(|x| x.is_finite()).then_some(d)
+}
+
 /// The matrix with rows and columns in reverse order (same eigenvalues). Stiffness pencils put the large
 /// translational entries first; QL converges fastest, and most accurately, on matrices graded the other way.
 fn reversed(a: &Mat6) -> Mat6 {
@@ -167,6 +251,9 @@ fn finite(a: &Mat6) -> Result<(), EigenError> {
 pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; N], EigenError> {
     finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
+    if let Some(w) = tridiagonal_eigenvalues_rational(d, e) {
+        return Ok(w);
+    }
     let mut w = tridiagonal_eigenvalues(d, e)?;
     // Insertion sort: six values, no call overhead.
     for i in 1..N {
@@ -403,6 +490,31 @@ mod tests {
             assert!((tridiagonal_min_eigenvalue(d, e).unwrap() - ql).abs() <= 1e-12 * scale);
         }
         assert!(settled * 100 >= total * 99, "{settled} of {total} settled");
+    }
+
+    #[test]
+    fn the_rational_ql_settles_and_agrees_with_the_implicit_ql() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for k in 0..3000 {
+            let scale = 10f64.powf(rng.random_range(-3.0..8.0));
+            let mut d: [f64; N] = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * scale);
+            let mut e: [f64; N] = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * scale);
+            e[N - 1] = 0.0;
+            // Some with split blocks, repeated or graded diagonals.
+            match k % 4 {
+                1 => e[2] = 0.0,
+                2 => d = [d[0]; N],
+                3 => d = std::array::from_fn(|i| d[i] * 10f64.powi(-(2 * i as i32))),
+                _ => {}
+            }
+            let fast = tridiagonal_eigenvalues_rational(d, e).expect("settles");
+            let mut ql = tridiagonal_eigenvalues(d, e).unwrap();
+            ql.sort_by(f64::total_cmp);
+            let norm = d.iter().chain(&e).fold(0.0f64, |m, x| m.max(x.abs()));
+            for (a, b) in fast.iter().zip(&ql) {
+                assert!((a - b).abs() <= 1e-13 * norm, "{fast:?} vs {ql:?}");
+            }
+        }
     }
 
     #[test]
