@@ -284,12 +284,15 @@ impl Obstacles {
         // A sphere about the rim's centre (the target frame's origin) that holds the reach cylinder.
         let bound_radius =
             (!candidates.is_empty()).then(|| (reach.0.abs().max(reach.1.abs()) + 0.01).hypot(reach.2 + 0.01) + 0.01);
-        let reachable = |q: &Point3<f64>| {
-            candidates.is_empty()
-                || (q.z > reach.0 - 0.01 && q.z < reach.1 + 0.01 && q.xy().coords.norm() < reach.2 + 0.01)
-        };
+        // Every test below runs for each point in view (most of a frame): no division, square root or
+        // trigonometry that a per-frame constant can take, distances compared squared.
+        let (z_lo, z_hi, rho2) = (reach.0 - 0.01, reach.1 + 0.01, (reach.2 + 0.01).powi(2));
+        let reachable =
+            |q: &Point3<f64>| candidates.is_empty() || (q.z > z_lo && q.z < z_hi && q.x * q.x + q.y * q.y < rho2);
         let sensor = Sensor::of(cloud);
         let n = &target.nozzle;
+        // σ(z) = σ(1 m)·z² (`DepthNoise`).
+        let sigma_1m = sensor.sigma(1.0);
         // Points the fitted wall explains (within its half-thickness plus 2 mm and 3 σ of the depth noise) are the
         // nozzle itself: the mesh stands for them, so noise on the wall under the pads is not a collision.
         // The reach's bounding sphere about the rim centre, camera frame: a cheap f32 test before the transform.
@@ -297,8 +300,9 @@ impl Obstacles {
             Some(r) => (rim.center.map(|x| x as f32), (r * r) as f32),
             None => ([0.0; 3], f32::INFINITY),
         };
-        // A cone's contour angle is one number: its cosine once, not twice per point.
-        let cone_cos = matches!(n.profile, NozzleProfile::Cone).then(|| n.exit_half_angle.cos());
+        // A cone's contour is a line: its angle's cosine and its radius's slope once per frame.
+        let cone = matches!(n.profile, NozzleProfile::Cone)
+            .then(|| (n.exit_half_angle.cos(), (n.exit_radius - n.throat_radius) / n.length));
         let explained_or_out = |p: &[f32; 3]| {
             if crate::cloud::dist2(p, &sc) > sr2 {
                 return true;
@@ -308,18 +312,22 @@ impl Obstacles {
                 return true;
             }
             let depth = -q.z;
-            let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sensor.sigma(p[2] as f64);
+            let z = p[2] as f64;
+            let band = 0.5 * n.wall_thickness + 0.002 + 3.0 * sigma_1m * z * z;
             if depth < -band || depth > n.length + band {
                 return false;
             }
             let d = depth.clamp(0.0, n.length);
-            let cos = cone_cos.unwrap_or_else(|| n.half_angle(d).cos());
-            let mid = n.inner_radius(d) + 0.5 * n.wall_thickness / cos + radial_shift;
+            let (cos, inner) = match cone {
+                Some((cos, slope)) => (cos, n.exit_radius - slope * d),
+                None => (n.half_angle(d).cos(), n.inner_radius(d)),
+            };
+            let mid = inner + 0.5 * n.wall_thickness / cos + radial_shift;
             let radial = (q.x * q.x + q.y * q.y).sqrt() - mid;
             let across = radial * cos;
             // Beyond the exit plane only the rim annulus itself counts.
             let above = (-depth).max(0.0);
-            (across * across + above * above).sqrt() < band
+            across * across + above * above < band * band
         };
         // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder).
         let bound = bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r));

@@ -1108,6 +1108,7 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
     let reach = ((r + 0.06f64).powi(2) + 0.08f64.powi(2)).sqrt() + 0.01;
     let rows = cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach));
     let (centre, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
+    let (rho2_lo, rho2_hi) = (if r > 0.06 { (r - 0.06).powi(2) } else { -1.0 }, (r + 0.06).powi(2));
     let mut c = PointCloud::from_positions(
         rows.par_iter()
             .flat_map_iter(|row| row.iter())
@@ -1117,9 +1118,10 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
                 if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) {
                     return false;
                 }
+                // |ρ − r| < 6 cm as ρ² between the squared bounds: no square root per point.
                 let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                let rho = (q.x * q.x + q.y * q.y).sqrt();
-                (rho - r).abs() < 0.06 && q.z < 0.01 && q.z > -0.08
+                let rho2 = q.x * q.x + q.y * q.y;
+                q.z < 0.01 && q.z > -0.08 && rho2 < rho2_hi && rho2 > rho2_lo
             })
             .collect(),
     );
