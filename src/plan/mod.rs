@@ -23,7 +23,10 @@ use crate::grasp::{Candidate, CandidateParams, ContactPoint, candidates, rim_fra
 use crate::gripper::Gripper;
 use crate::models::Target;
 use crate::reachability::{Reachability, Setup, grasp_reachability};
-use crate::score::{FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, ism::spectrum, pinch_grasp};
+use crate::score::{
+    ContactPencil, FingerShape, PinchParams, PinchScorer, ScoreOptions, StabilityClass, WallSite,
+    pinch::pinch_contacts, pinch_body,
+};
 use crate::segment::{self, NoRim, Rim, RimPrior};
 use crate::select::{self, Feature};
 use pull::Pulling;
@@ -663,39 +666,92 @@ impl<'a> Scoring<'a> {
         Ok(Self { target, scorer, force, finger: g.fingertip(), planar })
     }
 
-    /// The candidate scored with the wall's mid-surface hoop radius `hoop_radius` (m).
-    fn score(&self, c: &Candidate, hoop_radius: f64, source: HoopSource) -> Result<StabilityReport, ScoreError> {
-        let p = PinchParams {
+    /// Every candidate scored on the wall's hoop radius, in order. A pad pinch's contacts (in its own frame)
+    /// depend on ψ and the hoop radius alone, the site only placing the target: the contacts' half of each
+    /// spectrum ([`ContactPencil`]) is computed once per (ψ, hoop radius), a few dozen for a frame's ~1,500
+    /// candidates, and only the body's half per candidate.
+    fn score_all(&self, cands: &[Candidate]) -> Vec<Result<StabilityReport, ScoreError>> {
+        let key = |c: &Candidate| (c.psi.to_bits(), c.site.hoop_radius.to_bits());
+        let mut pencils = std::collections::HashMap::new();
+        if self.planar {
+            for c in cands {
+                pencils.entry(key(c)).or_insert((c.psi, c.site.hoop_radius));
+            }
+        }
+        let pencils: std::collections::HashMap<_, _> =
+            pencils.into_par_iter().map(|(k, (psi, hoop))| (k, self.pad_pencil(&self.params(psi, hoop)))).collect();
+        cands
+            .par_iter()
+            .map(|c| {
+                let source = HoopSource::Wall;
+                match pencils.get(&key(c)) {
+                    Some(Ok(pencil)) => self.score_pads(pencil, &c.site, c.site.hoop_radius, source),
+                    Some(Err(e)) => Err(e.clone()),
+                    None => self.score(c, c.site.hoop_radius, source),
+                }
+            })
+            .collect()
+    }
+
+    /// The pinch's parameters at yaw `psi` (rad) on a wall of mid-surface hoop radius `hoop_radius` (m).
+    fn params(&self, psi: f64, hoop_radius: f64) -> PinchParams {
+        PinchParams {
             hoop_radius,
             wall_thickness: self.target.nozzle.wall_thickness,
             force: self.force,
-            psi: c.psi,
+            psi,
             finger: self.finger.clone(),
             wall_material: self.target.nozzle.material,
-        };
-        let report = |lambda_min, eigenvalues, class, softest_mode_hz, model| StabilityReport {
-            lambda_min,
-            eigenvalues,
-            class,
-            softest_mode_hz,
-            model,
+        }
+    }
+
+    /// The contacts' half of a pad pinch's spectrum ([`pinch_grasp`]'s contacts, which do not depend on the site).
+    fn pad_pencil(&self, p: &PinchParams) -> Result<ContactPencil, ScoreError> {
+        ContactPencil::new(&pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?)
+    }
+
+    /// A pad pinch at `site` scored from its contacts' `pencil`: the line-contact limit's λ alone (the full
+    /// analysis's softest mode and per-contact report are not reported here).
+    fn score_pads(
+        &self,
+        pencil: &ContactPencil,
+        site: &WallSite,
+        hoop_radius: f64,
+        source: HoopSource,
+    ) -> Result<StabilityReport, ScoreError> {
+        let body = pinch_body(&self.target.mass, site);
+        let s = pencil.spectrum(&body, &Vector3::zeros(), &ScoreOptions::default())?;
+        let l = s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect();
+        let hz = (s.class == StabilityClass::Stable).then(|| s.lambda_min.sqrt() / std::f64::consts::TAU);
+        Ok(StabilityReport {
+            lambda_min: s.lambda_min,
+            eigenvalues: l,
+            class: s.class,
+            softest_mode_hz: hz,
+            model: "planar line-contact limit",
             hoop_radius_m: hoop_radius,
             hoop_radius_source: source,
-        };
+        })
+    }
+
+    /// The candidate scored with the wall's mid-surface hoop radius `hoop_radius` (m).
+    fn score(&self, c: &Candidate, hoop_radius: f64, source: HoopSource) -> Result<StabilityReport, ScoreError> {
+        let p = self.params(c.psi, hoop_radius);
         if self.planar {
-            // The λ alone (the full analysis's softest mode and per-contact report are not reported here).
-            let grasp = pinch_grasp(&self.target.mass, &c.site, &p)?;
-            let s = spectrum(&grasp, &ScoreOptions::default())?;
-            let l = s.eigenvalues.iter().map(|l| l.is_finite().then_some(*l)).collect();
-            let hz = (s.class == StabilityClass::Stable).then(|| s.lambda_min.sqrt() / std::f64::consts::TAU);
-            Ok(report(s.lambda_min, l, s.class, hz, "planar line-contact limit"))
-        } else {
-            let site = crate::models::WallSite { hoop_radius, ..c.site };
-            let l = self.scorer.at(&site)?.eigenvalues(&p)?;
-            let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
-            let hz = (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU);
-            Ok(report(l[0], l.iter().map(|x| Some(*x)).collect(), class, hz, "Hertz point contact (spherical tip)"))
+            return self.score_pads(&self.pad_pencil(&p)?, &c.site, hoop_radius, source);
         }
+        let site = WallSite { hoop_radius, ..c.site };
+        let l = self.scorer.at(&site)?.eigenvalues(&p)?;
+        let class = crate::score::ism::classify(&l, ScoreOptions::default().marginal_tolerance)?;
+        Ok(StabilityReport {
+            lambda_min: l[0],
+            eigenvalues: l.iter().map(|x| Some(*x)).collect(),
+            class,
+            softest_mode_hz: (l[0] > 0.0).then(|| l[0].sqrt() / std::f64::consts::TAU),
+            model: "Hertz point contact (spherical tip)",
+            hoop_radius_m: hoop_radius,
+            hoop_radius_source: source,
+        })
     }
 }
 
@@ -724,8 +780,7 @@ impl Run<'_> {
     /// pads): only stable ones go on; a marginal one (λ_min within the tolerance of 0) has a direction with no
     /// restoring stiffness.
     fn stability(&mut self, scoring: &Scoring, cands: &[Candidate]) -> Result<Vec<Scored>, PlanError> {
-        let all: Vec<Result<StabilityReport, ScoreError>> =
-            cands.par_iter().map(|c| scoring.score(c, c.site.hoop_radius, HoopSource::Wall)).collect();
+        let all = scoring.score_all(cands);
         let c = &mut self.counts;
         c.unscorable = all.iter().filter(|s| s.is_err()).count();
         c.marginal = all.iter().filter(|s| s.as_ref().is_ok_and(|s| s.class == StabilityClass::Marginal)).count();

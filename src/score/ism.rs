@@ -390,7 +390,7 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
     let nonconservative = rel(circulatory.norm());
     let imbalance_asymmetry = rel((k_o - k_o.transpose() - circulatory).norm());
 
-    let (k_s, m_com) = pencil_about_com(grasp, &stiff);
+    let (k_s, m_com) = pencil_about_com(&grasp.body, &grasp.gravity, &stiff);
     let rigid = rigid_directions(&stiff);
     let (q, n_rigid) = constraint_complement(&rigid);
     let kq = q.transpose() * DMatrix::from_column_slice(6, 6, k_s.as_slice()) * &q;
@@ -456,13 +456,17 @@ pub fn evaluate(grasp: &Grasp, opts: &ScoreOptions) -> Result<Stability, ScoreEr
 }
 
 /// sym(K) (gravity and contacts) and M about the COM: the eigenproblem is solved there whatever the reference point.
-fn pencil_about_com(grasp: &Grasp, stiff: &[ContactStiffness]) -> (Matrix6<f64>, Matrix6<f64>) {
-    let com = grasp.body.com;
-    let mut k_com = gravity_stiffness(&grasp.body, &grasp.gravity, &com);
+fn pencil_about_com(
+    body: &MassProperties,
+    gravity: &Vector3<f64>,
+    stiff: &[ContactStiffness],
+) -> (Matrix6<f64>, Matrix6<f64>) {
+    let com = body.com;
+    let mut k_com = gravity_stiffness(body, gravity, &com);
     for s in stiff {
         add_contact(&mut k_com, s, &com);
     }
-    ((k_com + k_com.transpose()) * 0.5, grasp.body.spatial_matrix(&com))
+    ((k_com + k_com.transpose()) * 0.5, body.spatial_matrix(&com))
 }
 
 /// Rigid rotation directions (planar pads) as twists: they become constraints, and the eigenproblem is restricted
@@ -477,61 +481,103 @@ fn rigid_directions(stiff: &[ContactStiffness]) -> Vec<Vector6<f64>> {
 /// eigenvalue lies above the whole spectrum (twice a Gershgorin bound) and is then dropped. Same λ as
 /// [`evaluate`] to rounding; the planner scores every candidate with it.
 pub fn spectrum(grasp: &Grasp, opts: &ScoreOptions) -> Result<Spectrum, ScoreError> {
-    let Assembly { contacts: stiff, .. } = assemble(grasp)?;
-    let (k_s, m_com) = pencil_about_com(grasp, &stiff);
-    // Free directions: the three translations and the rotations off the rigid directions' span (the rule of
-    // `constraint_complement`, on the rotational 3×3 block where all of D Dᵀ lives).
-    let mut ddt = Matrix3::zeros();
-    for d in rigid_directions(&stiff) {
-        let w = Vector3::new(d[3], d[4], d[5]);
-        ddt += w * w.transpose();
+    if grasp.contacts.is_empty() {
+        return Err(ScoreError::NoContacts);
     }
-    let mut q = Matrix6::<f64>::zeros();
-    for i in 0..3 {
-        q[(i, i)] = 1.0;
-    }
-    let mut free = 3;
-    if ddt == Matrix3::zeros() {
-        for i in 3..6 {
+    grasp.body.validate().map_err(|e| ScoreError::Mass(e.0))?;
+    ContactPencil::new(&grasp.contacts)?.spectrum(&grasp.body, &grasp.gravity, opts)
+}
+
+/// The contacts' half of [`spectrum`]: their stiffness and the complement of their rigid directions, which do not
+/// depend on the body. Scoring one set of contacts against many bodies (one pinch geometry at many wall sites,
+/// each placing the target differently in the pinch frame) computes it once.
+#[derive(Debug, Clone)]
+pub struct ContactPencil {
+    stiff: Vec<ContactStiffness>,
+    /// Columns: the free directions (the three translations, then the rotations off the rigid directions' span),
+    /// padded to 6 with zero columns.
+    q: Matrix6<f64>,
+    free: usize,
+}
+
+impl ContactPencil {
+    /// From the contacts (validated as [`evaluate`] does).
+    pub fn new(contacts: &[Contact]) -> Result<Self, ScoreError> {
+        if contacts.is_empty() {
+            return Err(ScoreError::NoContacts);
+        }
+        let mut stiff = Vec::with_capacity(contacts.len());
+        for (i, c) in contacts.iter().enumerate() {
+            validate_contact(i, c)?;
+            stiff.push(c.stiffness(i)?);
+        }
+        // Free directions by the rule of `constraint_complement`, on the rotational 3×3 block where all of D Dᵀ
+        // lives.
+        let mut ddt = Matrix3::zeros();
+        for d in rigid_directions(&stiff) {
+            let w = Vector3::new(d[3], d[4], d[5]);
+            ddt += w * w.transpose();
+        }
+        let mut q = Matrix6::<f64>::zeros();
+        for i in 0..3 {
             q[(i, i)] = 1.0;
         }
-        free = 6;
-    } else {
-        let se = SymmetricEigen::new(ddt);
-        let top = se.eigenvalues.iter().fold(0.0f64, |m, x| m.max(*x));
-        for i in 0..3 {
-            if se.eigenvalues[i] <= 1e-9 * top {
-                let v = se.eigenvectors.column(i);
-                for r in 0..3 {
-                    q[(3 + r, free)] = v[r];
+        let mut free = 3;
+        if ddt == Matrix3::zeros() {
+            for i in 3..6 {
+                q[(i, i)] = 1.0;
+            }
+            free = 6;
+        } else {
+            let se = SymmetricEigen::new(ddt);
+            let top = se.eigenvalues.iter().fold(0.0f64, |m, x| m.max(*x));
+            for i in 0..3 {
+                if se.eigenvalues[i] <= 1e-9 * top {
+                    let v = se.eigenvectors.column(i);
+                    for r in 0..3 {
+                        q[(3 + r, free)] = v[r];
+                    }
+                    free += 1;
                 }
-                free += 1;
             }
         }
+        Ok(Self { stiff, q, free })
     }
-    let n_rigid = 6 - free;
-    let kq = q.transpose() * k_s * q;
-    let mut mq = q.transpose() * m_com * q;
-    for i in free..6 {
-        mq[(i, i)] = 1.0;
+
+    /// [`spectrum`] of these contacts holding `body` (valid: [`MassProperties::validate`], which is not repeated
+    /// here) under `gravity`.
+    pub fn spectrum(
+        &self,
+        body: &MassProperties,
+        gravity: &Vector3<f64>,
+        opts: &ScoreOptions,
+    ) -> Result<Spectrum, ScoreError> {
+        let (q, free) = (&self.q, self.free);
+        let (k_s, m_com) = pencil_about_com(body, gravity, &self.stiff);
+        let n_rigid = 6 - free;
+        let kq = q.transpose() * k_s * q;
+        let mut mq = q.transpose() * m_com * q;
+        for i in free..6 {
+            mq[(i, i)] = 1.0;
+        }
+        let l_inv = mq
+            .cholesky()
+            .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?
+            .l()
+            .try_inverse()
+            .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
+        let a = l_inv * kq * l_inv.transpose();
+        let mut a = (a + a.transpose()) * 0.5;
+        let bound = (0..free).map(|i| (0..free).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0f64, f64::max);
+        for i in free..6 {
+            a[(i, i)] = 2.0 * bound + 1.0;
+        }
+        let all = eig::sym6_eigenvalues(&a.data.0)?;
+        let mut eigenvalues: Vec<f64> = all[..free].to_vec();
+        eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
+        let class = classify(&eigenvalues, opts.marginal_tolerance)?;
+        Ok(Spectrum { lambda_min: eigenvalues[0], eigenvalues, class })
     }
-    let l_inv = mq
-        .cholesky()
-        .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?
-        .l()
-        .try_inverse()
-        .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
-    let a = l_inv * kq * l_inv.transpose();
-    let mut a = (a + a.transpose()) * 0.5;
-    let bound = (0..free).map(|i| (0..free).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0f64, f64::max);
-    for i in free..6 {
-        a[(i, i)] = 2.0 * bound + 1.0;
-    }
-    let all = eig::sym6_eigenvalues(&a.data.0)?;
-    let mut eigenvalues: Vec<f64> = all[..free].to_vec();
-    eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
-    let class = classify(&eigenvalues, opts.marginal_tolerance)?;
-    Ok(Spectrum { lambda_min: eigenvalues[0], eigenvalues, class })
 }
 
 /// A grasp's λ and class ([`spectrum`]).

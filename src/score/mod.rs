@@ -15,5 +15,5 @@ pub mod pull;
 pub use compliance::{Compliance, ComplianceSource, Material, StiffnessOverride};
 pub use contact::{Contact, ContactModel, ContactStiffness};
 pub use error::{ContactError, ScoreError};
-pub use ism::{Grasp, MassProperties, Metric, ScoreOptions, Stability, StabilityClass, evaluate};
-pub use pinch::{FingerShape, Fingertip, PinchParams, PinchScorer, WallSite, evaluate_pinch, pinch_grasp};
+pub use ism::{ContactPencil, Grasp, MassProperties, Metric, ScoreOptions, Stability, StabilityClass, evaluate};
+pub use pinch::{FingerShape, Fingertip, PinchParams, PinchScorer, WallSite, evaluate_pinch, pinch_body, pinch_grasp};

@@ -161,10 +161,16 @@ pub fn pinch_contacts(
 /// The pinch as a grasp in the *pinch frame* of ism.md §6: origin at the mid-wall point, x circumferential,
 /// y along the generator toward the exit, z radially outward; the body is `body` (target frame) moved there.
 pub fn pinch_grasp(body: &MassProperties, site: &WallSite, p: &PinchParams) -> Result<Grasp, ScoreError> {
-    let r = pinch_rotation(site);
-    let body = body.transformed(&r, &(-(r * site.point)));
+    let body = pinch_body(body, site);
     let contacts = pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), p)?;
     Ok(Grasp { contacts: contacts.to_vec(), body, reference_point: Vector3::zeros(), gravity: Vector3::zeros() })
+}
+
+/// `body` (target frame) in the pinch frame of `site`: what [`pinch_grasp`] holds. The pinch's contacts there depend
+/// on [`PinchParams`] alone, so one [`super::ism::ContactPencil`] of them scores every site.
+pub fn pinch_body(body: &MassProperties, site: &WallSite) -> MassProperties {
+    let r = pinch_rotation(site);
+    body.transformed(&r, &(-(r * site.point)))
 }
 
 /// Full stability analysis of a pinch (in the pinch frame).
@@ -521,5 +527,27 @@ mod tests {
             stable[chol as usize] += 1;
         }
         assert!(stable[0] > 0 && stable[1] > 0, "both kinds of pinch: {stable:?}");
+    }
+
+    #[test]
+    fn one_contact_pencil_scores_every_site_as_the_whole_spectrum_does() {
+        // Pads and spheres: the pinch's contacts do not depend on the site, so their pencil, built once, gives
+        // each site exactly the λ of the grasp built there.
+        let g = crate::gripper::Gripper::load("robotiq-2f85").unwrap();
+        let al = models::material("aluminium").unwrap();
+        let t = models::target("star24c").unwrap();
+        let opts = ScoreOptions::default();
+        for finger in [g.fingertip(), params(0.01, 0.04, 0.002, 180.0, 0.0, al).finger] {
+            let p = PinchParams { finger, ..params(0.01, 0.15, 0.002, 120.0, 0.3, al) };
+            let pencil =
+                ism::ContactPencil::new(&pinch_contacts(&Vector3::zeros(), &Vector3::x(), &Vector3::z(), &p).unwrap())
+                    .unwrap();
+            for i in 0..12 {
+                let site = t.wall_site(0.005 + 0.002 * i as f64, 0.52 * i as f64);
+                let whole = ism::spectrum(&pinch_grasp(&t.mass, &site, &p).unwrap(), &opts).unwrap();
+                let shared = pencil.spectrum(&pinch_body(&t.mass, &site), &Vector3::zeros(), &opts).unwrap();
+                assert_eq!(whole, shared);
+            }
+        }
     }
 }
