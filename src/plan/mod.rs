@@ -581,15 +581,25 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let mut alive = run.reachability(&cands, stable)?;
     run.timing.score = ms(t);
     let t = Instant::now();
-    let t_seen = Instant::now();
-    let seen = Seen::new(cloud, &rim, &target);
+    // Three independent pieces of work on the cloud and the candidates, side by side: what the cloud sees of the
+    // wall (for the ranking and the curvature cross-check), the clusters, and the obstacles.
+    let features = run.features(&cands, &alive);
+    let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
+    let (g, collision) = (&cfg.gripper, cfg.collision);
+    let (seen, (labels, obstacles)) = rayon::join(
+        || Seen::new(cloud, &rim, &target),
+        || rayon::join(|| select::cluster(&features, k), || Obstacles::new(cloud, &rim, &target, g, &cands, collision)),
+    );
+    let prepared_ms = ms(t);
+    let t = Instant::now();
     run.rank(&cands, &mut alive, &seen);
-    let seen_ms = ms(t_seen);
-    let chosen = run.select(cloud, &target, &cands, &mut alive, pulling.as_ref())?;
-    run.timing.select = ms(t) - seen_ms;
+    let rank_ms = ms(t);
+    let t = Instant::now();
+    let chosen = run.select(&target, &cands, &mut alive, &labels, &obstacles, pulling.as_ref())?;
+    run.timing.select = prepared_ms + ms(t);
     let t = Instant::now();
     let grasps = run.report(&cands, &alive, &chosen, &seen, &scoring, pulling.as_ref());
-    run.timing.geometry = ms(t) + seen_ms;
+    run.timing.geometry = ms(t) + rank_ms;
     run.counts.grasps = grasps.len();
     run.timing.total = ms(t_all);
     let Run { counts, warnings, timing, .. } = run;
@@ -906,35 +916,35 @@ impl Run<'_> {
         }
     }
 
-    /// Clusters, then each cluster best first until a collision-free grasp: (index into `alive`, cluster), best
-    /// first, at most `top`. Scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the
+    /// What clustering sees of each candidate in `alive` (in its order): where it grasps the rim and its approach
+    /// in the rim's frame.
+    fn features(&self, cands: &[Candidate], alive: &[Scored]) -> Vec<Feature> {
+        let to_rim = rim_frame(self.rim).rotation.inverse();
+        alive
+            .iter()
+            .map(|s| Feature {
+                azimuth: cands[s.index].azimuth,
+                approach: to_rim * (cands[s.index].tcp.rotation * Vector3::z()),
+            })
+            .collect()
+    }
+
+    /// Each cluster (`labels`: one per member of `alive`) best first until a collision-free grasp against
+    /// `obstacles`: (index into `alive`, cluster), best first, at most `top`. Scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the
     /// smaller |ψ| (the paper's nominal ψ = 0), then contacts the camera sees (the data backs the model there),
     /// then the candidate order.
     fn select(
         &mut self,
-        cloud: &PointCloud,
         target: &Target,
         cands: &[Candidate],
         alive: &mut [Scored],
+        labels: &[usize],
+        obstacles: &Obstacles,
         pulling: Option<&Pulling>,
     ) -> Result<Vec<(usize, usize)>, PlanError> {
-        let frame = rim_frame(self.rim);
-        let features: Vec<Feature> = alive
-            .iter()
-            .map(|s| Feature {
-                azimuth: cands[s.index].azimuth,
-                approach: frame.rotation.inverse() * (cands[s.index].tcp.rotation * Vector3::z()),
-            })
-            .collect();
         let (g, wall) = (&self.cfg.gripper, target.nozzle.wall_thickness);
-        // Clustering and the obstacles (the cloud's cut and the nozzle mesh's BVH) are independent: one per core.
-        let k = select::cluster_count(self.rim.arc_coverage_deg, alive.len());
-        let (labels, obstacles) = rayon::join(
-            || select::cluster(&features, k),
-            || Obstacles::new(cloud, self.rim, target, g, cands, self.cfg.collision),
-        );
         self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
-        let order = self.cluster_order(pulling, cands, alive, &labels);
+        let order = self.cluster_order(pulling, cands, alive, labels);
         let mut chosen = Vec::new();
         for members in order {
             let cl = labels[members[0]];

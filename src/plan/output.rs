@@ -240,7 +240,7 @@ pub struct Timing {
     pub read: f64,
     /// The prefilter ([`Prefilter`]) and counting the valid points.
     pub filter: f64,
-    /// Local geometry (the curvature cross-check at the reported contacts).
+    /// Local geometry: which contacts the cloud sees, and the curvature cross-check at the reported ones.
     pub geometry: f64,
     /// Rim segmentation.
     pub segment: f64,
@@ -248,7 +248,8 @@ pub struct Timing {
     pub candidates: f64,
     /// Stability and reachability.
     pub score: f64,
-    /// Clustering, collision and ranking.
+    /// Clustering, collision and ranking; with them, as it runs beside them, building what the cloud sees of
+    /// the wall near the rim (the support of `geometry`'s tests).
     pub select: f64,
     /// All of the above.
     pub total: f64,
