@@ -331,22 +331,30 @@ impl Robot {
             any_wrist = true;
             let c5 = c5.clamp(-1.0, 1.0);
             let q5a = c5.acos();
+            // sin(±q5a) = ±√(1 − c5²): one square root instead of a sine per wrist.
+            let s5a = (1.0 - c5 * c5).max(0.0).sqrt();
             // A1⁻¹ T, shared by both wrists of this shoulder.
             let a1t = inv_rigid(&dh_sc(s1, c1, d1, 0.0, UP)) * t;
             for wr in 0..2u8 {
-                let q5 = if wr == 0 { q5a } else { -q5a };
-                let s5 = q5.sin();
+                let (q5, s5) = if wr == 0 { (q5a, s5a) } else { (-q5a, -s5a) };
                 let wrist_singular = s5.abs() < 1e-10;
                 if wrist_singular && wr == 1 {
                     continue;
                 }
-                let q6 = if wrist_singular {
-                    hint[5]
-                } else {
-                    ((-r(0, 1) * s1 + r(1, 1) * c1) / s5).atan2((r(0, 0) * s1 - r(1, 0) * c1) / s5)
+                // q6 = atan2(y, x); its sine and cosine are y/h and x/h (h = hypot(x, y)), not two more calls.
+                let (q6, s6, c6) = {
+                    let (y, x) = ((-r(0, 1) * s1 + r(1, 1) * c1) / s5, (r(0, 0) * s1 - r(1, 0) * c1) / s5);
+                    let h = x.hypot(y);
+                    if wrist_singular {
+                        let (s6, c6) = hint[5].sin_cos();
+                        (hint[5], s6, c6)
+                    } else if h == 0.0 {
+                        (0.0, 0.0, 1.0)
+                    } else {
+                        (y.atan2(x), y / h, x / h)
+                    }
                 };
                 // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4: only the entries used below.
-                let (s6, c6) = q6.sin_cos();
                 let t46 = inv_rigid(&(dh_sc(s5, c5, d5, 0.0, DOWN) * dh_sc(s6, c6, d6, 0.0, FLAT)));
                 let t14 = |i: usize, j: usize| (0..4).map(|k| a1t[(i, k)] * t46[(k, j)]).sum::<f64>();
                 // P13: origin of frame 3 in frame 1 (frame 4's origin minus d4 along its y axis).
@@ -362,13 +370,14 @@ impl Robot {
                 let c3 = c3.clamp(-1.0, 1.0);
                 let elbow_singular = 1.0 - c3.abs() < SING_TOL;
                 let q3a = c3.acos();
+                // Shared by both elbows: sin(±q3a) = ±√(1 − c3²), and asin is odd.
+                let bearing = -p13y.atan2(-p13x);
+                let lean = (a3 * (1.0 - c3 * c3).max(0.0).sqrt() / l2.sqrt()).clamp(-1.0, 1.0).asin();
                 for el in 0..2u8 {
                     if elbow_singular && el == 1 {
                         continue;
                     }
-                    let q3 = if el == 0 { q3a } else { -q3a };
-                    let l = l2.sqrt();
-                    let q2 = -p13y.atan2(-p13x) + (a3 * q3.sin() / l).clamp(-1.0, 1.0).asin();
+                    let (q3, q2) = if el == 0 { (q3a, bearing + lean) } else { (-q3a, bearing - lean) };
                     // Joints 2–4 are parallel: R14 = Rz(θ2 + θ3 + θ4) in frame 1.
                     let q4 = q234 - q2 - q3;
                     let raw = [q1, q2, q3, q4, q5, q6];
