@@ -65,8 +65,8 @@ pub fn cluster(features: &[Feature], k: usize) -> Vec<usize> {
 }
 
 /// Rows (of `x`: cos, sin of the azimuth first) to start k-means from: the k quantiles of the seen arc, walked in
-/// azimuth from just after its largest gap, so that each cluster starts on its own stretch of rim. The arc, not a
-/// random draw (k-means++ needed four runs to be as good, at four times the cost), sets where clusters begin.
+/// azimuth from just after its largest gap, so that each cluster starts on its own stretch of rim: one
+/// deterministic run where k-means++'s random draws were run four times and the best kept.
 fn arc_seeds(x: &Array2<f64>, k: usize) -> Vec<usize> {
     let az: Vec<f64> = x.rows().into_iter().map(|r| r[1].atan2(r[0])).collect();
     let mut order: Vec<usize> = (0..az.len()).collect();

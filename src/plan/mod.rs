@@ -930,9 +930,9 @@ impl Run<'_> {
     }
 
     /// Each cluster (`labels`: one per member of `alive`) best first until a collision-free grasp against
-    /// `obstacles`: (index into `alive`, cluster), best first, at most `top`. Scores equal to 1e-6 (a spherical tip's K_o does not depend on ψ, claim 4) prefer the
-    /// smaller |ψ| (the paper's nominal ψ = 0), then contacts the camera sees (the data backs the model there),
-    /// then the candidate order.
+    /// `obstacles`: (index into `alive`, cluster), best first, at most `top`. Scores equal to 1e-6 (a spherical
+    /// tip's K_o does not depend on ψ, claim 4) prefer the smaller |ψ| (the paper's nominal ψ = 0), then contacts
+    /// the camera sees (the data backs the model there), then the candidate order.
     fn select(
         &mut self,
         target: &Target,

@@ -309,7 +309,8 @@ struct SphereStiffness {
     y_rx: [f64; 2],
 }
 
-/// The pinch's K_o ([`SphereStiffness`]) for spherical tips of radius `r_f`, in the pinch frame about the mid-wall point, in closed form.
+/// The pinch's K_o ([`SphereStiffness`]) for spherical tips of radius `r_f`, in the pinch frame about the mid-wall
+/// point, in closed form.
 /// At ψ = 0 every 2×2 block of Eq. 4 is diagonal: with q_a = k_f/(k_f + k_b), g = −k_f k_b/(k_f + k_b),
 /// q_b = k_b/(k_f + k_b): K_tt = diag(F g + k_t, k_t), K_tr = [[0, −F q_a], [F, 0]], K_rt = [[0, 0], [F q_b, 0]],
 /// K_rr = diag(F r_f, F/(k_f + k_b)), K_nn = k_n, K_ss = k_θ. An isotropic tip makes K_o independent of ψ.
