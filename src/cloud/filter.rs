@@ -36,15 +36,6 @@ pub fn crop_box(cloud: &mut PointCloud, lo: [f32; 3], hi: [f32; 3]) -> usize {
     cloud.retain_mask(&keep)
 }
 
-/// Running sums of one voxel.
-#[derive(Default, Clone, Copy)]
-struct VoxelSum {
-    position: [f64; 3],
-    normal: [f64; 3],
-    color: [u32; 3],
-    count: u32,
-}
-
 /// Replaces the points of each `size`-metre voxel by their centroid (normals averaged and renormalised, colours
 /// averaged). Output order follows the first point of each voxel, so the result is deterministic. A size that is
 /// not positive leaves the cloud as it is.
@@ -67,41 +58,57 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
         }
     };
     let key_of = |x: f32| (floor(x as f64 / size) + 0.0).to_bits();
+    // First each point's voxel (numbered by first appearance), then the sums in arrays of the final size: sums
+    // kept in one growing array of structs cost several times the hashing (fresh pages and copies at each growth).
     // A fast, fixed-seed hasher (the default SipHash dominated the cost on small clouds); the voxels' order is
     // their first point's, whatever the hasher.
-    let mut index: HashMap<(u64, u64, u64), usize, foldhash::fast::FixedState> =
+    let mut index: HashMap<(u64, u64, u64), u32, foldhash::fast::FixedState> =
         HashMap::with_capacity_and_hasher(before / 4, foldhash::fast::FixedState::default());
-    let mut sums: Vec<VoxelSum> = Vec::new();
-    for (i, p) in cloud.positions.iter().enumerate() {
-        if !is_finite(p) {
-            continue;
+    let slots: Vec<u32> = cloud
+        .positions
+        .iter()
+        .map(|p| {
+            if !is_finite(p) {
+                return u32::MAX;
+            }
+            let next = index.len() as u32;
+            *index.entry((key_of(p[0]), key_of(p[1]), key_of(p[2]))).or_insert(next)
+        })
+        .collect();
+    let voxels = index.len();
+    drop(index);
+    let mut count = vec![0u32; voxels];
+    let mut position = vec![[0.0f64; 3]; voxels];
+    for (&v, p) in slots.iter().zip(&cloud.positions) {
+        if v != u32::MAX {
+            count[v as usize] += 1;
+            position[v as usize].iter_mut().zip(p).for_each(|(a, b)| *a += *b as f64);
         }
-        let key = (key_of(p[0]), key_of(p[1]), key_of(p[2]));
-        let slot = *index.entry(key).or_insert_with(|| {
-            sums.push(VoxelSum::default());
-            sums.len() - 1
-        });
-        let s = &mut sums[slot];
-        s.position.iter_mut().zip(p).for_each(|(a, b)| *a += *b as f64);
-        if let Some(n) = &cloud.normals {
-            s.normal.iter_mut().zip(&n[i]).for_each(|(a, b)| *a += *b as f64);
-        }
-        if let Some(c) = &cloud.colors {
-            s.color.iter_mut().zip(&c[i]).for_each(|(a, b)| *a += *b as u32);
-        }
-        s.count += 1;
     }
-    let positions = sums.iter().map(|s| s.position.map(|x| (x / s.count as f64) as f32)).collect();
-    let normals = cloud.normals.as_ref().map(|_| {
-        sums.iter()
+    let normals = cloud.normals.as_ref().map(|n| {
+        let mut sum = vec![[0.0f64; 3]; voxels];
+        for (&v, n) in slots.iter().zip(n) {
+            if v != u32::MAX {
+                sum[v as usize].iter_mut().zip(n).for_each(|(a, b)| *a += *b as f64);
+            }
+        }
+        sum.iter()
             .map(|s| {
-                let l = s.normal.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-30);
-                s.normal.map(|x| (x / l) as f32)
+                let l = s.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-30);
+                s.map(|x| (x / l) as f32)
             })
             .collect()
     });
-    let colors = cloud.colors.as_ref().map(|_| sums.iter().map(|s| s.color.map(|x| (x / s.count) as u8)).collect());
-    cloud.positions = positions;
+    let colors = cloud.colors.as_ref().map(|c| {
+        let mut sum = vec![[0u32; 3]; voxels];
+        for (&v, c) in slots.iter().zip(c) {
+            if v != u32::MAX {
+                sum[v as usize].iter_mut().zip(c).for_each(|(a, b)| *a += *b as u32);
+            }
+        }
+        sum.iter().zip(&count).map(|(s, &k)| s.map(|x| (x / k) as u8)).collect()
+    });
+    cloud.positions = position.iter().zip(&count).map(|(s, &k)| s.map(|x| (x / k as f64) as f32)).collect();
     cloud.normals = normals;
     cloud.colors = colors;
     cloud.organized = None;
