@@ -566,7 +566,7 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     };
     timing.segment = ms(t);
     let counts = Counts { prefiltered: prefiltered.removed, ..Default::default() };
-    let mut run = Run { cfg, rim: &rim, counts, warnings: Vec::new(), timing };
+    let mut run = Run { cfg, rim: &rim, counts, warnings: Vec::new(), timing, pulled: Default::default() };
     run.warnings.extend(selection.warning(rim.confidence));
     // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
     let target = measured_target(&model, &rim, &mut run.warnings);
@@ -581,15 +581,28 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let mut alive = run.reachability(&cands, stable)?;
     run.timing.score = ms(t);
     let t = Instant::now();
-    // Three independent pieces of work on the cloud and the candidates, side by side: what the cloud sees of the
-    // wall (for the ranking and the curvature cross-check), the clusters, and the obstacles.
+    // Independent pieces of work on the cloud and the candidates, side by side: what the cloud sees of the wall
+    // (for the ranking and the curvature cross-check), the clusters, the obstacles, and an axisymmetric pull's
+    // resistance for each (ψ, insertion depth) pair (`Run::pull`).
     let features = run.features(&cands, &alive);
     let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
     let (g, collision) = (&cfg.gripper, cfg.collision);
-    let (seen, (labels, obstacles)) = rayon::join(
+    let (seen, (labels, (obstacles, pulled))) = rayon::join(
         || Seen::new(cloud, &rim, &target),
-        || rayon::join(|| select::cluster(&features, k), || Obstacles::new(cloud, &rim, &target, g, &cands, collision)),
+        || {
+            rayon::join(
+                || select::cluster(&features, k),
+                || {
+                    rayon::join(
+                        || Obstacles::new(cloud, &rim, &target, g, &cands, collision),
+                        || pulling.as_ref().map(|p| pull_pairs(p, &cands, &alive)).unwrap_or_default(),
+                    )
+                },
+            )
+        },
     );
+    run.counts.pull_computed += pulled.len();
+    run.pulled = pulled;
     let prepared_ms = ms(t);
     let t = Instant::now();
     run.rank(&cands, &mut alive, &seen);
@@ -642,7 +655,12 @@ struct Run<'a> {
     counts: Counts,
     warnings: Vec<String>,
     timing: Timing,
+    /// An axisymmetric pull's resistance per (ψ, insertion depth) pair ([`pair_key`]), once solved.
+    pulled: std::collections::HashMap<(i64, i64), PullResult>,
 }
+
+/// One pull solve's answer.
+type PullResult = Result<PullReport, crate::score::pull::PullError>;
 
 /// The stability score of a candidate: the target, gripper and force it is scored with.
 struct Scoring<'a> {
@@ -879,12 +897,15 @@ impl Run<'_> {
         let Some(p) = pulling else { return };
         let todo: Vec<usize> = members.iter().copied().filter(|&j| alive[j].terms.pull.is_none()).collect();
         // Pulled along the axis, the rim's symmetry makes one (ψ, depth) pair's problem the same at every azimuth
-        // (rotated): solve it once.
+        // (rotated): solved once (`pull_pairs`, before the clustering) and kept.
         let key = |j: usize| p.axisymmetric().then(|| pair_key(&cands[alive[j].index]));
         let mut first_of = std::collections::HashMap::new();
-        let solve: Vec<usize> =
-            todo.iter().copied().filter(|&j| key(j).is_none_or(|k| *first_of.entry(k).or_insert(j) == j)).collect();
-        let solved: std::collections::HashMap<usize, Result<PullReport, crate::score::pull::PullError>> = solve
+        let solve: Vec<usize> = todo
+            .iter()
+            .copied()
+            .filter(|&j| key(j).is_none_or(|k| !self.pulled.contains_key(&k) && *first_of.entry(k).or_insert(j) == j))
+            .collect();
+        let solved: std::collections::HashMap<usize, PullResult> = solve
             .par_iter()
             .map(|&j| {
                 let c = &cands[alive[j].index];
@@ -892,7 +913,11 @@ impl Run<'_> {
             })
             .collect();
         self.counts.pull_computed += solved.len();
-        let results: Vec<_> = todo.iter().map(|&j| (j, solved[&key(j).map_or(j, |k| first_of[&k])].clone())).collect();
+        for (&k, &j) in &first_of {
+            self.pulled.insert(k, solved[&j].clone());
+        }
+        let results: Vec<_> =
+            todo.iter().map(|&j| (j, key(j).map_or_else(|| solved[&j].clone(), |k| self.pulled[&k].clone()))).collect();
         for (j, r) in results {
             match r {
                 Ok(rep) => {
@@ -1157,6 +1182,25 @@ fn rank_key(cands: &[Candidate], alive: &[Scored], j: usize) -> (std::cmp::Rever
 fn shortlist(cands: &[Candidate], alive: &[Scored], members: &[usize]) -> Vec<usize> {
     let mut seen = std::collections::HashSet::new();
     members.iter().copied().filter(|&j| seen.insert(pair_key(&cands[alive[j].index]))).collect()
+}
+
+/// An axisymmetric pull's resistance for every (ψ, insertion depth) pair among the candidates in `alive`, each
+/// solved (in parallel) for the pair's first candidate; nothing when the pull is not axisymmetric.
+fn pull_pairs(p: &Pulling, cands: &[Candidate], alive: &[Scored]) -> std::collections::HashMap<(i64, i64), PullResult> {
+    if !p.axisymmetric() {
+        return Default::default();
+    }
+    let mut first = std::collections::HashMap::new();
+    for s in alive {
+        first.entry(pair_key(&cands[s.index])).or_insert(s.index);
+    }
+    first
+        .into_par_iter()
+        .map(|(k, i)| {
+            let c = &cands[i];
+            (k, p.report(&c.tcp, &c.contacts, c.insertion_depth))
+        })
+        .collect()
 }
 
 /// A candidate's (ψ, insertion depth) pair, as integers (µrad, 0.1 µm).
