@@ -314,6 +314,15 @@ impl Built {
     }
 }
 
+/// A massless collider with Coulomb friction `mu` (the pair's, not combined with the other side's) that touches
+/// only the colliders of group `other` (the wall only the fingers, the fingers only the wall).
+fn contact_surface(c: ColliderBuilder, mu: f64, own: Group, other: Group) -> ColliderBuilder {
+    c.density(0.0)
+        .friction(mu as f32)
+        .friction_combine_rule(CoefficientCombineRule::Min)
+        .collision_groups(InteractionGroups::new(own, other, InteractionTestMode::And))
+}
+
 fn build(scene: &PullScene, dt_s: f64) -> Result<Built, SimError> {
     if !(scene.grip_force_n > 0.0 && scene.mu >= 0.0 && scene.direction.norm() > 0.5) {
         return Err(SimError::Input("grip force, μ or pull direction out of range".into()));
@@ -322,14 +331,12 @@ fn build(scene: &PullScene, dt_s: f64) -> Result<Built, SimError> {
     let target = world.insert_body(target_body(&scene.mass)?);
     for piece in &scene.wall {
         let pts: Vec<_> = piece.iter().map(v).collect();
-        let c = ColliderBuilder::convex_hull(&pts)
-            .ok_or_else(|| SimError::Input("a wall piece has no convex hull".into()))?
-            .density(0.0)
-            .friction(scene.mu as f32)
-            .friction_combine_rule(CoefficientCombineRule::Min)
-            .restitution(0.0)
-            .collision_groups(InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And));
-        world.insert_collider(c, Some(target));
+        let hull = ColliderBuilder::convex_hull(&pts)
+            .ok_or_else(|| SimError::Input("a wall piece has no convex hull".into()))?;
+        world.insert_collider(
+            contact_surface(hull, scene.mu, Group::GROUP_1, Group::GROUP_2).restitution(0.0),
+            Some(target),
+        );
     }
     let wrist = world.insert_body(RigidBodyBuilder::kinematic_position_based());
     let mut fingers = Vec::new();
@@ -363,12 +370,7 @@ fn build(scene: &PullScene, dt_s: f64) -> Result<Built, SimError> {
             .gravity_scale(0.0)
             .can_sleep(false);
         let h = world.insert_body(body);
-        let c = collider
-            .density(0.0)
-            .friction(scene.mu as f32)
-            .friction_combine_rule(CoefficientCombineRule::Min)
-            .collision_groups(InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, InteractionTestMode::And));
-        world.insert_collider(c, Some(h));
+        world.insert_collider(contact_surface(collider, scene.mu, Group::GROUP_2, Group::GROUP_1), Some(h));
         let joint = PrismaticJointBuilder::new(v(&closing))
             .local_anchor1(v(&start))
             .local_anchor2(rapier3d::math::Vector::ZERO)

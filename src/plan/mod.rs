@@ -655,7 +655,7 @@ struct Run<'a> {
     counts: Counts,
     warnings: Vec<String>,
     timing: Timing,
-    /// An axisymmetric pull's resistance per (ψ, insertion depth) pair ([`pair_key`]), once solved.
+    /// An axisymmetric pull's resistance per (ψ, insertion depth) pair ([`pair_key`]), from [`pull_pairs`].
     pulled: std::collections::HashMap<(i64, i64), PullResult>,
 }
 
@@ -897,14 +897,11 @@ impl Run<'_> {
         let Some(p) = pulling else { return };
         let todo: Vec<usize> = members.iter().copied().filter(|&j| alive[j].terms.pull.is_none()).collect();
         // Pulled along the axis, the rim's symmetry makes one (ψ, depth) pair's problem the same at every azimuth
-        // (rotated): solved once (`pull_pairs`, before the clustering) and kept.
-        let key = |j: usize| p.axisymmetric().then(|| pair_key(&cands[alive[j].index]));
-        let mut first_of = std::collections::HashMap::new();
-        let solve: Vec<usize> = todo
-            .iter()
-            .copied()
-            .filter(|&j| key(j).is_none_or(|k| !self.pulled.contains_key(&k) && *first_of.entry(k).or_insert(j) == j))
-            .collect();
+        // (rotated): every pair among the candidates was solved once beside the clustering (`pull_pairs`).
+        let shared = |j: usize| {
+            p.axisymmetric().then(|| pair_key(&cands[alive[j].index])).and_then(|k| self.pulled.get(&k)).cloned()
+        };
+        let solve: Vec<usize> = todo.iter().copied().filter(|&j| shared(j).is_none()).collect();
         let solved: std::collections::HashMap<usize, PullResult> = solve
             .par_iter()
             .map(|&j| {
@@ -913,11 +910,7 @@ impl Run<'_> {
             })
             .collect();
         self.counts.pull_computed += solved.len();
-        for (&k, &j) in &first_of {
-            self.pulled.insert(k, solved[&j].clone());
-        }
-        let results: Vec<_> =
-            todo.iter().map(|&j| (j, key(j).map_or_else(|| solved[&j].clone(), |k| self.pulled[&k].clone()))).collect();
+        let results: Vec<_> = todo.iter().map(|&j| (j, shared(j).unwrap_or_else(|| solved[&j].clone()))).collect();
         for (j, r) in results {
             match r {
                 Ok(rep) => {
