@@ -456,7 +456,6 @@ pub fn sweep_plot(rows: &[SweepRow], path: &std::path::Path) -> Result<(), crate
 
 fn sweep_plot_or_reason(rows: &[SweepRow], path: &std::path::Path) -> Result<(), String> {
     use plotters::prelude::*;
-    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "font".to_string())?;
     let mut params: Vec<crate::sweep::Parameter> = Vec::new();
     for r in rows {
         if !params.contains(&r.parameter) {
@@ -468,11 +467,7 @@ fn sweep_plot_or_reason(rows: &[SweepRow], path: &std::path::Path) -> Result<(),
     }
     let cols = params.len().min(3);
     let nrows = params.len().div_ceil(cols);
-    let (w, h) = (420 * cols as u32, 340 * nrows as u32);
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+    plot_png(path, (420 * cols as u32, 340 * nrows as u32), |root| {
         let panels = root.split_evenly((nrows, cols));
         for (panel, p) in panels.iter().zip(&params) {
             let pts: Vec<(f64, f64, bool)> = rows
@@ -524,10 +519,8 @@ fn sweep_plot_or_reason(rows: &[SweepRow], path: &std::path::Path) -> Result<(),
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
-        root.present().map_err(|e| e.to_string())?;
-    }
-    let img = RgbImage::from_raw(w, h, buf).ok_or("plot buffer")?;
-    img.save(path).map_err(|e| format!("{}: {e}", path.display()))
+        Ok(())
+    })
 }
 
 /// The simulated pulls' slip signals against time, one colour per profile: the planar slip d of each finger
@@ -538,15 +531,10 @@ pub fn pull_plot(runs: &[crate::sim::ProfileRun], path: &std::path::Path) -> Res
 
 fn pull_plot_or_reason(runs: &[crate::sim::ProfileRun], path: &std::path::Path) -> Result<(), String> {
     use plotters::prelude::*;
-    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "font".to_string())?;
     let first = runs.first().ok_or("nothing to plot")?;
     let t1 = runs.iter().flat_map(|r| r.run.samples.last()).map(|s| s.t_s).fold(0.0f64, f64::max).max(1e-3);
     let colours = [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
-    let (w, h) = (900u32, 640u32);
-    let mut buf = vec![0u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+    plot_png(path, (900, 640), |root| {
         let panels = root.split_evenly((2, 1));
         let threshold = [first.run.options.slip_m * 1e3, first.run.options.pivot_rad.to_degrees()];
         for (k, panel) in panels.iter().enumerate() {
@@ -607,6 +595,25 @@ fn pull_plot_or_reason(runs: &[crate::sim::ProfileRun], path: &std::path::Path) 
                 .draw()
                 .map_err(|e| e.to_string())?;
         }
+        Ok(())
+    })
+}
+
+/// A `w`×`h` plot drawn by `draw` on a white canvas (the bundled font registered as "sans-serif"), saved as a PNG.
+fn plot_png(
+    path: &std::path::Path,
+    (w, h): (u32, u32),
+    draw: impl FnOnce(
+        &plotters::drawing::DrawingArea<plotters::backend::BitMapBackend, plotters::coord::Shift>,
+    ) -> Result<(), String>,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "font".to_string())?;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        draw(&root)?;
         root.present().map_err(|e| e.to_string())?;
     }
     let img = RgbImage::from_raw(w, h, buf).ok_or("plot buffer")?;
