@@ -140,7 +140,7 @@ impl RimTracker {
             Ok(p) => Some(RimHint::of(p)),
             // A rim without a grasp is still the rim (of the given target: a chosen one is not reported here).
             Err(PlanError::NoGrasp { rim, .. }) if cfg.target_choice == crate::plan::TargetChoice::Given => {
-                Some(RimHint { target: cfg.target.name.clone(), center: rim.center, radius: rim.radius })
+                Some(RimHint::of_rim(&cfg.target.name, rim))
             }
             Err(_) => None,
         };

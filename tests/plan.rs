@@ -254,7 +254,7 @@ fn a_moving_nozzle_is_tracked_and_a_lost_track_is_reacquired() {
     // A hint where there is no rim (half a metre off): the whole frame is searched, and the answer is the full one.
     let cloud = frame(0);
     let full = plan(&cloud, &cfg).unwrap();
-    let off = RimHint { target: "star24c".into(), center: [0.5, 0.3, 1.2], radius: full.rim.radius };
+    let off = RimHint { target: "star24c".into(), center: [0.5, 0.3, 1.2], ..RimHint::of(&full) };
     let p = plan_from(&cloud, &cfg, Some(&off)).unwrap();
     assert_eq!(p.rim_search, RimSearchKind::Reacquired);
     assert_eq!(p.rim, full.rim);

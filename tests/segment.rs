@@ -184,3 +184,42 @@ fn a_prefilter_boundary_is_not_a_depth_edge() {
     let step = segment::edge_points_seen_in(&all, &scene, None);
     assert!(step.len() > 100 && step.iter().all(|e| e.toward_far == [0, 1]), "{}", step.len());
 }
+
+#[test]
+fn the_annulus_spans_hold_every_pixel_near_the_circle_and_scan_as_the_whole_image_does() {
+    // A STAR-24C lab frame: a circle near its rim, 4 cm of reach. Every valid pixel whose point lies within the
+    // reach of the circle is in a span; the spans are disjoint and in image order; and the edge points of spans
+    // covering the whole image are the whole image's.
+    let t = models::target("star24c").unwrap();
+    let scene = synth::render(&crate::util::lab_scene(&t, 0.75, 0.5, 0.7, (848, 480), 3));
+    let cloud = scene.cloud();
+    let (w, h) = cloud.organized.unwrap();
+    let (centre, axis) = (scene.translation, scene.rotation.column(2).into_owned());
+    let (radius, reach) = (t.nozzle.exit_radius, 0.04);
+    let spans = segment::annulus_spans(&cloud, &centre, &axis, radius, reach).unwrap();
+    let mut inside = vec![false; w * h];
+    let mut last = (0, 0);
+    for &[v, u0, u1] in &spans {
+        assert!((v, u0) >= last && u0 < u1 && u1 <= w, "disjoint, in order: {:?} after {last:?}", (v, u0));
+        last = (v, u1);
+        inside[v * w + u0..v * w + u1].iter_mut().for_each(|x| *x = true);
+    }
+    let mut near = 0;
+    for (k, p) in cloud.positions.iter().enumerate() {
+        let q = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre;
+        if !q.iter().all(|x| x.is_finite()) {
+            continue;
+        }
+        let hgt = q.dot(&axis);
+        let d = ((q - axis * hgt).norm() - radius).hypot(hgt);
+        if d < reach {
+            near += 1;
+            assert!(inside[k], "pixel {k} at {d} m from the circle is outside the spans");
+        }
+    }
+    assert!(near > 3000, "{near} pixels near the circle");
+    let covered = inside.iter().filter(|x| **x).count();
+    assert!(covered < w * h / 3, "the spans are the annulus, not the frame: {covered} px");
+    let all: Vec<[usize; 3]> = (0..h).map(|v| [v, 0, w]).collect();
+    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &all), segment::edge_points(&cloud));
+}

@@ -204,6 +204,42 @@ fn real_open_containers_are_found_where_the_readme_puts_them() {
     }
 }
 
+#[test]
+fn tracking_on_real_scans_keeps_their_rims_and_finds_none_where_they_were_cut_out() {
+    use nozzle_grasp::plan::{RimHint, RimSearchKind, plan_from};
+    // Real RealSense depth images: each open container's rim, hinted with the full search's rim, is tracked (found
+    // in the region about the hinted circle, with that region as the support count's domain) and is the full
+    // search's rim. With the container cut out of the frame, the same hint finds no rim there, nor anywhere else.
+    let cases = [
+        ("6dof_graspnet/red_mug-depth.png", "cup", [0.034, -0.020, 0.465], 0.09),
+        ("6dof_graspnet/green_bowl-depth.png", "bowl", [0.020, -0.011, 0.485], 0.15),
+        ("6dof_graspnet/white_bowl-depth.png", "bowl", [0.054, 0.025, 0.522], 0.15),
+        ("6dof_graspnet/white_bowl_view2-depth.png", "bowl", [0.056, 0.002, 0.528], 0.15),
+    ];
+    for (file, t, c, cut) in cases {
+        let cloud = read_real(file).unwrap();
+        let cfg = cfg(&container(t));
+        let rim_of = |r: Result<nozzle_grasp::plan::Plan, PlanError>| match r {
+            Ok(p) => (p.rim, p.rim_search),
+            Err(PlanError::NoGrasp { rim, .. }) => (*rim, RimSearchKind::Tracked),
+            Err(e) => panic!("{file} as {t}: {e}"),
+        };
+        let (full, _) = rim_of(plan(&cloud, &cfg));
+        let hint = RimHint::of_rim(&cfg.target.name, &full);
+        let (tracked, kind) = rim_of(plan_from(&cloud, &cfg, Some(&hint)));
+        assert_eq!(kind, RimSearchKind::Tracked, "{file}");
+        // The same lip: its centre and outer edge. (Its inner radius may not be: on the white bowl one lip edge
+        // point more or less flips the wall from measured, 1.3 mm, to the model's 5 mm.)
+        let d = (0..3).map(|i| (tracked.center[i] - full.center[i]).powi(2)).sum::<f64>().sqrt();
+        let outer = (tracked.wall.outer_radius - full.wall.outer_radius).abs();
+        assert!(d < 1e-3 && outer < 1e-3, "{file}: tracked {d} m from the full rim, outer edge {outer} m");
+        assert!(tracked.confidence >= 0.5, "{file}");
+        let gone = mask(cloud, &[(c.map(|x| x as f32), cut)]);
+        let r = plan_from(&gone, &cfg, Some(&hint));
+        assert!(matches!(r, Err(PlanError::NoRim(_))), "{file} with the {t} cut out: {:?}", r.map(|p| p.rim));
+    }
+}
+
 /// Points within `r` of each centre made invalid: the scene without its open containers.
 fn mask(mut cloud: PointCloud, centres: &[([f32; 3], f32)]) -> PointCloud {
     for p in cloud.positions.iter_mut() {

@@ -341,31 +341,41 @@ pub struct RimHint {
     pub center: [f64; 3],
     /// Its inner radius (m).
     pub radius: f64,
+    /// Its axis (unit, out of the exit).
+    pub axis: [f64; 3],
 }
 
 impl RimHint {
     /// The hint a plan leaves for the next frame.
     pub fn of(plan: &Plan) -> Self {
-        Self { target: plan.target_selection.chosen.clone(), center: plan.rim.center, radius: plan.rim.radius }
+        Self::of_rim(&plan.target_selection.chosen, &plan.rim)
+    }
+
+    /// The hint of target `target`'s `rim`.
+    pub fn of_rim(target: &str, rim: &Rim) -> Self {
+        Self { target: target.to_string(), center: rim.center, radius: rim.radius, axis: rim.axis }
     }
 }
 
 /// The share of the hinted rim's radius, plus a fixed margin (m), that the tracked search's region reaches around
-/// the hinted centre: a rim may move this much between frames and still be tracked.
-const TRACK_REACH: (f64, f64) = (1.4, 0.03);
+/// the hinted rim circle: a rim's edge may move this much between frames (less the wall's width) and still be
+/// tracked.
+const TRACK_REACH: (f64, f64) = (0.15, 0.025);
 
-/// The tracked rim stage: the hinted target's rim searched for in the hinted rim's image region only (the same
-/// search and verification, on fewer edge points). `None` when the hint names no known target, the cloud has no
-/// image to cut, or no rim verifies there.
+/// The tracked rim stage: the hinted target's rim searched for in the image region about the hinted rim circle
+/// only ([`segment::RimSearch::along`]: the same search and verification, on the edge points of that region).
+/// `None` when the hint names no known target, the cloud has no image to cut, or no rim verifies there.
 fn track_target(
     cloud: &PointCloud,
     scene: &PointCloud,
+    valid: usize,
     cfg: &PlanConfig,
     hint: &RimHint,
 ) -> Option<(Target, Rim, TargetSelection)> {
     let t = std::iter::once(&cfg.target).chain(&cfg.known_targets).find(|t| t.name == hint.target)?;
     let reach = TRACK_REACH.0 * hint.radius + TRACK_REACH.1;
-    let search = segment::RimSearch::around(cloud, scene, hint.center, reach)?;
+    let (centre, axis) = (Vector3::from(hint.center), Vector3::from(hint.axis));
+    let search = segment::RimSearch::along(cloud, scene, (&centre, &axis, hint.radius), reach, valid)?;
     let found = search.find(&rim_prior(cfg, t), cfg.seed);
     let tried = vec![trial(t, &found)];
     Some((t.clone(), found.ok()?, TargetSelection { choice: cfg.target_choice, chosen: t.name.clone(), tried }))
@@ -390,12 +400,13 @@ fn trial(t: &Target, r: &Result<Rim, NoRim>) -> TargetTrial {
 fn choose_target(
     cloud: &PointCloud,
     scene: &PointCloud,
+    valid: usize,
     cfg: &PlanConfig,
 ) -> Result<(Target, Rim, TargetSelection), PlanError> {
     let prior = |t: &Target| rim_prior(cfg, t);
     let others: Vec<&Target> = cfg.known_targets.iter().filter(|t| t.name != cfg.target.name).collect();
     // One edge extraction for every prior tried, the edges judged in the unfiltered scene.
-    let search = segment::RimSearch::prefiltered(cloud, scene);
+    let search = segment::RimSearch::counted(cloud, scene, valid);
     let find_all =
         |ts: &[&Target]| -> Vec<Result<Rim, NoRim>> { ts.iter().map(|t| search.find(&prior(t), cfg.seed)).collect() };
     match cfg.target_choice {
@@ -542,7 +553,7 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
 }
 
 /// [`plan`], looking for the rim first around `hint` (the last frame's, in a stream): the hinted target's rim is
-/// searched for in the image region that can see it ([`segment::RimSearch::around`]) and, when it verifies there,
+/// searched for in the image region about its circle ([`segment::RimSearch::along`]) and, when it verifies there,
 /// used without a search of the whole frame (`rim_search: tracked`). When it does not, the whole frame is searched
 /// as [`plan`] does (`reacquired`). Everything after the rim is the same.
 pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -> Result<Plan, PlanError> {
@@ -554,7 +565,7 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let points_used = cloud.valid_count();
     timing.filter = ms(t);
     let t = Instant::now();
-    let tracked = hint.and_then(|h| track_target(cloud, scene, cfg, h));
+    let tracked = hint.and_then(|h| track_target(cloud, scene, points_used, cfg, h));
     let rim_search = match (hint, &tracked) {
         (None, _) => RimSearchKind::Full,
         (Some(_), Some(_)) => RimSearchKind::Tracked,
@@ -562,7 +573,7 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     };
     let (model, rim, selection) = match tracked {
         Some(found) => found,
-        None => choose_target(cloud, scene, cfg)?,
+        None => choose_target(cloud, scene, points_used, cfg)?,
     };
     timing.segment = ms(t);
     let counts = Counts { prefiltered: prefiltered.removed, ..Default::default() };

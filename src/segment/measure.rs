@@ -329,19 +329,18 @@ pub fn fit_contour(
     let z = centre.z.max(0.1);
     let d0 = 0.005f64.max(2.0 * sensor.sigma(z));
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
-    let mut pts = Vec::new();
     let eye = view.eye();
     let reach = (edge_radius + super::band(centre) + 0.05).hypot(d1);
-    for p in view.points_near(centre, reach) {
+    let pts = view.points_near(centre, reach, |p| {
         let q = p - centre;
         let depth = -q.dot(axis);
         if !(d0..=d1).contains(&depth) {
-            continue;
+            return None;
         }
         let radial = q + axis * depth;
         let rho = radial.norm();
         if !(rho > 0.5 * edge_radius && rho < edge_radius + super::band(&(centre + q))) {
-            continue;
+            return None;
         }
         // The inner wall is seen through the opening: the ray from the camera crosses the exit plane inside the
         // lip. (Deeper down a bell's outer wall comes within the lip's radius, seen from outside.)
@@ -351,13 +350,13 @@ pub fn fit_contour(
             let s = (centre - eye).dot(axis) / den;
             let x = eye + ray * s - centre;
             if s > 0.0 && s < 1.0 && (x - axis * x.dot(axis)).norm() > edge_radius {
-                continue;
+                return None;
             }
         }
         // Less the lip's oval at this azimuth: the contour is fitted as a circle's.
         let oval = lip.map_or(0.0, |f| f.oval_at(radial.dot(&bv).atan2(radial.dot(&bu))));
-        pts.push((depth, rho - oval, radial));
-    }
+        Some((depth, rho - oval, radial))
+    });
     let region_points = pts.len();
     if pts.len() < 30 {
         return None;
@@ -366,7 +365,13 @@ pub fn fit_contour(
     // half the turn: a circle's ρ₀ over an arc of an oval exit is biased by the oval there, and over an arc about a
     // centre off the axis (the circle through both edges of a thick wall) by the offset.
     // (The radial vectors are about the centre: their bins are those of points about the origin.)
-    let covers_half = super::covered_deg(&super::arc_bins(pts.iter().map(|p| &p.2), &Vector3::zeros(), axis)) >= 180.0;
+    // Each point's azimuth bin (about the origin: the bins of `arc_bins` about the centre), once.
+    let point_bins: Vec<usize> = pts.iter().map(|p| super::azimuth_bin(&p.2, &bu, &bv)).collect();
+    let mut all_bins = [false; 36];
+    for &b in &point_bins {
+        all_bins[b] = true;
+    }
+    let covers_half = super::covered_deg(&all_bins) >= 180.0;
     let floor = 3.0 * sensor.sigma(z);
     // Kept only where it is an oval and an offset, not another shape: each within 3 % of the radius.
     let plausible = |f: &ContourSolve| {
@@ -376,8 +381,10 @@ pub fn fit_contour(
     let rows: Vec<SVector<f64, 7>> = pts
         .iter()
         .map(|(d, _, r)| {
-            let th = r.dot(&bv).atan2(r.dot(&bu));
-            let (s1, c1) = th.sin_cos();
+            // cos θ and sin θ of the azimuth θ = atan2(r·v, r·u), without the angle.
+            let (x, y) = (r.dot(&bu), r.dot(&bv));
+            let h = x.hypot(y);
+            let (c1, s1) = if h > 0.0 { (x / h, y / h) } else { (1.0, 0.0) };
             let (s2, c2) = (2.0 * s1 * c1, c1 * c1 - s1 * s1);
             SVector::<f64, 7>::from([1.0, -d, d * d, c2, s2, c1, s1])
         })
@@ -392,8 +399,8 @@ pub fn fit_contour(
         return None;
     }
     let mut bins = [false; 36];
-    for ((_, _, r), _) in pts.iter().zip(&keep).filter(|(_, k)| **k) {
-        bins[super::azimuth_bin(r, &bu, &bv)] = true;
+    for (&b, _) in point_bins.iter().zip(&keep).filter(|(_, k)| **k) {
+        bins[b] = true;
     }
     let cov = ata.try_inverse()? * (rms * rms);
     let b = sol[1];

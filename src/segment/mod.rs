@@ -280,22 +280,40 @@ pub fn edge_points_in(cloud: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgeP
 /// same image): a point the filter kept is an edge point only where the scene has a depth edge, so the boundary of
 /// a depth range or a crop box, which is the filter's and not the scene's, gives none.
 pub fn edge_points_seen_in(cloud: &PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>) -> Vec<EdgePoint> {
+    let (w, h) = image_size(cloud);
+    let [u0, u1, v0, v1] = rect.unwrap_or([0, w, 0, h]);
+    let spans: Vec<[usize; 3]> = (v0..v1.max(v0)).map(|v| [v, u0, u1]).collect();
+    edge_points_in_spans(cloud, scene, &spans)
+}
+
+/// The size of the image [`organized`] gives the cloud (its own, or the intrinsics' for a re-projection).
+fn image_size(cloud: &PointCloud) -> (usize, usize) {
+    cloud.organized.unwrap_or_else(|| {
+        let i = cloud.intrinsics.unwrap_or_else(nominal_intrinsics);
+        (i.width.max(1), i.height.max(1))
+    })
+}
+
+/// [`edge_points_seen_in`] of the pixels in `spans` only: `[v, u0, u1]`, the pixels u0..u1 of row v, disjoint and
+/// in image order (as [`annulus_spans`] gives), so the points come in the order of a whole-image scan.
+pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[usize; 3]]) -> Vec<EdgePoint> {
     use rayon::prelude::*;
     let (kept, w, h) = organized(cloud);
     let (img, ws, hs) = organized(scene);
     if (ws, hs) != (w, h) || kept.len() != img.len() {
         // Not the same image: judge the cloud by itself.
-        return edge_points_seen_in(cloud, cloud, rect);
+        return edge_points_in_spans(cloud, cloud, spans);
     }
-    let [u0, u1, v0, v1] = rect.unwrap_or([0, w, 0, h]);
-    let (u0, u1, v0, v1) = (u0.max(2), u1.min(w.saturating_sub(2)), v0.max(2), v1.min(h.saturating_sub(2)));
     let jump = 0.03f32;
     // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
     let sigma_1m = Sensor::of(cloud).sigma(1.0) as f32;
     // Rows in parallel, collected in row order (the same list as a serial scan).
-    let row = |v: usize| {
+    let row = |&[v, u0, u1]: &[usize; 3]| {
         let mut out = Vec::new();
-        for u in u0..u1 {
+        if v < 2 || v + 2 >= h {
+            return out;
+        }
+        for u in u0.max(2)..u1.min(w.saturating_sub(2)) {
             let p = kept[v * w + u];
             if !is_finite(&p) {
                 continue;
@@ -348,7 +366,50 @@ pub fn edge_points_seen_in(cloud: &PointCloud, scene: &PointCloud, rect: Option<
         }
         out
     };
-    (v0..v1.max(v0)).into_par_iter().flat_map_iter(row).collect()
+    spans.par_iter().flat_map_iter(row).collect()
+}
+
+/// The pixel spans (`[v, u0, u1]`, as [`edge_points_in_spans`] takes) whose rays can see a point within `reach` (m)
+/// of the circle of `radius` about `centre` normal to `axis` (camera frame): the union of the view rectangles of
+/// spheres of that reach along the circle, sampled densely enough that they overlap. `None` where the cloud has no
+/// image to cut ([`PointCloud::view_rect`]) or a sphere reaches the camera's plane.
+pub fn annulus_spans(
+    cloud: &PointCloud,
+    centre: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    radius: f64,
+    reach: f64,
+) -> Option<Vec<[usize; 3]>> {
+    let (_, h) = cloud.organized?;
+    let (u, v) = tangent_basis(axis);
+    // Samples at most reach/2 apart: consecutive spheres overlap to 0.97 of the reach.
+    let n = ((std::f64::consts::TAU * radius / (0.5 * reach)).ceil() as usize).clamp(24, 720);
+    let mut rows: Vec<Vec<[usize; 2]>> = vec![Vec::new(); h];
+    for k in 0..n {
+        let a = k as f64 * std::f64::consts::TAU / n as f64;
+        let q = centre + (u * a.cos() + v * a.sin()) * radius;
+        let [u0, u1, v0, v1] = cloud.view_rect(&crate::cloud::sphere_view_box(q.into(), reach)?)?;
+        for row in &mut rows[v0..v1] {
+            row.push([u0, u1]);
+        }
+    }
+    let mut spans = Vec::new();
+    for (vi, row) in rows.iter_mut().enumerate() {
+        row.sort_unstable();
+        let mut cur: Option<[usize; 2]> = None;
+        for &[a, b] in row.iter() {
+            match &mut cur {
+                Some(c) if a <= c[1] => c[1] = c[1].max(b),
+                _ => {
+                    if let Some(c) = cur.replace([a, b]) {
+                        spans.push([vi, c[0], c[1]]);
+                    }
+                }
+            }
+        }
+        spans.extend(cur.map(|c| [vi, c[0], c[1]]));
+    }
+    Some(spans)
 }
 
 /// The 10° bin (0..36) of the azimuth of `d` in the rim plane spanned by `u` (0°) and `v` (90°): the bins of
@@ -380,6 +441,16 @@ pub(crate) fn circle_distance(p: &Vector3<f64>, c: &Vector3<f64>, n: &Vector3<f6
     let h = d.dot(n);
     let radial = (d - n * h).norm();
     ((radial - r).powi(2) + h * h).sqrt()
+}
+
+/// Whether a point (x, y, z, its squared band²) lies within its band of the circle ([`circle_distance`] < band,
+/// without a square root): d² = |p − c|² + r² − 2 r ρ with ρ the point's distance from the axis.
+fn near_circle(q: &[f64; 4], c: &Vector3<f64>, n: &Vector3<f64>, r: f64) -> bool {
+    let d = [q[0] - c.x, q[1] - c.y, q[2] - c.z];
+    let h = d[0] * n.x + d[1] * n.y + d[2] * n.z;
+    let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let lhs = dd + r * r - q[3];
+    lhs < 0.0 || lhs * lhs < 4.0 * r * r * (dd - h * h)
 }
 
 /// Inlier band of the circle fit at a point: a few mm, growing with depth as the D435 noise does.
@@ -416,12 +487,13 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // The best hypotheses so far, by count, distinct in centre (> r/4 apart) or radius (> 10 %).
     let mut best: Vec<(usize, Vector3<f64>, Vector3<f64>, f64)> = Vec::new();
-    let tree: kiddo::ImmutableKdTree<f64, 3> =
-        kiddo::ImmutableKdTree::new_from_slice(&pts.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>());
+    // Built only when the cheap draw below fails.
+    let tree: std::cell::OnceCell<kiddo::ImmutableKdTree<f64, 3>> = std::cell::OnceCell::new();
+    let reach2 = (2.0 * r_hi).powi(2);
     // Hypotheses are scored on at most PROBE_POINTS edge points spread evenly through the list (the refinement
-    // below uses them all): the count ratios between hypotheses are what matters.
+    // below uses them all): the count ratios between hypotheses are what matters. Each with its squared band.
     let stride = pts.len().div_ceil(PROBE_POINTS).max(1);
-    let probe: Vec<Vector3<f64>> = pts.iter().step_by(stride).copied().collect();
+    let probe: Vec<[f64; 4]> = pts.iter().step_by(stride).map(|p| [p.x, p.y, p.z, band(p).powi(2)]).collect();
     // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
     // RANSAC_MIN and at most RANSAC_MAX hypotheses.
     let mut needed = RANSAC_MAX;
@@ -430,17 +502,30 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
         it += 1;
         // Local sampling: the second and third points within a rim diameter of the first.
         let a = pts[rng.random_range(0..pts.len())];
-        let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&[a.x, a.y, a.z], (2.0 * r_hi).powi(2));
-        if near.len() < 3 {
-            continue;
-        }
-        let b = pts[near[rng.random_range(0..near.len())].item as usize];
-        let c = pts[near[rng.random_range(0..near.len())].item as usize];
+        // Each drawn uniformly among them: by rejection from all points (a few tries where the edges are mostly
+        // near each other, as on a rim), else from a k-d tree's list of them.
+        let draw = |rng: &mut ChaCha8Rng| {
+            (0..32).map(|_| pts[rng.random_range(0..pts.len())]).find(|q| (q - a).norm_squared() <= reach2)
+        };
+        let (b, c) = match (draw(&mut rng), draw(&mut rng)) {
+            (Some(b), Some(c)) => (b, c),
+            (b, c) => {
+                let tree = tree.get_or_init(|| {
+                    kiddo::ImmutableKdTree::new_from_slice(&pts.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>())
+                });
+                let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&[a.x, a.y, a.z], reach2);
+                if near.len() < 3 {
+                    continue;
+                }
+                let mut pick = || pts[near[rng.random_range(0..near.len())].item as usize];
+                (b.unwrap_or_else(&mut pick), c.unwrap_or_else(&mut pick))
+            }
+        };
         let Some((centre, n, r)) = circle3(&a, &b, &c) else { continue };
         if r < r_lo || r > r_hi || (b - a).norm() < 0.3 * r || (c - a).norm() < 0.3 * r || (c - b).norm() < 0.3 * r {
             continue;
         }
-        let count = probe.iter().filter(|p| circle_distance(p, &centre, &n, r) < band(p)).count();
+        let count = probe.iter().filter(|q| near_circle(q, &centre, &n, r)).count();
         if best.len() == HYPOTHESES_VERIFIED && count <= best[HYPOTHESES_VERIFIED - 1].0 {
             continue;
         }
@@ -551,6 +636,11 @@ pub fn search_view(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> SearchVie
 pub struct RimSearch<'a> {
     valid: usize,
     edges: Vec<EdgePoint>,
+    /// The image area (px) the edges were taken from, where that is not the whole image ([`Self::along`]): the
+    /// domain of the verification's a-contrario count.
+    domain_px: Option<f64>,
+    /// The circle searched about ([`Self::along`]): centre, radius (m).
+    about: Option<(Vector3<f64>, f64)>,
     sensor: Sensor,
     view: verify::View<'a>,
 }
@@ -558,29 +648,52 @@ pub struct RimSearch<'a> {
 impl<'a> RimSearch<'a> {
     /// Extracts the edge points of `cloud` (none when it has too few valid points to search).
     pub fn new(cloud: &'a PointCloud) -> Self {
-        Self::in_rect(cloud, cloud, None)
+        Self::in_rect(cloud, cloud, None, cloud.valid_count())
     }
 
     /// Like [`Self::new`] for a prefiltered `cloud`, with its edges judged in the unfiltered `scene`
     /// ([`edge_points_seen_in`]): the filter's own boundary is not a rim.
     pub fn prefiltered(cloud: &'a PointCloud, scene: &PointCloud) -> Self {
-        Self::in_rect(cloud, scene, None)
+        Self::counted(cloud, scene, cloud.valid_count())
+    }
+
+    /// [`Self::prefiltered`] of a `cloud` with `valid` valid points ([`PointCloud::valid_count`], which reads every
+    /// point: a caller that has it passes it).
+    pub(crate) fn counted(cloud: &'a PointCloud, scene: &PointCloud, valid: usize) -> Self {
+        Self::in_rect(cloud, scene, None, valid)
     }
 
     /// The edge points of the pixels in `rect` only ([`edge_points_seen_in`]).
-    fn in_rect(cloud: &'a PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>) -> Self {
-        let valid = cloud.valid_count();
+    fn in_rect(cloud: &'a PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>, valid: usize) -> Self {
         let edges = if valid < 200 { Vec::new() } else { edge_points_seen_in(cloud, scene, rect) };
-        Self { valid, edges, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
+        Self { valid, edges, domain_px: None, about: None, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
     }
 
-    /// Like [`Self::prefiltered`], with the edge points of the image region that can see a sphere about `centre`
-    /// of `radius` (m) only (tracking: the last frame's rim); `None` where the cloud has no image to cut
-    /// ([`PointCloud::view_rect`]) or the sphere reaches the camera's plane. `scene` is `cloud` when nothing was
-    /// filtered.
-    pub fn around(cloud: &'a PointCloud, scene: &PointCloud, centre: [f64; 3], radius: f64) -> Option<Self> {
-        let rect = cloud.view_rect(&crate::cloud::sphere_view_box(centre, radius)?)?;
-        Some(Self::in_rect(cloud, scene, Some(rect)))
+    /// Like [`Self::prefiltered`], with the edge points of the image region that can see a point within `reach`
+    /// (m) of the circle of `radius` about `centre` normal to `axis` only ([`annulus_spans`]; tracking: the last
+    /// frame's rim). The verification's support count then takes that region as its domain: the edge points in it,
+    /// against the share of it that the rim's band covers. `None` where the cloud has no image to cut or the
+    /// region reaches the camera's plane. `scene` is `cloud` when nothing was filtered; `valid` is the cloud's
+    /// [`PointCloud::valid_count`] (which reads every point: the caller that has it passes it).
+    pub fn along(
+        cloud: &'a PointCloud,
+        scene: &PointCloud,
+        circle: (&Vector3<f64>, &Vector3<f64>, f64),
+        reach: f64,
+        valid: usize,
+    ) -> Option<Self> {
+        let (centre, axis, radius) = circle;
+        let spans = annulus_spans(cloud, centre, axis, radius, reach)?;
+        let edges = if valid < 200 { Vec::new() } else { edge_points_in_spans(cloud, scene, &spans) };
+        let domain_px = spans.iter().map(|s| s[2].saturating_sub(s[1]) as f64).sum();
+        Some(Self {
+            valid,
+            edges,
+            domain_px: Some(domain_px),
+            about: Some((*centre, radius)),
+            sensor: Sensor::of(cloud),
+            view: verify::View::new(cloud),
+        })
     }
 
     /// The rim for `prior`, as [`find_rim`].
@@ -588,12 +701,14 @@ impl<'a> RimSearch<'a> {
         if self.valid < 200 {
             return Err(NoRim::TooFewPoints(self.valid));
         }
-        rim_for(&self.edges, &self.view, &self.sensor, prior, seed)
+        rim_for(&self.edges, self.domain_px, self.about, &self.view, &self.sensor, prior, seed)
     }
 }
 
 fn rim_for(
     edges: &[EdgePoint],
+    domain_px: Option<f64>,
+    about: Option<(Vector3<f64>, f64)>,
     view: &verify::View,
     sensor: &Sensor,
     prior: &RimPrior,
@@ -604,9 +719,17 @@ fn rim_for(
         tol_pct: prior.radius_tolerance * 100.0,
         candidates: edges.len(),
     };
-    let circles = find_circles(edges, prior, seed);
+    let mut circles = find_circles(edges, prior, seed);
     if circles.is_empty() {
         return Err(no_edge());
+    }
+    // Searching about a circle (tracking), the hypotheses nearest it are verified first: of a thick wall's two
+    // edges, or a rim and a nearby circle, the one that was the rim stays it.
+    if let Some((c, r)) = about {
+        circles.sort_by(|a, b| {
+            let off = |f: &CircleFit| (f.centre - c).norm() + (f.radius - r).abs();
+            off(a).total_cmp(&off(b))
+        });
     }
     let mut first_failure: Option<NoRim> = None;
     for fit in &circles {
@@ -616,7 +739,7 @@ fn rim_for(
             first_failure.get_or_insert(NoRim::ArcTooShort(arc));
             continue;
         }
-        match verify::verify(view, edges, fit, prior, sensor) {
+        match verify::verify_in(view, edges, domain_px, fit, prior, sensor) {
             Ok(rim) => return Ok(rim),
             Err(e) => {
                 // Keep the failure of the best-supported hypothesis.

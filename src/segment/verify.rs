@@ -25,6 +25,7 @@
 //! Free space and exterior apply only when at least 30 rays cross their region.
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::measure::{self, ContourFit};
@@ -193,26 +194,33 @@ impl<'a> View<'a> {
     pub(crate) fn eye(&self) -> Vector3<f64> {
         self.eye
     }
-    /// The valid points within `radius` of `centre` (a cheap f32 test before the conversion).
-    pub(crate) fn points_near(&self, centre: &Vector3<f64>, radius: f64) -> impl Iterator<Item = Vector3<f64>> + '_ {
+    /// `f` of each valid point within `radius` of `centre` (a cheap f32 test before the conversion), its `Some`s
+    /// in storage order; the image rows in parallel.
+    pub(crate) fn points_near<T: Send>(
+        &self,
+        centre: &Vector3<f64>,
+        radius: f64,
+        f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
+    ) -> Vec<T> {
         let c = [centre.x as f32, centre.y as f32, centre.z as f32];
         let r2 = (radius * radius) as f32;
         let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
-        rows.into_iter()
-            .flatten()
-            .filter(move |p| crate::cloud::dist2(p, &c) < r2)
-            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        rows.par_iter()
+            .flat_map_iter(|row| row.iter().filter(|p| crate::cloud::dist2(p, &c) < r2).filter_map(|p| f(to_f64(p))))
+            .collect()
     }
     /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
     /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
     /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
     /// conversion.
-    fn points_through_disk(
+    /// `f` of each such point, its `Some`s in storage order; the image rows in parallel.
+    fn points_through_disk<T: Send>(
         &self,
         centre: &Vector3<f64>,
         axis: &Vector3<f64>,
         radius: f64,
-    ) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
+    ) -> Vec<T> {
         let (u, v) = tangent_basis(axis);
         let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         let mut all = true;
@@ -233,18 +241,20 @@ impl<'a> View<'a> {
         let rows = self.cloud.rows_in_view(all.then_some(bb));
         let bb = bb.map(|x| x as f32);
         let e = self.eye.map(|x| x as f32);
-        rows.into_iter()
-            .flatten()
-            .filter(move |p| {
-                let z = p[2] - e.z;
-                if z.is_nan() || z <= 0.0 {
-                    return !all && is_finite(p);
-                }
-                let (x, y) = ((p[0] - e.x) / z, (p[1] - e.y) / z);
-                x >= bb[0] && x <= bb[2] && y >= bb[1] && y <= bb[3]
-            })
-            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        let through = |p: &&[f32; 3]| {
+            let z = p[2] - e.z;
+            if z.is_nan() || z <= 0.0 {
+                return !all && is_finite(p);
+            }
+            let (x, y) = ((p[0] - e.x) / z, (p[1] - e.y) / z);
+            x >= bb[0] && x <= bb[2] && y >= bb[1] && y <= bb[3]
+        };
+        rows.par_iter().flat_map_iter(|row| row.iter().filter(through).filter_map(|p| f(to_f64(p)))).collect()
     }
+}
+
+fn to_f64(p: &[f32; 3]) -> Vector3<f64> {
+    Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
 }
 
 /// ln P[Bin(n, p) ≥ k].
@@ -278,6 +288,7 @@ fn ln_binomial_tail(n: usize, k: usize, p: f64) -> f64 {
 /// Support numbers in the image: (n edge points near, band share p₀, expected edge pixels on the observed arc).
 fn image_support(
     edges: &[EdgePoint],
+    domain_px: Option<f64>,
     c: &Vector3<f64>,
     axis: &Vector3<f64>,
     r: f64,
@@ -302,23 +313,43 @@ fn image_support(
         }
         rmax = rmax.max((a[0] - pc[0]).hypot(a[1] - pc[1]));
     }
-    let big = 2.0 * rmax;
-    let n = edges
-        .iter()
-        .filter(|e| e.p.z > 0.0)
-        .filter(|e| {
-            let q = proj(&e.p);
-            (q[0] - pc[0]).hypot(q[1] - pc[1]) < big
-        })
-        .count();
-    let disk = std::f64::consts::PI * big * big;
-    (n, if disk > 0.0 { (area / disk).min(1.0) } else { 1.0 }, arc_px)
+    // The domain: the disk of twice the circle's image radius, or the region the edges came from.
+    let (n, domain) = match domain_px {
+        Some(d) => (edges.iter().filter(|e| e.p.z > 0.0).count(), d),
+        None => {
+            let big = 2.0 * rmax;
+            let n = edges
+                .iter()
+                .filter(|e| e.p.z > 0.0)
+                .filter(|e| {
+                    let q = proj(&e.p);
+                    (q[0] - pc[0]).hypot(q[1] - pc[1]) < big
+                })
+                .count();
+            (n, std::f64::consts::PI * big * big)
+        }
+    };
+    (n, if domain > 0.0 { (area / domain).min(1.0) } else { 1.0 }, arc_px)
 }
 
 /// Verifies a circle: orients it, measures the wall, runs every test. The rim on success, else the weakest test.
+/// `edges` are the whole image's (the support count's domain is the disk of twice the circle's image radius).
 pub fn verify(
     view: &View,
     edges: &[EdgePoint],
+    fit: &CircleFit,
+    prior: &RimPrior,
+    sensor: &Sensor,
+) -> Result<Rim, NoRim> {
+    verify_in(view, edges, None, fit, prior, sensor)
+}
+
+/// [`verify`] with `edges` taken from an image region of `domain_px` pixels only (`None`: the whole image), which
+/// is then the support count's domain: the edge points in it against the share of it the circle's band covers.
+pub fn verify_in(
+    view: &View,
+    edges: &[EdgePoint],
+    domain_px: Option<f64>,
     fit: &CircleFit,
     prior: &RimPrior,
     sensor: &Sensor,
@@ -332,19 +363,14 @@ pub fn verify(
     let scatter = (sigma * sigma + pix * pix).sqrt();
     // Axis out of the exit: the bell lies behind the exit plane, so more points sit inside the circle on that side.
     let mut n = fit.normal;
-    let (mut ahead, mut behind) = (0usize, 0usize);
     // Only points within √(1.5² + 1) r of the centre can count.
-    for p in view.points_near(&c, 1.81 * r_edge) {
+    let sides = view.points_near(&c, 1.81 * r_edge, |p| {
         let d = p - c;
         let h = d.dot(&n);
-        if h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge {
-            if h > 0.0 {
-                ahead += 1;
-            } else {
-                behind += 1;
-            }
-        }
-    }
+        (h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge).then_some(h > 0.0)
+    });
+    let ahead = sides.iter().filter(|a| **a).count();
+    let behind = sides.len() - ahead;
     if ahead > behind {
         n = -n;
     }
@@ -377,7 +403,7 @@ pub fn verify(
     let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
     let bins = arc_bins(inlier_pts.iter().copied(), &c, &n);
     let arc = super::covered_deg(&bins);
-    let (n_near, p0, arc_px) = image_support(edges, &c, &n, r_edge, &bins, sensor.fx);
+    let (n_near, p0, arc_px) = image_support(edges, domain_px, &c, &n, r_edge, &bins, sensor.fx);
     let k = fit.inliers.len();
     let log10_nfa = (fit.hypotheses.max(1) as f64).log10() + ln_binomial_tail(n_near, k, p0) / std::f64::consts::LN_10;
 
@@ -411,18 +437,18 @@ pub fn verify(
     let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
     let (ext_lo, ext_hi) = (wall.outer_radius + m_ext, wall.outer_radius + m_ext + 0.3 * r_in);
     let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
-    let (mut rays_in, mut blocked, mut rays_out, mut stopped) = (0usize, 0usize, 0usize, 0usize);
     let ce = (c - eye).dot(&n);
-    // Only rays through the disk out to the exterior band can count.
-    for p in view.points_through_disk(&c, &n, ext_hi.max(0.7 * r_in)) {
+    // Only rays through the disk out to the exterior band can count. Each counted ray: (inside, and blocked or
+    // stopped).
+    let rays = view.points_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |p| {
         let dir = p - eye;
         let den = dir.dot(&n);
         if den.abs() < 1e-9 {
-            continue;
+            return None;
         }
         let s = ce / den;
         if s <= 0.0 {
-            continue;
+            return None;
         }
         let q = eye + dir * s - c;
         let rho_q = (q - n * q.dot(&n)).norm();
@@ -430,17 +456,18 @@ pub fn verify(
         let d = -dp.dot(&n);
         let rho_p = (dp + n * d).norm();
         if rho_q < 0.7 * r_in {
-            rays_in += 1;
-            if d < d_free && rho_p < wall_at(d.max(0.0)) - margin {
-                blocked += 1;
-            }
+            Some((true, d < d_free && rho_p < wall_at(d.max(0.0)) - margin))
         } else if rho_q > ext_lo && rho_q < ext_hi {
-            rays_out += 1;
-            if d.abs() <= plane_band && rho_p > ext_lo && rho_p < ext_hi {
-                stopped += 1;
-            }
+            Some((false, d.abs() <= plane_band && rho_p > ext_lo && rho_p < ext_hi))
+        } else {
+            None
         }
-    }
+    });
+    let count = |inside: bool| {
+        let k = rays.iter().filter(|r| r.0 == inside);
+        (k.clone().count(), k.filter(|r| r.1).count())
+    };
+    let ((rays_in, blocked), (rays_out, stopped)) = (count(true), count(false));
     let mut free = TestOutcome::new(T::FreeSpace, blocked as f64 / rays_in.max(1) as f64, 0.2, 0.2, true);
     free.applies = rays_in >= 30;
     tests.push(free);
