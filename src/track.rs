@@ -116,26 +116,47 @@ mod tests {
     }
 }
 
-/// Plans a stream frame by frame, each seeded from the last frame's rim ([`crate::plan::plan_from`]): a rim that
-/// verifies in its region again is tracked; one that does not sends the frame to a search of the whole image.
-/// After a frame without a rim the next is searched in full.
-#[derive(Debug, Clone, Default)]
+/// Plans a stream frame by frame, each seeded from the last frame's rim and grasps ([`crate::plan::plan_from`]):
+/// a rim that verifies in its region again is tracked, and on it the last frame's grasps are checked again
+/// (`grasp_search: held`); a rim that does not sends the frame to a search of the whole image. Every
+/// [`RimTracker::full_every`]-th frame searches every candidate on the tracked rim (a better grasp that has come
+/// into view is found then), and so does a frame where fewer than half of the held grasps pass. After a frame without a rim the next
+/// is searched in full.
+#[derive(Debug, Clone)]
 pub struct RimTracker {
     hint: Option<crate::plan::RimHint>,
     /// Search every frame in full (no tracking).
     pub disabled: bool,
+    /// Frames from one search of every candidate to the next (1: every frame; the rim is still tracked).
+    pub full_every: usize,
+    since_full: usize,
+}
+
+impl Default for RimTracker {
+    fn default() -> Self {
+        Self { hint: None, disabled: false, full_every: 10, since_full: 0 }
+    }
 }
 
 impl RimTracker {
-    /// Plans `cloud` with `cfg`, from the last frame's rim, and keeps this frame's for the next.
+    /// Plans `cloud` with `cfg`, from the last frame's rim and grasps, and keeps this frame's for the next.
     pub fn plan(
         &mut self,
         cloud: &crate::cloud::PointCloud,
         cfg: &crate::plan::PlanConfig,
     ) -> Result<crate::plan::Plan, crate::plan::PlanError> {
-        use crate::plan::{PlanError, RimHint};
-        let hint = if self.disabled { None } else { self.hint.as_ref() };
-        let result = crate::plan::plan_from(cloud, cfg, hint);
+        use crate::plan::{GraspSearchKind, PlanError, RimHint};
+        let mut hint = if self.disabled { None } else { self.hint.clone() };
+        if self.since_full + 1 >= self.full_every.max(1)
+            && let Some(h) = &mut hint
+        {
+            h.held = None;
+        }
+        let result = crate::plan::plan_from(cloud, cfg, hint.as_ref());
+        self.since_full = match &result {
+            Ok(p) if p.grasp_search == GraspSearchKind::Held => self.since_full + 1,
+            _ => 0,
+        };
         self.hint = match &result {
             Ok(p) => Some(RimHint::of(p)),
             // A rim without a grasp is still the rim (of the given target: a chosen one is not reported here).

@@ -189,6 +189,8 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
         assert!(!v["rim"].is_null(), "frame {k}: {v}");
         // The first frame is searched in full; the rest around the last frame's rim (tracking is on by default).
         assert_eq!(v["rim_search"], if k == 0 { "full" } else { "tracked" }, "frame {k}");
+        // On a tracked rim the last frame's grasps are checked again (every 10th frame searches every candidate).
+        assert_eq!(v["grasp_search"], if k % 10 == 0 { "full" } else { "held" }, "frame {k}");
         let g = &v["grasps"][0];
         let p: Vec<f64> = g["pose"]["position"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
         let q: Vec<f64> =

@@ -381,3 +381,133 @@ fn the_score_is_stiffness_times_pull_times_reach_and_only_the_pull_geometry_tell
     assert!("0,0,0".parse::<nozzle_grasp::plan::PullDirection>().is_err());
     assert!("up".parse::<nozzle_grasp::plan::PullDirection>().is_err());
 }
+
+/// A steady STAR-24C lab view, frame `k`: the same pose, fresh sensor noise.
+fn steady_frame(t: &nozzle_grasp::models::Target, k: u64) -> PointCloud {
+    synth::render(&util::lab_scene(t, 0.75, 0.5, 0.7, (848, 480), 60 + k)).cloud()
+}
+
+/// Where a grasp takes the rim: (azimuth, ψ, insertion depth) in µrad and µm.
+fn key(g: &nozzle_grasp::plan::GraspReport) -> (i64, i64, i64) {
+    ((g.azimuth * 1e6).round() as i64, (g.psi * 1e6).round() as i64, (g.insertion_depth * 1e6).round() as i64)
+}
+
+#[test]
+fn a_steady_view_holds_the_full_searchs_grasps_and_searches_in_full_every_nth_frame() {
+    use nozzle_grasp::plan::{GraspSearchKind, RimSearchKind};
+    use nozzle_grasp::track::RimTracker;
+    let t = models::target("star24c").unwrap();
+    let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
+    let mut tracker = RimTracker::default();
+    tracker.full_every = 3;
+    let mut kinds = Vec::new();
+    let mut last: Vec<(i64, i64, i64)> = Vec::new();
+    for k in 0..6 {
+        let scene = synth::render(&util::lab_scene(&t, 0.75, 0.5, 0.7, (848, 480), 60 + k));
+        let cloud = scene.cloud();
+        let p = tracker.plan(&cloud, &cfg).unwrap();
+        let full = plan(&cloud, &cfg).unwrap();
+        kinds.push(p.grasp_search);
+        if p.grasp_search == GraspSearchKind::Held {
+            // The last frame's grasps were the only candidates, and each still passes; the rim is symmetric, so
+            // the full search's best differs from the held best only by the noise (scores within 0.005).
+            assert_eq!(p.rim_search, RimSearchKind::Tracked);
+            assert_eq!(p.counts.candidates, last.len(), "frame {k}");
+            assert!(p.grasps.iter().all(|g| last.contains(&key(g))), "frame {k}: a grasp not held");
+            assert_eq!(p.grasps.len(), last.len(), "frame {k}: every held grasp passes on a steady view");
+            let (a, b) = (&p.grasps[0], &full.grasps[0]);
+            assert!((a.score - b.score).abs() < 0.005, "frame {k}: score {} vs {}", a.score, b.score);
+            let truth = Isometry3::from_parts(
+                Translation3::from(scene.translation),
+                UnitQuaternion::from_matrix(&scene.rotation),
+            );
+            let e = grasp_error(&a.pose.isometry(), &t, &truth);
+            assert!(e.closing_deg < 5.0 && e.tcp_to_wall < 0.003, "frame {k}: {e:?}");
+        } else {
+            assert_eq!(p.grasps.iter().map(key).collect::<Vec<_>>(), full.grasps.iter().map(key).collect::<Vec<_>>());
+        }
+        last = p.grasps.iter().map(key).collect();
+    }
+    use GraspSearchKind::{Full, Held};
+    assert_eq!(kinds, [Full, Held, Held, Full, Held, Held]);
+}
+
+/// The pixels whose rays pass within `r` (m) of `p` (camera frame) see a surface at `p`'s depth: a blob in front of
+/// whatever was there.
+fn blob(cloud: &mut PointCloud, p: nalgebra::Vector3<f64>, r: f64) {
+    let (w, _) = cloud.organized.unwrap();
+    let i = cloud.intrinsics.unwrap();
+    for (k, q) in cloud.positions.iter_mut().enumerate() {
+        let (u, v) = ((k % w) as f64, (k / w) as f64);
+        let ray = nalgebra::Vector3::new((u - i.cx) / i.fx, (v - i.cy) / i.fy, 1.0);
+        let at = ray * p.z;
+        if (at - p).norm() < r {
+            *q = [at.x as f32, at.y as f32, at.z as f32];
+        }
+    }
+}
+
+#[test]
+fn a_held_grasp_that_now_collides_is_dropped_and_when_all_do_every_candidate_is_searched() {
+    use nozzle_grasp::plan::{GraspSearchKind, RimHint, plan_from};
+    let t = models::target("star24c").unwrap();
+    let cfg = PlanConfig::new(t.clone(), Gripper::load("robotiq-2f85").unwrap());
+    let first = plan(&steady_frame(&t, 0), &cfg).unwrap();
+    assert!(first.grasps.len() >= 2, "several clusters to hold");
+    let hint = RimHint::of(&first);
+    // Something appears where the best grasp's fingers go (4 cm back along its approach).
+    let in_the_way = |g: &nozzle_grasp::plan::GraspReport| {
+        let tcp = g.pose.isometry();
+        tcp.translation.vector - tcp.rotation * nalgebra::Vector3::z() * 0.04
+    };
+    let mut cloud = steady_frame(&t, 1);
+    blob(&mut cloud, in_the_way(&first.grasps[0]), 0.03);
+    let p = plan_from(&cloud, &cfg, Some(&hint)).unwrap();
+    assert_eq!(p.grasp_search, GraspSearchKind::Held);
+    assert!(p.counts.collision.values().sum::<usize>() >= 1, "{:?}", p.counts.collision);
+    assert!(!p.grasps.iter().any(|g| key(g) == key(&first.grasps[0])), "the blocked grasp is not offered");
+    assert!(2 * p.grasps.len() >= first.grasps.len() && p.grasps.len() < first.grasps.len(), "the others still are");
+    assert!(p.grasps.iter().all(|g| first.grasps.iter().any(|f| key(f) == key(g))), "and only they");
+    // With every held grasp blocked (or more than half of them) the frame searches every candidate, and finds a
+    // grasp elsewhere.
+    let mut cloud = steady_frame(&t, 1);
+    for g in &first.grasps {
+        blob(&mut cloud, in_the_way(g), 0.03);
+    }
+    let p = plan_from(&cloud, &cfg, Some(&hint)).unwrap();
+    assert_eq!(p.grasp_search, GraspSearchKind::Full);
+    assert!(p.counts.candidates > 100);
+    for g in &p.grasps {
+        assert!(first.grasps.iter().all(|f| key(f) != key(g)), "a grasp the blobs block: {:?}", key(g));
+    }
+}
+
+#[test]
+fn obstacles_read_about_a_few_candidates_check_them_as_the_whole_reach_does() {
+    // A lab frame with a blob by the rim: for sets of up to 8 candidates, the obstacles read only about their
+    // boxes give each of them the same check (collision or not, with the same point count) as those read over
+    // the reach of every candidate.
+    use nozzle_grasp::grasp::candidates::{CandidateParams, generate};
+    let t = models::target("star24c").unwrap();
+    let g = Gripper::load("robotiq-2f85").unwrap();
+    let mut cloud = steady_frame(&t, 2);
+    let p = plan(&cloud, &PlanConfig::new(t.clone(), g.clone())).unwrap();
+    let tcp = p.grasps[0].pose.isometry();
+    blob(&mut cloud, tcp.translation.vector - tcp.rotation * nalgebra::Vector3::z() * 0.05, 0.04);
+    let cands = generate(&p.rim, &t, &g, &CandidateParams::default(), |_| true);
+    let params = CollisionParams::default();
+    let wall = t.nozzle.wall_thickness;
+    let all = Obstacles::new(&cloud, &p.rim, &t, &g, &cands, params);
+    let mut hits = 0;
+    for (k, few) in cands.chunks(7).step_by(13).enumerate() {
+        let some: Vec<_> = few.iter().take(1 + k % 8).cloned().collect();
+        let mine = Obstacles::new(&cloud, &p.rim, &t, &g, &some, params);
+        assert!(mine.len() <= all.len(), "fewer points read: {} of {}", mine.len(), all.len());
+        for c in &some {
+            let r = all.check(c, &g, wall);
+            hits += usize::from(r.is_some());
+            assert_eq!(mine.check(c, &g, wall), r, "azimuth {} ψ {} depth {}", c.azimuth, c.psi, c.insertion_depth);
+        }
+    }
+    assert!(hits > 0, "some of them collide");
+}

@@ -192,7 +192,9 @@ fn live_replays_a_recording_without_librealsense_through_the_tracker() {
     assert_eq!(lines[0]["rim_search"], "full");
     assert_eq!(lines[1]["rim_search"], "tracked", "the second frame is searched around the first's rim");
     assert!((lines[1]["timestamp_ms"].as_f64().unwrap() - 1000.0 / 30.0).abs() < 1.0, "{}", lines[1]["timestamp_ms"]);
+    assert_eq!(lines[1]["grasp_search"], "held", "and its grasps are the first's, checked again");
     assert!(err.contains("2 frames processed") && err.contains("rim tracked on 1"), "{err}");
+    assert!(err.contains("grasps held on 1"), "{err}");
 }
 
 #[test]

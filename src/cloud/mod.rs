@@ -87,6 +87,44 @@ impl PointCloud {
         Some([u0, u1.max(u0), v0, v1.max(v0)])
     }
 
+    /// The pixels whose rays lie in any of `boxes` ([`Self::view_rect`] of each), as spans `[v, u0, u1]` (the
+    /// pixels u0..u1 of row v): disjoint, in storage order. `None` where the cloud has no image to cut or a box is
+    /// not finite.
+    pub fn view_spans(&self, boxes: &[ViewBox]) -> Option<Vec<[usize; 3]>> {
+        let (_, h) = self.organized?;
+        let mut rows: Vec<Vec<[usize; 2]>> = vec![Vec::new(); h];
+        for bb in boxes {
+            let [u0, u1, v0, v1] = self.view_rect(bb)?;
+            for row in &mut rows[v0..v1] {
+                row.push([u0, u1]);
+            }
+        }
+        let mut spans = Vec::new();
+        for (v, row) in rows.iter_mut().enumerate() {
+            row.sort_unstable();
+            let mut cur: Option<[usize; 2]> = None;
+            for &[a, b] in row.iter().filter(|s| s[0] < s[1]) {
+                match &mut cur {
+                    Some(c) if a <= c[1] => c[1] = c[1].max(b),
+                    _ => spans.extend(cur.replace([a, b]).map(|c| [v, c[0], c[1]])),
+                }
+            }
+            spans.extend(cur.map(|c| [v, c[0], c[1]]));
+        }
+        Some(spans)
+    }
+
+    /// [`Self::rows_in_view`] for the union of `boxes` ([`Self::view_spans`]): the points seen in any of them,
+    /// each once, in storage order; every point where there are no spans (or a box is `None`).
+    pub fn spans_in_view(&self, boxes: &[Option<ViewBox>]) -> Vec<&[[f32; 3]]> {
+        let w = self.organized.map_or(0, |o| o.0);
+        let spans = boxes.iter().copied().collect::<Option<Vec<ViewBox>>>().and_then(|b| self.view_spans(&b));
+        match spans {
+            Some(s) => s.iter().map(|&[v, u0, u1]| &self.positions[v * w + u0..v * w + u1]).collect(),
+            None => vec![&self.positions[..]],
+        }
+    }
+
     /// The rows of pixels, as slices of `positions`, whose rays lie in `bb` ([`Self::view_rect`]): the only points
     /// that can be seen inside it. One slice of every point where there is no rectangle (or for `None`, an
     /// unbounded box). In either case the points come in storage order, so a filter over them gives the same list

@@ -252,6 +252,26 @@ pub fn nozzle_mesh_within(
     TriMesh::new(v, idx).expect("the nozzle mesh has vertices and valid indices")
 }
 
+/// Up to this many candidates, [`Obstacles::new`] reads the cloud about each one's boxes only.
+const FEW: usize = 8;
+
+/// A sphere (camera frame; centre, squared radius) that holds candidate `c`'s boxes at the grasp and at the
+/// pre-grasp, and a voxel's diagonal plus 5 mm about them.
+fn box_sphere(gripper: &Gripper, wall: f64, params: &CollisionParams, c: &Candidate) -> ([f32; 3], f32) {
+    let boxes = [
+        gripper_boxes(gripper, wall, params.contact_setback, None, 0.0),
+        gripper_boxes(gripper, wall, params.contact_setback, Some(c.opening_width), params.pregrasp_offset),
+    ];
+    let corners: Vec<Vector3<f64>> = boxes.iter().flatten().flat_map(|b| b.corners(&c.tcp)).collect();
+    let (lo, hi) =
+        corners.iter().fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| {
+            (lo.inf(q), hi.sup(q))
+        });
+    let centre = (lo + hi) / 2.0;
+    let r = corners.iter().map(|q| (q - centre).norm()).fold(0.0, f64::max) + 3f64.sqrt() * params.voxel as f64 + 0.005;
+    ([centre.x as f32, centre.y as f32, centre.z as f32], (r * r) as f32)
+}
+
 impl Obstacles {
     /// Obstacles from the cloud (voxel-thinned) and the target model placed at the fitted rim. Only the part of
     /// the cloud that the gripper of some candidate can reach is kept: the cylinder about the rim axis that holds
@@ -284,6 +304,14 @@ impl Obstacles {
         // A sphere about the rim's centre (the target frame's origin) that holds the reach cylinder.
         let bound_radius =
             (!candidates.is_empty()).then(|| (reach.0.abs().max(reach.1.abs()) + 0.01).hypot(reach.2 + 0.01) + 0.01);
+        // A few candidates (the last frame's grasps, when tracking): only the points within a sphere about each
+        // one's boxes count, with a margin over a voxel's diagonal, so that every voxel that can reach into a box is
+        // whole and the checks are those against the whole reach.
+        let spheres: Option<Vec<([f32; 3], f32)>> = (!candidates.is_empty() && candidates.len() <= FEW).then(|| {
+            candidates.iter().map(|c| box_sphere(gripper, target.nozzle.wall_thickness, &params, c)).collect()
+        });
+        let in_spheres =
+            |p: &[f32; 3]| spheres.as_ref().is_none_or(|s| s.iter().any(|(c, r2)| crate::cloud::dist2(p, c) < *r2));
         // Every test below runs for each point in view (most of a frame): no division, square root or
         // trigonometry that a per-frame constant can take, distances compared squared.
         let (z_lo, z_hi, rho2) = (reach.0 - 0.01, reach.1 + 0.01, (reach.2 + 0.01).powi(2));
@@ -304,7 +332,7 @@ impl Obstacles {
         let cone = matches!(n.profile, NozzleProfile::Cone)
             .then(|| (n.exit_half_angle.cos(), (n.exit_radius - n.throat_radius) / n.length));
         let explained_or_out = |p: &[f32; 3]| {
-            if crate::cloud::dist2(p, &sc) > sr2 {
+            if crate::cloud::dist2(p, &sc) > sr2 || !in_spheres(p) {
                 return true;
             }
             let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -329,9 +357,16 @@ impl Obstacles {
             let above = (-depth).max(0.0);
             across * across + above * above < band * band
         };
-        // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder).
-        let bound = bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r));
-        let rows = cloud.rows_in_view(bound);
+        // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder), or the
+        // candidates' spheres.
+        let rows = match &spheres {
+            Some(s) => cloud.spans_in_view(
+                &s.iter()
+                    .map(|(c, r2)| crate::cloud::sphere_view_box(c.map(f64::from), (*r2 as f64).sqrt()))
+                    .collect::<Vec<_>>(),
+            ),
+            None => cloud.rows_in_view(bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r))),
+        };
         let mut c = PointCloud::from_positions(
             rows.par_iter()
                 .flat_map_iter(|row| row.iter())

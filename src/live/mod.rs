@@ -100,10 +100,13 @@ impl FrameOutcome<'_> {
                     g.psi.to_degrees(),
                     g.stability.lambda_min,
                     p.timing_ms.total,
-                    match p.rim_search {
-                        crate::plan::RimSearchKind::Tracked => " (rim tracked)",
-                        crate::plan::RimSearchKind::Reacquired => " (rim lost, reacquired)",
-                        crate::plan::RimSearchKind::Full => "",
+                    match (p.rim_search, p.grasp_search) {
+                        (crate::plan::RimSearchKind::Tracked, crate::plan::GraspSearchKind::Held) => {
+                            " (rim tracked, grasps held)"
+                        }
+                        (crate::plan::RimSearchKind::Tracked, _) => " (rim tracked)",
+                        (crate::plan::RimSearchKind::Reacquired, _) => " (rim lost, reacquired)",
+                        (crate::plan::RimSearchKind::Full, _) => "",
                     }
                 )
             }
@@ -141,6 +144,10 @@ pub struct RunSummary {
     pub rim_tracked: usize,
     /// Median and 95th percentile of their plan time (ms; NaN when none).
     pub tracked_plan_ms: [f64; 2],
+    /// Frames with a grasp whose grasps were the last frame's, checked again ([`crate::plan::GraspSearchKind::Held`]).
+    pub grasps_held: usize,
+    /// Median and 95th percentile of their plan time (ms; NaN when none).
+    pub held_plan_ms: [f64; 2],
     /// Stopped by Ctrl-C.
     pub interrupted: bool,
 }
@@ -150,7 +157,7 @@ impl std::fmt::Display for RunSummary {
         write!(
             f,
             "{} frames processed ({} received, {} dropped), grasp on {}; plan time median {:.1} ms, p95 {:.1} ms; \
-             rim tracked on {}{}{}",
+             rim tracked on {}{}, grasps held on {}{}{}",
             self.processed,
             self.seen,
             self.dropped,
@@ -159,6 +166,8 @@ impl std::fmt::Display for RunSummary {
             self.plan_ms[1],
             self.rim_tracked,
             if self.rim_tracked > 0 { format!(" (median {:.1} ms)", self.tracked_plan_ms[0]) } else { String::new() },
+            self.grasps_held,
+            if self.grasps_held > 0 { format!(" (median {:.1} ms)", self.held_plan_ms[0]) } else { String::new() },
             if self.interrupted { "; interrupted" } else { "" }
         )
     }
@@ -174,6 +183,7 @@ pub struct Live<'a> {
     summary: RunSummary,
     times: Vec<f64>,
     tracked_times: Vec<f64>,
+    held_times: Vec<f64>,
 }
 
 impl<'a> Live<'a> {
@@ -189,6 +199,7 @@ impl<'a> Live<'a> {
             summary: RunSummary::default(),
             times: Vec::new(),
             tracked_times: Vec::new(),
+            held_times: Vec::new(),
         }
     }
 
@@ -216,6 +227,10 @@ impl<'a> Live<'a> {
                 s.rim_tracked += 1;
                 self.tracked_times.push(p.timing_ms.total);
             }
+            if p.grasp_search == crate::plan::GraspSearchKind::Held {
+                s.grasps_held += 1;
+                self.held_times.push(p.timing_ms.total);
+            }
         }
         on_frame(&FrameOutcome { frame, result: &result, tracked, dropped }) && self.wants_more()
     }
@@ -226,6 +241,8 @@ impl<'a> Live<'a> {
         self.summary.plan_ms = [q[0], q[1]];
         let q = crate::stats::quantiles(std::mem::take(&mut self.tracked_times), &[0.5, 0.95]);
         self.summary.tracked_plan_ms = [q[0], q[1]];
+        let q = crate::stats::quantiles(std::mem::take(&mut self.held_times), &[0.5, 0.95]);
+        self.summary.held_plan_ms = [q[0], q[1]];
         self.summary.interrupted = INTERRUPTED.load(Ordering::SeqCst);
         self.summary
     }

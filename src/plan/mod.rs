@@ -332,6 +332,51 @@ fn most_confident<'t, 'r>(targets: &[&'t Target], found: &'r [Result<Rim, NoRim>
         .reduce(|a, b| if better(b, a) { b } else { a })
 }
 
+/// The last frame's grasps, for the next frame to check again on its rim instead of searching every candidate
+/// (tracking, [`plan_from`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldGrasps {
+    /// The grasps, best first.
+    pub grasps: Vec<HeldGrasp>,
+    /// The largest λ_min (s⁻²) among the candidates of the search that found them: their stiffness terms' scale.
+    pub lambda_scale: f64,
+}
+
+/// One held grasp: where it took the rim.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldGrasp {
+    /// Its TCP (m, camera frame): the next frame holds the candidate nearest it in azimuth about that frame's rim.
+    pub tcp: [f64; 3],
+    /// Its azimuth in its rim's frame (rad): kept while the TCP's azimuth about the next rim stays within one and a
+    /// half azimuth steps of it (the rim's noise does not move a grasp to the next azimuth and back).
+    pub azimuth: f64,
+    /// Gripper yaw ψ (rad).
+    pub psi: f64,
+    /// Insertion depth (m).
+    pub insertion_depth: f64,
+}
+
+impl HeldGrasps {
+    /// A plan's grasps; `None` without one (or without a positive stiffness term to take the scale from).
+    pub fn of(plan: &Plan) -> Option<Self> {
+        let first = plan.grasps.first()?;
+        let stiffness = first.score_terms.stiffness;
+        (stiffness > 0.0).then(|| Self {
+            grasps: plan
+                .grasps
+                .iter()
+                .map(|g| HeldGrasp {
+                    tcp: g.pose.position,
+                    azimuth: g.azimuth,
+                    psi: g.psi,
+                    insertion_depth: g.insertion_depth,
+                })
+                .collect(),
+            lambda_scale: first.stability.lambda_min / stiffness,
+        })
+    }
+}
+
 /// Where to look for the rim first: the last frame's (tracking, [`plan_from`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RimHint {
@@ -343,17 +388,19 @@ pub struct RimHint {
     pub radius: f64,
     /// Its axis (unit, out of the exit).
     pub axis: [f64; 3],
+    /// Its grasps, to check again where the rim is tracked (`None`: search every candidate).
+    pub held: Option<HeldGrasps>,
 }
 
 impl RimHint {
-    /// The hint a plan leaves for the next frame.
+    /// The hint a plan leaves for the next frame: its rim and its grasps.
     pub fn of(plan: &Plan) -> Self {
-        Self::of_rim(&plan.target_selection.chosen, &plan.rim)
+        Self { held: HeldGrasps::of(plan), ..Self::of_rim(&plan.target_selection.chosen, &plan.rim) }
     }
 
-    /// The hint of target `target`'s `rim`.
+    /// The hint of target `target`'s `rim`, without grasps.
     pub fn of_rim(target: &str, rim: &Rim) -> Self {
-        Self { target: target.to_string(), center: rim.center, radius: rim.radius, axis: rim.axis }
+        Self { target: target.to_string(), center: rim.center, radius: rim.radius, axis: rim.axis, held: None }
     }
 }
 
@@ -585,45 +632,24 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
     let t = Instant::now();
     let cands = run.candidates(&target)?;
     run.timing.candidates = ms(t);
-    let t = Instant::now();
-    let scoring = Scoring::new(&mut run, &target)?;
-    let pulling = Pulling::new(cfg, &rim, &target, scoring.force).map_err(|e| run.warnings.push(e)).ok();
-    let stable = run.stability(&scoring, &cands)?;
-    let mut alive = run.reachability(&cands, stable)?;
-    run.timing.score = ms(t);
-    let t = Instant::now();
-    // Independent pieces of work on the cloud and the candidates, side by side: what the cloud sees of the wall
-    // (for the ranking and the curvature cross-check), the clusters, the obstacles, and an axisymmetric pull's
-    // resistance for each (ψ, insertion depth) pair (`Run::pull`).
-    let features = run.features(&cands, &alive);
-    let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
-    let (g, collision) = (&cfg.gripper, cfg.collision);
-    let (seen, (labels, (obstacles, pulled))) = rayon::join(
-        || Seen::new(cloud, &rim, &target),
-        || {
-            rayon::join(
-                || select::cluster(&features, k),
-                || {
-                    rayon::join(
-                        || Obstacles::new(cloud, &rim, &target, g, &cands, collision),
-                        || pulling.as_ref().map(|p| pull_pairs(p, &cands, &alive)).unwrap_or_default(),
-                    )
-                },
-            )
-        },
-    );
-    run.counts.pull_computed += pulled.len();
-    run.pulled = pulled;
-    let prepared_ms = ms(t);
-    let t = Instant::now();
-    run.rank(&cands, &mut alive, &seen);
-    let rank_ms = ms(t);
-    let t = Instant::now();
-    let chosen = run.select(&target, &cands, &mut alive, &labels, &obstacles, pulling.as_ref())?;
-    run.timing.select = prepared_ms + ms(t);
-    let t = Instant::now();
-    let grasps = run.report(&cands, &alive, &chosen, &seen, &scoring, pulling.as_ref());
-    run.timing.geometry = ms(t) + rank_ms;
+    // Tracking a rim that verified about the last frame's, the last frame's grasps are checked again on it; should
+    // fewer than half of them pass, every candidate is searched as without a hint.
+    let held = hint.and_then(|h| h.held.as_ref()).filter(|_| rim_search == RimSearchKind::Tracked);
+    let picked = held.map(|h| held_candidates(&cands, h, &rim, cfg.candidates.azimuth_step)).filter(|c| !c.is_empty());
+    let (grasps, grasp_search) = match (picked, held) {
+        (Some(mine), Some(h)) => {
+            let before = (run.counts.clone(), run.warnings.clone());
+            // Half of them or more must pass: with fewer, the alternatives are searched for again.
+            match run.grasps(cloud, &target, &mine, Some(h.lambda_scale)) {
+                Ok(g) if 2 * g.len() >= h.grasps.len() => (g, GraspSearchKind::Held),
+                _ => {
+                    (run.counts, run.warnings) = before;
+                    (run.grasps(cloud, &target, &cands, None)?, GraspSearchKind::Full)
+                }
+            }
+        }
+        _ => (run.grasps(cloud, &target, &cands, None)?, GraspSearchKind::Full),
+    };
     run.counts.grasps = grasps.len();
     run.timing.total = ms(t_all);
     let Run { counts, warnings, timing, .. } = run;
@@ -633,11 +659,40 @@ pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -
         target_selection: selection,
         rim,
         rim_search,
+        grasp_search,
         grasps,
         counts,
         timing_ms: timing,
         warnings,
     })
+}
+
+/// The candidates among `cands` that take `rim` where the held grasps did: for each, the candidate of the same ψ
+/// and insertion depth at its azimuth, where its TCP's azimuth about this rim lies within one and a half azimuth
+/// steps (`step`, rad) of that, else the one nearest the TCP's within that (else the grasp is not held); in the
+/// held order, each once.
+fn held_candidates(cands: &[Candidate], held: &HeldGrasps, rim: &Rim, step: f64) -> Vec<Candidate> {
+    use std::f64::consts::{PI, TAU};
+    let to_rim = rim_frame(rim).inverse();
+    let same = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    let apart = |a: f64, b: f64| ((a - b + PI).rem_euclid(TAU) - PI).abs();
+    let key = |c: &Candidate| (c.azimuth, c.psi, c.insertion_depth);
+    let mut out: Vec<Candidate> = Vec::new();
+    for h in &held.grasps {
+        let q = to_rim * Point3::from(h.tcp);
+        let seen_at = q.y.atan2(q.x);
+        let azimuth = if apart(h.azimuth, seen_at) <= 1.5 * step { h.azimuth } else { seen_at };
+        let nearest = cands
+            .iter()
+            .filter(|c| same(c.psi, h.psi) && same(c.insertion_depth, h.insertion_depth))
+            .min_by(|a, b| apart(a.azimuth, azimuth).total_cmp(&apart(b.azimuth, azimuth)));
+        if let Some(c) = nearest.filter(|c| apart(c.azimuth, seen_at) <= 1.5 * step)
+            && !out.iter().any(|o| key(o) == key(c))
+        {
+            out.push(c.clone());
+        }
+    }
+    out
 }
 
 /// A candidate that survived stability (and reachability, once checked), with what the stages found.
@@ -795,6 +850,66 @@ impl<'a> Scoring<'a> {
 }
 
 impl Run<'_> {
+    /// Everything after the candidates: stability, reach, clusters, obstacles, pull, selection and the report.
+    /// `held_scale` (s⁻²): `cands` are the last frame's grasps ([`HeldGrasps`]), each its own cluster, their
+    /// stiffness terms on the λ_min scale of the search that found them, and the cloud read only about them.
+    fn grasps(
+        &mut self,
+        cloud: &PointCloud,
+        target: &Target,
+        cands: &[Candidate],
+        held_scale: Option<f64>,
+    ) -> Result<Vec<GraspReport>, PlanError> {
+        let (cfg, rim) = (self.cfg, self.rim);
+        self.counts.candidates = cands.len();
+        let t = Instant::now();
+        let scoring = Scoring::new(self, target)?;
+        let pulling = Pulling::new(cfg, rim, target, scoring.force).map_err(|e| self.warnings.push(e)).ok();
+        let stable = self.stability(&scoring, cands)?;
+        let mut alive = self.reachability(cands, stable)?;
+        self.timing.score = ms(t);
+        let t = Instant::now();
+        // Independent pieces of work on the cloud and the candidates, side by side: what the cloud sees of the
+        // wall (for the ranking and the curvature cross-check), the clusters, the obstacles, and an axisymmetric
+        // pull's resistance for each (ψ, insertion depth) pair (`Run::pull`).
+        let features = self.features(cands, &alive);
+        let k = select::cluster_count(rim.arc_coverage_deg, alive.len());
+        let (g, collision) = (&cfg.gripper, cfg.collision);
+        // Held grasps: the support about their contacts only.
+        let focus: Option<Vec<[f64; 3]>> =
+            held_scale.map(|_| cands.iter().flat_map(|c| c.contacts.iter().map(|k| k.position)).collect());
+        let (seen, (labels, (obstacles, pulled))) = rayon::join(
+            || Seen::new(cloud, rim, target, focus.as_deref()),
+            || {
+                rayon::join(
+                    || match held_scale {
+                        Some(_) => (0..features.len()).collect(),
+                        None => select::cluster(&features, k),
+                    },
+                    || {
+                        rayon::join(
+                            || Obstacles::new(cloud, rim, target, g, cands, collision),
+                            || pulling.as_ref().map(|p| pull_pairs(p, cands, &alive)).unwrap_or_default(),
+                        )
+                    },
+                )
+            },
+        );
+        self.counts.pull_computed += pulled.len();
+        self.pulled = pulled;
+        let prepared_ms = ms(t);
+        let t = Instant::now();
+        self.rank(cands, &mut alive, &seen, held_scale.unwrap_or(0.0));
+        let rank_ms = ms(t);
+        let t = Instant::now();
+        let chosen = self.select(target, cands, &mut alive, &labels, &obstacles, pulling.as_ref())?;
+        self.timing.select = prepared_ms + ms(t);
+        let t = Instant::now();
+        let grasps = self.report(cands, &alive, &chosen, &seen, &scoring, pulling.as_ref());
+        self.timing.geometry = ms(t) + rank_ms;
+        Ok(grasps)
+    }
+
     fn no_grasp(&self, reason: NoGraspReason) -> PlanError {
         PlanError::NoGrasp { reason, rim: Box::new(self.rim.clone()), counts: Box::new(self.counts.clone()) }
     }
@@ -889,9 +1004,10 @@ impl Run<'_> {
     }
 
     /// The stiffness and reachability terms, their product as the preliminary score (the pull term comes in
-    /// [`Self::select`]), and which contacts the cloud sees.
-    fn rank(&mut self, cands: &[Candidate], alive: &mut [Scored], seen: &Seen) {
-        let best = alive.iter().map(|s| s.stability.lambda_min).fold(0.0f64, f64::max);
+    /// [`Self::select`]), and which contacts the cloud sees. The stiffness term is λ_min over the largest λ_min
+    /// among `alive` and `scale` (s⁻²).
+    fn rank(&mut self, cands: &[Candidate], alive: &mut [Scored], seen: &Seen, scale: f64) {
+        let best = alive.iter().map(|s| s.stability.lambda_min).fold(scale.max(0.0), f64::max);
         alive.par_iter_mut().for_each(|s| {
             let l = s.stability.lambda_min.max(0.0);
             s.terms.stiffness = if best > 0.0 { l / best } else { 0.0 };
@@ -1212,14 +1328,27 @@ fn pair_key(c: &Candidate) -> (i64, i64) {
     ((c.psi * 1e6).round() as i64, (c.insertion_depth * 1e7).round() as i64)
 }
 
+/// How far (m) about a focus point [`rim_support`] keeps the support: the largest patch [`Seen::measure`] reads
+/// (6 cm) and a voxel's diagonal, so every voxel within the patch is whole.
+const FOCUS_REACH: f64 = 0.06 + 0.005;
+
 /// Cloud points near the fitted wall (within 6 cm of the rim circle), voxel-thinned to 2 mm: the support for the
-/// curvature cross-check.
-fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> {
+/// curvature cross-check. With `focus`, only those within [`FOCUS_REACH`] of one of its points.
+fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target, focus: Option<&[[f64; 3]]>) -> Vec<[f32; 3]> {
     let to_target = rim_frame(rim).inverse();
     let r = target.nozzle.exit_radius;
-    // Only the pixels that can see the region (a sphere about the rim's centre that holds it).
+    // Only the pixels that can see the region (a sphere about the rim's centre that holds it, or the spheres about
+    // the focus points).
     let reach = ((r + 0.06f64).powi(2) + 0.08f64.powi(2)).sqrt() + 0.01;
-    let rows = cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach));
+    let spheres: Vec<[f32; 3]> = focus.unwrap_or_default().iter().map(|p| p.map(|x| x as f32)).collect();
+    let rows = match focus {
+        Some(f) => {
+            cloud.spans_in_view(&f.iter().map(|p| crate::cloud::sphere_view_box(*p, FOCUS_REACH)).collect::<Vec<_>>())
+        }
+        None => cloud.rows_in_view(crate::cloud::sphere_view_box(rim.center, reach)),
+    };
+    let focus2 = (FOCUS_REACH * FOCUS_REACH) as f32;
+    let in_focus = |p: &[f32; 3]| focus.is_none() || spheres.iter().any(|c| crate::cloud::dist2(p, c) < focus2);
     let (centre, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
     let (rho2_lo, rho2_hi) = (if r > 0.06 { (r - 0.06).powi(2) } else { -1.0 }, (r + 0.06).powi(2));
     let mut c = PointCloud::from_positions(
@@ -1228,7 +1357,7 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target) -> Vec<[f32; 3]> 
             .copied()
             .filter(|p| {
                 // The sphere first (f32, camera frame), then the annular region in the rim's frame.
-                if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) {
+                if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) || !in_focus(p) {
                     return false;
                 }
                 // |ρ − r| < 6 cm as ρ² between the squared bounds: no square root per point.
@@ -1273,8 +1402,10 @@ struct Seen {
 }
 
 impl Seen {
-    fn new(cloud: &PointCloud, rim: &Rim, target: &Target) -> Self {
-        let support = rim_support(cloud, rim, target);
+    /// The support of the whole rim, or with `focus` of the region about those points (contacts) that
+    /// [`Self::sees`] and [`Self::measure`] read there.
+    fn new(cloud: &PointCloud, rim: &Rim, target: &Target, focus: Option<&[[f64; 3]]>) -> Self {
+        let support = rim_support(cloud, rim, target, focus);
         let tree = (!support.is_empty()).then(|| kiddo::ImmutableKdTree::new_from_slice(&support));
         let sensor = crate::cloud::sensor::Sensor::of(cloud);
         Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)), sensor }

@@ -268,6 +268,9 @@ pub struct Plan {
     pub rim: Rim,
     /// How the rim was searched for: the whole frame, or around the last frame's rim ([`plan_from`]).
     pub rim_search: RimSearchKind,
+    /// How the grasps were found: among every candidate, or the last frame's grasps checked again
+    /// ([`crate::plan::HeldGrasps`]).
+    pub grasp_search: GraspSearchKind,
     /// Grasps, best first, one per cluster.
     pub grasps: Vec<GraspReport>,
     /// Per-stage counts.
@@ -439,6 +442,17 @@ pub enum RimSearchKind {
     Tracked,
     /// The hinted rim did not verify in its region: the whole frame was searched.
     Reacquired,
+}
+
+/// How a plan's grasps were found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraspSearchKind {
+    /// Every candidate on the rim generated, scored, clustered and checked.
+    Full,
+    /// The last frame's grasps only ([`crate::plan::HeldGrasps`]), placed on this frame's rim and checked again:
+    /// stability, reach, collision and pull, on this frame's cloud. No other candidate was considered.
+    Held,
 }
 
 /// A grasp's resistance to the pull ([`crate::score::pull`]): the largest acceleration of a rigid pull along

@@ -383,7 +383,7 @@ pub fn fit_contour(
         .map(|(d, _, r)| {
             // cos θ and sin θ of the azimuth θ = atan2(r·v, r·u), without the angle.
             let (x, y) = (r.dot(&bu), r.dot(&bv));
-            let h = x.hypot(y);
+            let h = (x * x + y * y).sqrt();
             let (c1, s1) = if h > 0.0 { (x / h, y / h) } else { (1.0, 0.0) };
             let (s2, c2) = (2.0 * s1 * c1, c1 * c1 - s1 * s1);
             SVector::<f64, 7>::from([1.0, -d, d * d, c2, s2, c1, s1])
@@ -451,10 +451,12 @@ fn solve_contour(
         ata.fill(0.0);
         let mut atb = SVector::<f64, 7>::zeros();
         if own_oval {
+            // Rank-one updates of the lower triangle, mirrored once after.
             for (k, ((_, rho, _), _)) in pts.iter().zip(&keep).enumerate().filter(|(_, (_, k))| **k) {
-                ata += rows[k] * rows[k].transpose();
-                atb += rows[k] * *rho;
+                ata.syger(1.0, &rows[k], &rows[k], 1.0);
+                atb.axpy(*rho, &rows[k], 1.0);
             }
+            ata.fill_upper_triangle_with_lower_triangle();
         } else {
             // The 3×3 block alone (the rest of the rows are zero): unit diagonal below keeps the solve regular.
             let (mut a3, mut b3) = (Matrix3::zeros(), Vector3::zeros());

@@ -380,42 +380,54 @@ pub fn annulus_spans(
     radius: f64,
     reach: f64,
 ) -> Option<Vec<[usize; 3]>> {
-    let (_, h) = cloud.organized?;
     let (u, v) = tangent_basis(axis);
     // Samples at most reach/2 apart: consecutive spheres overlap to 0.97 of the reach.
     let n = ((std::f64::consts::TAU * radius / (0.5 * reach)).ceil() as usize).clamp(24, 720);
-    let mut rows: Vec<Vec<[usize; 2]>> = vec![Vec::new(); h];
-    for k in 0..n {
-        let a = k as f64 * std::f64::consts::TAU / n as f64;
-        let q = centre + (u * a.cos() + v * a.sin()) * radius;
-        let [u0, u1, v0, v1] = cloud.view_rect(&crate::cloud::sphere_view_box(q.into(), reach)?)?;
-        for row in &mut rows[v0..v1] {
-            row.push([u0, u1]);
-        }
-    }
-    let mut spans = Vec::new();
-    for (vi, row) in rows.iter_mut().enumerate() {
-        row.sort_unstable();
-        let mut cur: Option<[usize; 2]> = None;
-        for &[a, b] in row.iter() {
-            match &mut cur {
-                Some(c) if a <= c[1] => c[1] = c[1].max(b),
-                _ => {
-                    if let Some(c) = cur.replace([a, b]) {
-                        spans.push([vi, c[0], c[1]]);
-                    }
-                }
-            }
-        }
-        spans.extend(cur.map(|c| [vi, c[0], c[1]]));
-    }
-    Some(spans)
+    let boxes = (0..n)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / n as f64;
+            crate::cloud::sphere_view_box((centre + (u * a.cos() + v * a.sin()) * radius).into(), reach)
+        })
+        .collect::<Option<Vec<_>>>()?;
+    cloud.view_spans(&boxes)
 }
 
 /// The 10° bin (0..36) of the azimuth of `d` in the rim plane spanned by `u` (0°) and `v` (90°): the bins of
 /// [`Rim::arc_bins`] and every coverage count.
 pub(crate) fn azimuth_bin(d: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>) -> usize {
-    (d.dot(v).atan2(d.dot(u)).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36
+    angle_bin(d.dot(u), d.dot(v))
+}
+
+/// tan 10°, …, tan 80°: the bounds of a quadrant's nine 10° bins.
+const TAN_10S: [f64; 8] = [
+    0.17632698070846498,
+    0.36397023426620234,
+    0.5773502691896257,
+    0.8390996311772799,
+    1.19175359259421,
+    1.7320508075688767,
+    2.7474774194546216,
+    5.671281819617707,
+];
+
+/// The 10° bin of the angle atan2(y, x) in [0°, 360°) (0 for the zero vector or a NaN), without a trigonometric
+/// call: the quadrant from the signs, then the bin within it from the tangent, compared with those of 10°…80°.
+fn angle_bin(x: f64, y: f64) -> usize {
+    let r2 = x * x + y * y;
+    if r2.is_nan() || r2 <= 0.0 {
+        return 0;
+    }
+    // Turned into the first quadrant: a > 0, b ≥ 0.
+    let (q, a, b) = if x > 0.0 && y >= 0.0 {
+        (0, x, y)
+    } else if x <= 0.0 && y > 0.0 {
+        (1, y, -x)
+    } else if x < 0.0 && y <= 0.0 {
+        (2, -x, -y)
+    } else {
+        (3, -y, x)
+    };
+    9 * q + TAN_10S.iter().filter(|&&t| b >= a * t).count()
 }
 
 /// Degrees of azimuth that a set of 10° bins covers.
@@ -638,9 +650,7 @@ pub struct RimSearch<'a> {
     edges: Vec<EdgePoint>,
     /// The image area (px) the edges were taken from, where that is not the whole image ([`Self::along`]): the
     /// domain of the verification's a-contrario count.
-    domain_px: Option<f64>,
-    /// The circle searched about ([`Self::along`]): centre, radius (m).
-    about: Option<(Vector3<f64>, f64)>,
+    tracked: Option<verify::TrackedRegion>,
     sensor: Sensor,
     view: verify::View<'a>,
 }
@@ -666,7 +676,7 @@ impl<'a> RimSearch<'a> {
     /// The edge points of the pixels in `rect` only ([`edge_points_seen_in`]).
     fn in_rect(cloud: &'a PointCloud, scene: &PointCloud, rect: Option<[usize; 4]>, valid: usize) -> Self {
         let edges = if valid < 200 { Vec::new() } else { edge_points_seen_in(cloud, scene, rect) };
-        Self { valid, edges, domain_px: None, about: None, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
+        Self { valid, edges, tracked: None, sensor: Sensor::of(cloud), view: verify::View::new(cloud) }
     }
 
     /// Like [`Self::prefiltered`], with the edge points of the image region that can see a point within `reach`
@@ -689,8 +699,7 @@ impl<'a> RimSearch<'a> {
         Some(Self {
             valid,
             edges,
-            domain_px: Some(domain_px),
-            about: Some((*centre, radius)),
+            tracked: Some(verify::TrackedRegion { domain_px, axis: *axis }),
             sensor: Sensor::of(cloud),
             view: verify::View::new(cloud),
         })
@@ -701,14 +710,13 @@ impl<'a> RimSearch<'a> {
         if self.valid < 200 {
             return Err(NoRim::TooFewPoints(self.valid));
         }
-        rim_for(&self.edges, self.domain_px, self.about, &self.view, &self.sensor, prior, seed)
+        rim_for(&self.edges, self.tracked.as_ref(), &self.view, &self.sensor, prior, seed)
     }
 }
 
 fn rim_for(
     edges: &[EdgePoint],
-    domain_px: Option<f64>,
-    about: Option<(Vector3<f64>, f64)>,
+    tracked: Option<&verify::TrackedRegion>,
     view: &verify::View,
     sensor: &Sensor,
     prior: &RimPrior,
@@ -719,17 +727,9 @@ fn rim_for(
         tol_pct: prior.radius_tolerance * 100.0,
         candidates: edges.len(),
     };
-    let mut circles = find_circles(edges, prior, seed);
+    let circles = find_circles(edges, prior, seed);
     if circles.is_empty() {
         return Err(no_edge());
-    }
-    // Searching about a circle (tracking), the hypotheses nearest it are verified first: of a thick wall's two
-    // edges, or a rim and a nearby circle, the one that was the rim stays it.
-    if let Some((c, r)) = about {
-        circles.sort_by(|a, b| {
-            let off = |f: &CircleFit| (f.centre - c).norm() + (f.radius - r).abs();
-            off(a).total_cmp(&off(b))
-        });
     }
     let mut first_failure: Option<NoRim> = None;
     for fit in &circles {
@@ -739,7 +739,7 @@ fn rim_for(
             first_failure.get_or_insert(NoRim::ArcTooShort(arc));
             continue;
         }
-        match verify::verify_in(view, edges, domain_px, fit, prior, sensor) {
+        match verify::verify_in(view, edges, tracked, fit, prior, sensor) {
             Ok(rim) => return Ok(rim),
             Err(e) => {
                 // Keep the failure of the best-supported hypothesis.
@@ -750,4 +750,30 @@ fn rim_for(
         }
     }
     Err(first_failure.unwrap_or_else(no_edge))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_angle_bin_is_that_of_atan2_away_from_the_bounds() {
+        // 200k directions over every quadrant and scale: the bin of the angle atan2 gives, except within 1e-9 rad of
+        // a 10° bound (where rounding may fall either way); the axes and the zero vector as atan2's.
+        let oracle = |x: f64, y: f64| (y.atan2(x).to_degrees().rem_euclid(360.0) / 10.0) as usize % 36;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..200_000 {
+            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let r = 10f64.powf(rng.random_range(-6.0..3.0));
+            let (x, y) = (r * a.cos(), r * a.sin());
+            let to_bound =
+                (y.atan2(x).to_degrees().rem_euclid(10.0)).min(10.0 - y.atan2(x).to_degrees().rem_euclid(10.0));
+            if to_bound.to_radians() > 1e-9 {
+                assert_eq!(angle_bin(x, y), oracle(x, y), "({x}, {y})");
+            }
+        }
+        for (x, y) in [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 0.0), (-1.0, -0.0), (f64::NAN, 1.0)] {
+            assert_eq!(angle_bin(x, y), oracle(x, y), "({x}, {y})");
+        }
+    }
 }

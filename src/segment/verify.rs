@@ -344,12 +344,22 @@ pub fn verify(
     verify_in(view, edges, None, fit, prior, sensor)
 }
 
-/// [`verify`] with `edges` taken from an image region of `domain_px` pixels only (`None`: the whole image), which
-/// is then the support count's domain: the edge points in it against the share of it the circle's band covers.
+/// What a search about the last frame's rim (tracking) knows besides the edges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackedRegion {
+    /// The image area (px) the edges were taken from: the support count's domain (the edge points in it against
+    /// the share of it the circle's band covers).
+    pub domain_px: f64,
+    /// The axis of the circle searched about (unit, out of the exit): a fitted normal within 30° of it is oriented by it, without the count of
+    /// the points ahead of and behind the exit plane.
+    pub axis: Vector3<f64>,
+}
+
+/// [`verify`] with `edges` taken from the image region of `tracked` only (`None`: the whole image).
 pub fn verify_in(
     view: &View,
     edges: &[EdgePoint],
-    domain_px: Option<f64>,
+    tracked: Option<&TrackedRegion>,
     fit: &CircleFit,
     prior: &RimPrior,
     sensor: &Sensor,
@@ -362,16 +372,23 @@ pub fn verify_in(
     // A point's scatter about a surface it lies on: depth noise and the pixel footprint.
     let scatter = (sigma * sigma + pix * pix).sqrt();
     // Axis out of the exit: the bell lies behind the exit plane, so more points sit inside the circle on that side.
+    // (Or, tracking, the side of the last frame's axis, when the normal lies within 30° of it.)
     let mut n = fit.normal;
-    // Only points within √(1.5² + 1) r of the centre can count.
-    let sides = view.points_near(&c, 1.81 * r_edge, |p| {
-        let d = p - c;
-        let h = d.dot(&n);
-        (h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge).then_some(h > 0.0)
-    });
-    let ahead = sides.iter().filter(|a| **a).count();
-    let behind = sides.len() - ahead;
-    if ahead > behind {
+    let along = tracked.map(|t| t.axis.dot(&n)).filter(|c| c.abs() >= 30f64.to_radians().cos());
+    let flip = match along {
+        Some(cos) => cos < 0.0,
+        None => {
+            // Only points within √(1.5² + 1) r of the centre can count.
+            let sides = view.points_near(&c, 1.81 * r_edge, |p| {
+                let d = p - c;
+                let h = d.dot(&n);
+                (h.abs() > 0.005 && h.abs() < 1.5 * r_edge && (d - n * h).norm() < r_edge).then_some(h > 0.0)
+            });
+            let ahead = sides.iter().filter(|a| **a).count();
+            2 * ahead > sides.len()
+        }
+    };
+    if flip {
         n = -n;
     }
     // The lip: edge points near the circle's plane within a wall's reach of it, classified inner or outer.
@@ -403,7 +420,7 @@ pub fn verify_in(
     let inlier_pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
     let bins = arc_bins(inlier_pts.iter().copied(), &c, &n);
     let arc = super::covered_deg(&bins);
-    let (n_near, p0, arc_px) = image_support(edges, domain_px, &c, &n, r_edge, &bins, sensor.fx);
+    let (n_near, p0, arc_px) = image_support(edges, tracked.map(|t| t.domain_px), &c, &n, r_edge, &bins, sensor.fx);
     let k = fit.inliers.len();
     let log10_nfa = (fit.hypotheses.max(1) as f64).log10() + ln_binomial_tail(n_near, k, p0) / std::f64::consts::LN_10;
 
