@@ -152,7 +152,9 @@ impl PointCloud {
 
     /// Number of points with finite coordinates.
     pub fn valid_count(&self) -> usize {
-        self.positions.iter().filter(|p| is_finite(p)).count()
+        use rayon::prelude::*;
+        // In chunks on every core: a frame's 400k points are ~5 MB to read.
+        self.positions.par_chunks(1 << 15).map(|c| c.iter().filter(|p| is_finite(p)).count()).sum()
     }
 
     /// Keeps the points where `keep[i]` is true; the cloud becomes unorganized. Returns how many were removed.
