@@ -1314,13 +1314,23 @@ fn pull_pairs(p: &Pulling, cands: &[Candidate], alive: &[Scored]) -> std::collec
     for s in alive {
         first.entry(pair_key(&cands[s.index])).or_insert(s.index);
     }
-    first
-        .into_par_iter()
-        .map(|(k, i)| {
+    // Reflected in the plane of the axis and the grasp point, a pinch at −ψ is the one at ψ: the same problem
+    // mirrored (the pull along the axis, the target's mass on it, as the rotation above already takes it), with
+    // the same answer (the solver's agree to 1e-10; a test checks). So (−ψ, d) takes (ψ, d)'s when both occur.
+    let mirrored = |k: &(i64, i64)| k.0 < 0 && first.contains_key(&(-k.0, k.1));
+    let mut solved: std::collections::HashMap<(i64, i64), PullResult> = first
+        .par_iter()
+        .filter(|(k, _)| !mirrored(k))
+        .map(|(k, &i)| {
             let c = &cands[i];
-            (k, p.report(&c.tcp, &c.contacts, c.insertion_depth))
+            (*k, p.report(&c.tcp, &c.contacts, c.insertion_depth))
         })
-        .collect()
+        .collect();
+    for k in first.keys().filter(|k| mirrored(k)) {
+        let r = solved[&(-k.0, k.1)].clone();
+        solved.insert(*k, r);
+    }
+    solved
 }
 
 /// A candidate's (ψ, insertion depth) pair, as integers (µrad, 0.1 µm).
@@ -1449,6 +1459,46 @@ impl Seen {
 mod tests {
     use super::*;
     use crate::grasp::Side;
+
+    #[test]
+    fn an_axial_pull_at_minus_psi_holds_what_it_holds_at_psi() {
+        // On the sample frame's rim, each (ψ, depth) pinch solved directly at ψ and at −ψ, at three azimuths, for
+        // flat pads and spheres: the same resistance, normal forces and friction use (the mirror `pull_pairs`
+        // relies on).
+        let cloud = crate::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+        for gripper in ["robotiq-2f85", "robotiq-2f85-sphere10"] {
+            let cfg = PlanConfig::new(crate::models::target("star24c").unwrap(), Gripper::load(gripper).unwrap());
+            let plan = plan(&cloud, &cfg).unwrap();
+            let target = cfg.target.clone();
+            let p = Pulling::new(&cfg, &plan.rim, &target, cfg.gripper.force).unwrap();
+            assert!(p.axisymmetric());
+            let cands = candidates::generate(&plan.rim, &target, &cfg.gripper, &cfg.candidates, |_| true);
+            let mut pairs = 0;
+            for c in
+                cands.iter().filter(|c| c.psi > 0.0 && [0, 24, 51].contains(&((c.azimuth / 0.0872665).round() as i64)))
+            {
+                let m = cands
+                    .iter()
+                    .find(|m| m.azimuth == c.azimuth && m.insertion_depth == c.insertion_depth && m.psi == -c.psi)
+                    .unwrap();
+                let (a, b) = (
+                    p.report(&c.tcp, &c.contacts, c.insertion_depth).unwrap(),
+                    p.report(&m.tcp, &m.contacts, m.insertion_depth).unwrap(),
+                );
+                let (ra, rb) = (&a.resistance, &b.resistance);
+                assert!((ra.a_max_m_s2 / rb.a_max_m_s2 - 1.0).abs() < 1e-8, "{gripper} ψ {}: {ra:?} vs {rb:?}", c.psi);
+                for (x, y) in ra.normal_forces_n.iter().zip(&rb.normal_forces_n) {
+                    assert!((x - y).abs() < 1e-6, "{gripper}: {x} vs {y} N");
+                }
+                for (x, y) in ra.friction_use.iter().zip(&rb.friction_use) {
+                    assert!((x - y).abs() < 1e-6, "{gripper}: friction use {x} vs {y}");
+                }
+                assert_eq!(a.direction, b.direction);
+                pairs += 1;
+            }
+            assert!(pairs >= 9, "{gripper}: {pairs} pairs");
+        }
+    }
     use crate::grasp::candidates::ContactSource;
     use crate::segment::Source;
 
