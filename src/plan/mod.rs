@@ -1411,6 +1411,9 @@ struct Seen {
     sensor: crate::cloud::sensor::Sensor,
 }
 
+/// Two, for a k-d search that stops there.
+const TWO: std::num::NonZero<usize> = std::num::NonZero::new(2).unwrap();
+
 impl Seen {
     /// The support of the whole rim, or with `focus` of the region about those points (contacts) that
     /// [`Self::sees`] and [`Self::measure`] read there.
@@ -1421,15 +1424,15 @@ impl Seen {
         Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)), sensor }
     }
 
-    /// A contact's face is seen: support points within the noise band of it, and the face turned toward the camera
-    /// (the other face is only a wall's thickness behind).
+    /// A contact's face is seen: two support points within the noise band of it (the search stops at two), and the
+    /// face turned toward the camera (the other face is only a wall's thickness behind).
     fn sees(&self, c: &ContactPoint) -> bool {
         let Some(tree) = &self.tree else { return false };
         let p = Vector3::from(c.position);
         let band = 0.004 + 3.0 * self.sensor.sigma(p.z);
         let q = [p.x as f32, p.y as f32, p.z as f32];
         Vector3::from(c.normal).dot(&(self.eye - p)) > 0.0
-            && tree.within_unsorted::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2)).len() >= 2
+            && tree.nearest_n_within::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2), TWO, false).len() >= 2
     }
 
     /// Measures the curvature at the seen contacts of the reported grasps, in one batch.
