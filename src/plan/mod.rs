@@ -895,8 +895,8 @@ impl Run<'_> {
                 )
             },
         );
-        self.counts.pull_computed += pulled.len();
-        self.pulled = pulled;
+        self.counts.pull_computed += pulled.1;
+        self.pulled = pulled.0;
         let prepared_ms = ms(t);
         let t = Instant::now();
         self.rank(cands, &mut alive, &seen, held_scale.unwrap_or(0.0));
@@ -1305,8 +1305,13 @@ fn shortlist(cands: &[Candidate], alive: &[Scored], members: &[usize]) -> Vec<us
 }
 
 /// An axisymmetric pull's resistance for every (ψ, insertion depth) pair among the candidates in `alive`, each
-/// solved (in parallel) for the pair's first candidate; nothing when the pull is not axisymmetric.
-fn pull_pairs(p: &Pulling, cands: &[Candidate], alive: &[Scored]) -> std::collections::HashMap<(i64, i64), PullResult> {
+/// solved (in parallel) for the pair's first candidate, and how many were solved; nothing when the pull is not
+/// axisymmetric.
+fn pull_pairs(
+    p: &Pulling,
+    cands: &[Candidate],
+    alive: &[Scored],
+) -> (std::collections::HashMap<(i64, i64), PullResult>, usize) {
     if !p.axisymmetric() {
         return Default::default();
     }
@@ -1326,11 +1331,12 @@ fn pull_pairs(p: &Pulling, cands: &[Candidate], alive: &[Scored]) -> std::collec
             (*k, p.report(&c.tcp, &c.contacts, c.insertion_depth))
         })
         .collect();
+    let count = solved.len();
     for k in first.keys().filter(|k| mirrored(k)) {
         let r = solved[&(-k.0, k.1)].clone();
         solved.insert(*k, r);
     }
-    solved
+    (solved, count)
 }
 
 /// A candidate's (ψ, insertion depth) pair, as integers (µrad, 0.1 µm).

@@ -648,8 +648,8 @@ pub fn search_view(cloud: &PointCloud, prior: &RimPrior, seed: u64) -> SearchVie
 pub struct RimSearch<'a> {
     valid: usize,
     edges: Vec<EdgePoint>,
-    /// The image area (px) the edges were taken from, where that is not the whole image ([`Self::along`]): the
-    /// domain of the verification's a-contrario count.
+    /// A search about a known circle ([`Self::along`]): the area its edges were taken from (the verification's
+    /// a-contrario domain) and the circle's axis.
     tracked: Option<verify::TrackedRegion>,
     sensor: Sensor,
     view: verify::View<'a>,

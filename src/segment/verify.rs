@@ -350,8 +350,8 @@ pub struct TrackedRegion {
     /// The image area (px) the edges were taken from: the support count's domain (the edge points in it against
     /// the share of it the circle's band covers).
     pub domain_px: f64,
-    /// The axis of the circle searched about (unit, out of the exit): a fitted normal within 30° of it is oriented by it, without the count of
-    /// the points ahead of and behind the exit plane.
+    /// The axis of the circle searched about (unit, out of the exit): a fitted normal within 30° of it is oriented
+    /// by it, without the count of the points ahead of and behind the exit plane.
     pub axis: Vector3<f64>,
 }
 
