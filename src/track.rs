@@ -120,8 +120,8 @@ mod tests {
 /// a rim that verifies in its region again is tracked, and on it the last frame's grasps are checked again
 /// (`grasp_search: held`); a rim that does not sends the frame to a search of the whole image. Every
 /// [`RimTracker::full_every`]-th frame searches every candidate on the tracked rim (a better grasp that has come
-/// into view is found then), and so does a frame where fewer than half of the held grasps pass. After a frame without a rim the next
-/// is searched in full.
+/// into view is found then), and so does a frame where fewer than half of the held grasps pass. After a frame
+/// without a rim the next is searched in full.
 #[derive(Debug, Clone)]
 pub struct RimTracker {
     hint: Option<crate::plan::RimHint>,

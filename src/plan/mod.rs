@@ -1319,9 +1319,10 @@ fn pull_pairs(
     for s in alive {
         first.entry(pair_key(&cands[s.index])).or_insert(s.index);
     }
-    // Reflected in the plane of the axis and the grasp point, a pinch at −ψ is the one at ψ: the same problem
-    // mirrored (the pull along the axis, the target's mass on it, as the rotation above already takes it), with
-    // the same answer (the solver's agree to 1e-10; a test checks). So (−ψ, d) takes (ψ, d)'s when both occur.
+    // Reflected in the plane of the axis and the grasp point (the meridian plane, which holds both contacts and
+    // their normals), a pinch at −ψ is the one at ψ: the same problem mirrored (the pull along the axis, the
+    // target's mass on it, as the rotation above already takes it), with the same answer (the solver's two agree
+    // to ~1e-11 on the sample; a test holds them to 1e-8). So (−ψ, d) takes (ψ, d)'s when both occur.
     let mirrored = |k: &(i64, i64)| k.0 < 0 && first.contains_key(&(-k.0, k.1));
     let mut solved: std::collections::HashMap<(i64, i64), PullResult> = first
         .par_iter()
