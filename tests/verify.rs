@@ -207,17 +207,21 @@ fn real_open_containers_are_found_where_the_readme_puts_them() {
 #[test]
 fn tracking_on_real_scans_keeps_their_rims_and_finds_none_where_they_were_cut_out() {
     use nozzle_grasp::plan::{RimHint, RimSearchKind, plan_from};
-    // Real RealSense depth images: each open container's rim, hinted with the full search's rim, is tracked (found
-    // in the region about the hinted circle, with that region as the support count's domain) and is the full
-    // search's rim. With the container cut out of the frame, the same hint finds no rim there, nor anywhere else.
+    // Real RealSense depth images and Kinect PCDs (whose intrinsics are fitted to their points): each open
+    // container's rim, hinted with the full search's rim, is tracked (found in the region about the hinted circle,
+    // with that region as the support count's domain) and is the full search's rim. With the container cut out of
+    // the frame, the same hint finds no rim there, nor anywhere else.
     let cases = [
         ("6dof_graspnet/red_mug-depth.png", "cup", [0.034, -0.020, 0.465], 0.09),
         ("6dof_graspnet/green_bowl-depth.png", "bowl", [0.020, -0.011, 0.485], 0.15),
         ("6dof_graspnet/white_bowl-depth.png", "bowl", [0.054, 0.025, 0.522], 0.15),
         ("6dof_graspnet/white_bowl_view2-depth.png", "bowl", [0.056, 0.002, 0.528], 0.15),
+        ("mosd/learn34.pcd", "bowl", [0.055, 0.144, 0.681], 0.15),
+        ("mosd/learn37.pcd", "pot", [0.098, 0.092, 0.733], 0.16),
     ];
     for (file, t, c, cut) in cases {
         let cloud = read_real(file).unwrap();
+        assert!(cloud.intrinsics.is_some(), "{file}: intrinsics read or fitted");
         let cfg = cfg(&container(t));
         let rim_of = |r: Result<nozzle_grasp::plan::Plan, PlanError>| match r {
             Ok(p) => (p.rim, p.rim_search),
@@ -237,6 +241,23 @@ fn tracking_on_real_scans_keeps_their_rims_and_finds_none_where_they_were_cut_ou
         let gone = mask(cloud, &[(c.map(|x| x as f32), cut)]);
         let r = plan_from(&gone, &cfg, Some(&hint));
         assert!(matches!(r, Err(PlanError::NoRim(_))), "{file} with the {t} cut out: {:?}", r.map(|p| p.rim));
+    }
+}
+
+#[test]
+fn an_organized_kinect_pcd_gets_the_intrinsics_it_was_made_with_and_a_warped_one_none() {
+    // PCL's Kinect frames are back-projected with f = 525 px about the image centre (319.5, 239.5); the fit finds
+    // them. Moving one point by a pixel's worth breaks the pinhole model, and no intrinsics are claimed.
+    for f in ["mosd/learn33.pcd", "negatives/capture0002.pcd"] {
+        let cloud = read_real(f).unwrap();
+        let i = cloud.intrinsics.expect(f);
+        assert!((i.fx - 525.0).abs() < 1e-3 && (i.fy - 525.0).abs() < 1e-3, "{f}: {i:?}");
+        assert!((i.cx - 319.5).abs() < 1e-3 && (i.cy - 239.5).abs() < 1e-3, "{f}: {i:?}");
+        assert_eq!((i.width, i.height), (640, 480));
+        let mut warped = cloud.clone();
+        let k = warped.positions.iter().position(cloud::is_finite).unwrap();
+        warped.positions[k][0] += warped.positions[k][2] / 525.0;
+        assert_eq!(nozzle_grasp::cloud::sensor::fit_intrinsics(&warped), None, "{f}");
     }
 }
 

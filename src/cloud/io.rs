@@ -459,14 +459,17 @@ fn parse_pcd_message(bytes: &[u8]) -> Result<PointCloud, String> {
         normal_idx.map(|[a, b, c]| (0..n).map(|i| [get[a][i] as f32, get[b][i] as f32, get[c][i] as f32]).collect());
     let colors = (rgb_idx.is_some() && rgb_raw.len() == n)
         .then(|| rgb_raw.iter().map(|v| [(v >> 16) as u8, (v >> 8) as u8, *v as u8]).collect());
-    Ok(PointCloud {
+    let mut cloud = PointCloud {
         positions,
         normals,
         colors,
         organized: (height > 1).then_some((width, height)),
         viewpoint,
         intrinsics: None,
-    })
+    };
+    // An organized PCD that is a back-projected depth image (a Kinect's, PCL's grabbers'): its intrinsics.
+    cloud.intrinsics = super::sensor::fit_intrinsics(&cloud);
+    Ok(cloud)
 }
 
 // ---------------------------------------------------------------------------------------------------- depth PNG

@@ -86,3 +86,42 @@ fn estimate_fx(cloud: &PointCloud) -> Option<f64> {
     let fx = (s * sxu - sx * su) / det;
     (fx.is_finite() && fx > 50.0 && fx < 5000.0).then_some(fx)
 }
+
+/// The pinhole intrinsics of an organized cloud that has none (a Kinect PCD, a ROS `PointCloud2` with rows), fitted
+/// to its points by least squares (u = fx·x/z + cx, v = fy·y/z + cy over every valid pixel), when the camera sits at
+/// its viewpoint (the origin) and every valid point lies within 0.01 px of the fit: the cloud is then exactly a
+/// back-projected depth image, and image cuts ([`PointCloud::view_rect`]) and tracking can work on it. `None` for
+/// anything else (fewer than 100 points, another viewpoint, a cloud that is not such an image). The depth unit is
+/// set to 1 mm (the cloud holds metres; nothing reads it back).
+pub fn fit_intrinsics(cloud: &PointCloud) -> Option<Intrinsics> {
+    let (w, h) = cloud.organized?;
+    if cloud.viewpoint != [0.0; 3] || cloud.positions.len() != w * h {
+        return None;
+    }
+    let pixels = || {
+        cloud.positions.iter().enumerate().filter(|(_, p)| is_finite(p) && p[2] > 0.0).map(move |(k, p)| {
+            let (x, y) = (p[0] as f64 / p[2] as f64, p[1] as f64 / p[2] as f64);
+            ((k % w) as f64, (k / w) as f64, x, y)
+        })
+    };
+    // Two independent line fits: u against x/z, v against y/z.
+    let (mut n, mut sx, mut sxx, mut su, mut sxu, mut sy, mut syy, mut sv, mut syv) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (u, v, x, y) in pixels() {
+        n += 1.0;
+        (sx, sxx, su, sxu) = (sx + x, sxx + x * x, su + u, sxu + x * u);
+        (sy, syy, sv, syv) = (sy + y, syy + y * y, sv + v, syv + y * v);
+    }
+    let (dx, dy) = (n * sxx - sx * sx, n * syy - sy * sy);
+    if n < 100.0 || dx <= 0.0 || dy <= 0.0 {
+        return None;
+    }
+    let (fx, fy) = ((n * sxu - sx * su) / dx, (n * syv - sy * sv) / dy);
+    let (cx, cy) = ((su - fx * sx) / n, (sv - fy * sy) / n);
+    let plausible = |f: f64| f.is_finite() && f > 50.0 && f < 5000.0;
+    if !plausible(fx) || !plausible(fy) {
+        return None;
+    }
+    let exact = pixels().all(|(u, v, x, y)| (fx * x + cx - u).abs() < 0.01 && (fy * y + cy - v).abs() < 0.01);
+    exact.then_some(Intrinsics { fx, fy, cx, cy, depth_scale: 0.001, width: w, height: h })
+}

@@ -561,7 +561,10 @@ fn cloud2_points(pc: &wire::PointCloud2) -> Result<(f64, PointCloud), String> {
         }
     }
     let organized = (pc.height > 1).then_some((pc.width, pc.height));
-    Ok((pc.stamp_s, PointCloud { positions, organized, ..Default::default() }))
+    let mut cloud = PointCloud { positions, organized, ..Default::default() };
+    // Rows that are a back-projected depth image: their intrinsics (image cuts and tracking then work on them).
+    cloud.intrinsics = crate::cloud::sensor::fit_intrinsics(&cloud);
+    Ok((pc.stamp_s, cloud))
 }
 
 /// Every message of the recording in file order, until `f` returns `false`.
