@@ -1,6 +1,6 @@
 //! Point-cloud stages on an 848×480 D435-like frame (~300k valid points): reading a binary PLY, and normals +
-//! principal curvatures at r = 20 mm through the kd-tree path and the organized (image-window) path.
-//! Targets (issue 3): read ≤ 20 ms; unorganized geometry ≤ 0.5 s; organized ≤ 30 ms (2 cores).
+//! principal curvatures at r = 20 mm through the kd-tree path and the organized (image-cell) path, fresh and into a
+//! reused workspace. Targets (issue 14): unorganized geometry ≤ 0.3 s; organized ≤ 10 ms (2 cores).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nozzle_grasp::cloud::{Intrinsics, PointCloud, io};
@@ -59,6 +59,11 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("normals_curvatures_organized_r20mm", |b| {
         b.iter(|| geometry::estimate_organized(&organized, &params).k1.len())
+    });
+    // A camera loop keeps its buffers: the same estimate into a reused workspace (no fresh 18 MB per frame).
+    let mut ws = geometry::Workspace::default();
+    g.bench_function("normals_curvatures_organized_r20mm_workspace", |b| {
+        b.iter(|| ws.estimate_organized(&organized, &params).k1.len())
     });
     g.finish();
 }

@@ -313,3 +313,78 @@ fn curvature_sigma_predicts_the_scatter_of_the_estimates() {
     eprintln!("curvature spread {spread:.2} 1/m, predicted σ {predicted:.2} 1/m over {n} patches");
     assert!(spread < 2.0 * predicted && predicted < 2.0 * spread, "spread {spread:.2} vs predicted {predicted:.2} 1/m");
 }
+
+/// Two frontal planes, z = 0.5 m left of the image centre and 0.56 m right of it.
+struct Step;
+impl Surface for Step {
+    fn hit(&self, d: [f64; 3]) -> Option<f64> {
+        Some(if d[0] < 0.0 { 0.5 } else { 0.56 } / d[2])
+    }
+    fn truth(&self, _: [f64; 3]) -> ([f64; 3], f64, f64) {
+        ([0.0, 0.0, -1.0], 0.0, 0.0)
+    }
+}
+
+#[test]
+fn a_depth_step_leaves_each_side_on_its_own_plane() {
+    // A 60 mm step, three patch radii: a patch that took points across it would tilt its normal and bend. Both
+    // paths, every estimate up to the step: the frontal normal within 0.5° and |κ| under 0.5 1/m.
+    let cloud = render(&Step, 0.0, 1);
+    let params = GeometryParams { neighbourhood: Neighbourhood::Radius(0.01), ..Default::default() };
+    for (path, g) in
+        [("kd-tree", geometry::estimate(&cloud, &params)), ("organized", geometry::estimate_organized(&cloud, &params))]
+    {
+        let mut n = 0;
+        for (i, p) in cloud.positions.iter().enumerate() {
+            if !p[0].is_finite() || !g.k1[i].is_finite() {
+                continue;
+            }
+            n += 1;
+            let angle = (-g.normals[i][2] as f64).clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(angle < 0.5, "{path}: normal {angle:.2}° off at {p:?}");
+            assert!(g.k1[i].abs() < 0.5 && g.k2[i].abs() < 0.5, "{path}: κ {} {} at {p:?}", g.k1[i], g.k2[i]);
+        }
+        assert!(n > 30_000, "{path}: {n} estimates");
+    }
+}
+
+#[test]
+fn the_organized_path_agrees_with_the_kd_tree_on_real_frames() {
+    // Kinect frames of a bowl and a pot on a table (mOSD; organized, their intrinsics fitted from the points): the
+    // image-cell patches and the voxel patches are different approximations of the same 20 mm ball, so on real
+    // noise their normals and, where it is strongly curved, the sign of the larger curvature should agree. Measured
+    // (2026-12-18): normals median 1.4 / 1.6°, p90 5.6 / 7.3°; sign 0.997 / 0.947 (the pot's disagreements are one
+    // blob of a grazing patch, the same magnitude with the other sign, as a normal oriented the other way gives).
+    const CURVED: f32 = 30.0; // 1/m: radius under 33 mm, the rims and the pot's base corner
+    for f in ["mosd/learn34.pcd", "mosd/learn37.pcd"] {
+        let path = std::path::Path::new("../shared/real").join(f);
+        let cloud = nozzle_grasp::cloud::io::read(&path, None)
+            .unwrap_or_else(|e| panic!("{}: {e} (the real scans must be beside the checkout)", path.display()));
+        assert!(cloud.intrinsics.is_some(), "{f}: no intrinsics");
+        let params = GeometryParams::default();
+        let (a, b) = (geometry::estimate(&cloud, &params), geometry::estimate_organized(&cloud, &params));
+        let (mut angles, mut signs, mut curved) = (vec![], 0usize, 0usize);
+        for i in 0..cloud.len() {
+            if !(a.k1[i].is_finite() && b.k1[i].is_finite()) || a.quality[i] < 0.5 || b.quality[i] < 0.5 {
+                continue;
+            }
+            let dot: f32 = (0..3).map(|k| a.normals[i][k] * b.normals[i][k]).sum();
+            angles.push((dot.clamp(-1.0, 1.0) as f64).acos().to_degrees());
+            let dom = |g: &geometry::LocalGeometry| if g.k1[i].abs() >= g.k2[i].abs() { g.k1[i] } else { g.k2[i] };
+            if dom(&a).abs() > CURVED && dom(&b).abs() > CURVED {
+                curved += 1;
+                signs += (dom(&a).signum() == dom(&b).signum()) as usize;
+            }
+        }
+        let n = angles.len();
+        angles.sort_by(f64::total_cmp);
+        let (med, p90) = (angles[n / 2], angles[n * 9 / 10]);
+        let agree = signs as f64 / curved.max(1) as f64;
+        eprintln!(
+            "{f}: {n} points both estimated; normals differ by median {med:.2}°, p90 {p90:.2}°; curved {curved}, sign agrees {agree:.3}"
+        );
+        assert!(n > 100_000, "{f}: {n}");
+        assert!(med < 2.0 && p90 < 8.0, "{f}: normals differ by median {med:.2}°, p90 {p90:.2}°");
+        assert!(curved > 1000 && agree > 0.9, "{f}: {curved} curved points, sign agrees {agree:.3}");
+    }
+}

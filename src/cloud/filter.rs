@@ -36,14 +36,9 @@ pub fn crop_box(cloud: &mut PointCloud, lo: [f32; 3], hi: [f32; 3]) -> usize {
     cloud.retain_mask(&keep)
 }
 
-/// Replaces the points of each `size`-metre voxel by their centroid (normals averaged and renormalised, colours
-/// averaged). Output order follows the first point of each voxel, so the result is deterministic. A size that is
-/// not positive leaves the cloud as it is.
-pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
-    let before = cloud.len();
-    if size.is_nan() || size <= 0.0 {
-        return 0;
-    }
+/// Each point's voxel of side `size` (m, positive), numbered by its first point's order (u32::MAX for an invalid
+/// point), and how many voxels there are.
+pub fn voxel_slots(positions: &[[f32; 3]], size: f32) -> (Vec<u32>, usize) {
     // Voxel indices in f64 (exact integers up to 2^53, finite for any f32 point over any positive f32 size), keyed
     // by their bits: no integer cast that could saturate and merge distant voxels.
     let size = size as f64;
@@ -63,9 +58,8 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
     // A fast, fixed-seed hasher (the default SipHash dominated the cost on small clouds); the voxels' order is
     // their first point's, whatever the hasher.
     let mut index: HashMap<(u64, u64, u64), u32, foldhash::fast::FixedState> =
-        HashMap::with_capacity_and_hasher(before / 4, foldhash::fast::FixedState::default());
-    let slots: Vec<u32> = cloud
-        .positions
+        HashMap::with_capacity_and_hasher(positions.len() / 4, foldhash::fast::FixedState::default());
+    let slots: Vec<u32> = positions
         .iter()
         .map(|p| {
             if !is_finite(p) {
@@ -76,7 +70,18 @@ pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
         })
         .collect();
     let voxels = index.len();
-    drop(index);
+    (slots, voxels)
+}
+
+/// Replaces the points of each `size`-metre voxel by their centroid (normals averaged and renormalised, colours
+/// averaged). Output order follows the first point of each voxel, so the result is deterministic. A size that is
+/// not positive leaves the cloud as it is.
+pub fn voxel_grid(cloud: &mut PointCloud, size: f32) -> usize {
+    let before = cloud.len();
+    if size.is_nan() || size <= 0.0 {
+        return 0;
+    }
+    let (slots, voxels) = voxel_slots(&cloud.positions, size);
     let mut count = vec![0u32; voxels];
     let mut position = vec![[0.0f64; 3]; voxels];
     for (&v, p) in slots.iter().zip(&cloud.positions) {

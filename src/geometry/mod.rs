@@ -1,0 +1,676 @@
+//! Local geometry: normals (PCA, oriented toward the viewpoint) and signed principal curvatures in 1/m with the
+//! principal direction of k1, by a quadric height-field fit in each point's tangent frame.
+//!
+//! Sign convention: k > 0 where the surface bends away from its oriented normal (convex as seen from the normal's
+//! side), k < 0 where it bends toward it. Seen from the camera, the outside of a nozzle is convex and the inside of
+//! the bell concave, matching the object-curvature sign of [`crate::score`].
+//!
+//! Two neighbourhood searches: a kd-tree (kiddo) for any cloud, and image cells for organized clouds. In radius
+//! mode both sum every point of a patch through per-cell power sums ([`moments`]): the fit's cost is the cells a
+//! patch covers, not its points, so no support is thinned (at D435 density a 20 mm patch holds ~1000 points).
+//! Exact fits from a list of points remain for k-NN mode, [`estimate_at`] and the organized path's depth edges.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
+
+use crate::cloud::{PointCloud, filter, is_finite};
+
+mod moments;
+use moments::Moments;
+
+/// How the neighbourhood of a point is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Neighbourhood {
+    /// All points within this radius (m).
+    Radius(f32),
+    /// The k nearest points.
+    Knn(usize),
+}
+
+/// Parameters of the local-geometry estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeometryParams {
+    /// Neighbourhood.
+    pub neighbourhood: Neighbourhood,
+    /// Fewer neighbours than this: no estimate (NaN) for that point.
+    pub min_neighbours: usize,
+}
+
+impl Default for GeometryParams {
+    fn default() -> Self {
+        Self { neighbourhood: Neighbourhood::Radius(0.02), min_neighbours: 10 }
+    }
+}
+
+/// Per-point local geometry; NaN where no estimate could be made.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LocalGeometry {
+    /// Unit normals oriented toward the viewpoint.
+    pub normals: Vec<[f32; 3]>,
+    /// Larger principal curvature k1 (1/m, signed).
+    pub k1: Vec<f32>,
+    /// Smaller principal curvature k2 (1/m, signed), k2 ≤ k1.
+    pub k2: Vec<f32>,
+    /// Unit principal direction of k1.
+    pub d1: Vec<[f32; 3]>,
+    /// Fit quality in [0, 1]: 1 − rms residual / patch radius, times min(1, neighbours / 30); 0 for no estimate.
+    pub quality: Vec<f32>,
+    /// Neighbours used per point.
+    pub neighbours: Vec<u32>,
+    /// 1-σ uncertainty of the principal curvatures (1/m): the noise term 8·rms/(R²·√n) for n points with residual
+    /// rms over a patch of radius R (the variance of a quadratic coefficient of a least-squares fit over a uniform
+    /// disk, whose x² has variance R⁴/16, doubled for the curvature), and in quadrature the quadric's truncation,
+    /// |k|·(k·R)²/4 for the larger |k| (a circle of curvature k departs from its parabola by k³x⁴/8 over the
+    /// patch); NaN for no estimate.
+    pub curvature_sigma: Vec<f32>,
+}
+
+/// One point's estimate.
+#[derive(Debug, Clone, Copy)]
+struct Estimate {
+    n: [f32; 3],
+    k1: f32,
+    k2: f32,
+    d1: [f32; 3],
+    quality: f32,
+    count: u32,
+    k_sigma: f32,
+}
+
+const NONE: Estimate = Estimate {
+    n: [f32::NAN; 3],
+    k1: f32::NAN,
+    k2: f32::NAN,
+    d1: [f32::NAN; 3],
+    quality: 0.0,
+    count: 0,
+    k_sigma: f32::NAN,
+};
+
+/// An orthonormal pair (u, v) with u × v = n, for a unit normal `n`.
+pub fn tangent_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let u = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let u = (u - n * n.dot(&u)).normalize();
+    (u, n.cross(&u))
+}
+
+/// A quadric height field h = a x² + b xy + c y² + d x + e y + f fitted in the tangent frame (u, v, n) at `origin`;
+/// the frame and coefficients in f32, which holds the estimates' precision (they are reported in f32) at half the
+/// cost of evaluating them at every point.
+#[derive(Debug, Clone, Copy)]
+struct Quadric {
+    origin: Vector3<f64>,
+    u: Vector3<f32>,
+    v: Vector3<f32>,
+    n: Vector3<f32>,
+    coef: [f32; 5],
+    quality: f32,
+    count: u32,
+    k_sigma: f32,
+    extent: f32,
+}
+
+impl Quadric {
+    /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`.
+    fn at(&self, q: &[f32; 3]) -> Estimate {
+        let o = &self.origin;
+        let d = Vector3::new((q[0] as f64 - o.x) as f32, (q[1] as f64 - o.y) as f32, (q[2] as f64 - o.z) as f32);
+        let (x, y) = (d.dot(&self.u), d.dot(&self.v));
+        let [a, b, c, dx0, dy0] = self.coef;
+        let (hx, hy) = (2.0 * a * x + b * y + dx0, b * x + 2.0 * c * y + dy0);
+        // First fundamental form (E, F, G), whose determinant is g², and the second ∇²h / g; the shape operator
+        // W = I⁻¹ II (similar to a symmetric matrix, so its eigenvalues are real) is then adj(I) ∇²h / g³.
+        let ig = 1.0 / (1.0 + hx * hx + hy * hy).sqrt();
+        let ig3 = ig * ig * ig;
+        let (e, f, gg) = (1.0 + hx * hx, hx * hy, 1.0 + hy * hy);
+        let (w00, w01) = ((gg * 2.0 * a - f * b) * ig3, (gg * b - f * 2.0 * c) * ig3);
+        let (w10, w11) = ((e * b - f * 2.0 * a) * ig3, (e * 2.0 * c - f * b) * ig3);
+        let (tr, det) = (w00 + w11, w00 * w11 - w01 * w10);
+        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+        let (e_hi, e_lo) = (0.5 * tr + disc, 0.5 * tr - disc);
+        // k = −eig: the surface bending away from n (h decreasing) is convex, positive.
+        let (k1, k2) = (-e_lo, -e_hi);
+        // k1's direction in the tangent plane: a column of W − e_lo·I's adjugate (the longer; any length, as
+        // the 3-D direction is normalised below).
+        let (c1, c2) = ((w01, e_lo - w00), (e_lo - w11, w10));
+        let (n1, n2) = (c1.0 * c1.0 + c1.1 * c1.1, c2.0 * c2.0 + c2.1 * c2.1);
+        let dir = if n1.max(n2) > 1e-20 * (tr * tr + 1e-30) { if n1 >= n2 { c1 } else { c2 } } else { (1.0, 0.0) };
+        let d3 = (self.u * dir.0 + self.v * dir.1 + self.n * (hx * dir.0 + hy * dir.1)).normalize();
+        let nf = (self.n - self.u * hx - self.v * hy) * ig;
+        let k_max = k1.abs().max(k2.abs());
+        let truncation = k_max * (k_max * self.extent).powi(2) / 4.0;
+        Estimate {
+            n: nf.into(),
+            k1,
+            k2,
+            d1: d3.into(),
+            quality: self.quality,
+            count: self.count,
+            k_sigma: (self.k_sigma * self.k_sigma + truncation * truncation).sqrt(),
+        }
+    }
+}
+
+/// The unit eigenvector of the symmetric positive semi-definite `a`'s smallest eigenvalue (a patch's normal): by
+/// powers of its adjugate, whose dominant eigenvector it is (eigenvalues λ₁λ₂ ≫ λ₀λ₂ ≥ λ₀λ₁ for a surface patch,
+/// λ₀ ≪ λ₁ ≤ λ₂): the adjugate's longest column, then products until it settles, each shrinking the error by
+/// λ₀/λ₁ (two or three for a surface). When the two smallest eigenvalues are close (no plane stands out, or it
+/// does not settle in 12) or the matrix is degenerate, the full symmetric eigendecomposition.
+fn least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
+    let (a00, a01, a02, a11, a12, a22) = (a[(0, 0)], a[(0, 1)], a[(0, 2)], a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+    let adj = Matrix3::new(
+        a11 * a22 - a12 * a12,
+        a02 * a12 - a01 * a22,
+        a01 * a12 - a02 * a11,
+        a02 * a12 - a01 * a22,
+        a00 * a22 - a02 * a02,
+        a01 * a02 - a00 * a12,
+        a01 * a12 - a02 * a11,
+        a01 * a02 - a00 * a12,
+        a00 * a11 - a01 * a01,
+    );
+    let tr = a00 + a11 + a22;
+    let col =
+        (0..3).max_by(|&i, &j| adj.column(i).norm_squared().total_cmp(&adj.column(j).norm_squared())).unwrap_or(0);
+    let mut x = adj.column(col).into_owned();
+    let scale = x.norm();
+    // λ₁λ₂ ≥ 1e-6·tr²: the two larger eigenvalues are both well above rounding (not a line or a point).
+    if scale > 1e-6 * tr * tr && scale.is_finite() {
+        x /= scale;
+        for _ in 0..12 {
+            let y = adj * x;
+            let y = y / y.norm();
+            let step = (y - x).norm_squared();
+            x = y;
+            if step < 1e-24 {
+                // Settled; the Rayleigh quotient against the trace tells the smallest axis from a plane's two
+                // larger ones (λ₀ ≤ tr/20).
+                if x.dot(&(a * x)) <= 0.05 * tr {
+                    return x;
+                }
+                break;
+            }
+        }
+    }
+    let se = SymmetricEigen::new(*a);
+    let i_min = (0..3).min_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j])).unwrap_or(0);
+    se.eigenvectors.column(i_min).into_owned()
+}
+
+/// Fits a normal (PCA) and a quadric at `p` from `nbrs`, the normal oriented toward `view`.
+fn fit_quadric(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -> Option<Quadric> {
+    let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+    let mut m = Moments::default();
+    for q in nbrs {
+        m.add([q[0] as f64 - p64.x, q[1] as f64 - p64.y, q[2] as f64 - p64.z]);
+    }
+    fit_moments(&m, &p64, &p64, view, min_n)
+}
+
+/// Fits a normal (PCA about the centroid, oriented toward `view`) and a quadric height field in the tangent frame
+/// at `p` from a patch's power sums `m`, taken about `origin`. Fewer than `min_n` (at least 6) points: None.
+fn fit_moments(m: &Moments, origin: &Vector3<f64>, p: &Vector3<f64>, view: &[f32; 3], min_n: usize) -> Option<Quadric> {
+    let count = m.count();
+    if count < min_n.max(6) as f64 {
+        return None;
+    }
+    let mut n = least_axis(&m.scatter());
+    let to_view = Vector3::new(view[0] as f64, view[1] as f64, view[2] as f64) - p;
+    if n.dot(&to_view) < 0.0 {
+        n = -n;
+    }
+    let (u, v) = tangent_basis(&n);
+    let sums = m.in_frame(&(p - origin), &u, &v, &n);
+    let (coef, rss, r) = moments::solve_height_field(&sums)?;
+    let rms = (rss / count).sqrt();
+    let quality = ((1.0 - rms / r).clamp(0.0, 1.0) * (count / 30.0).min(1.0)) as f32;
+    Some(Quadric {
+        origin: *p,
+        u: u.cast(),
+        v: v.cast(),
+        n: n.cast(),
+        coef: [coef[0] as f32, coef[1] as f32, coef[2] as f32, coef[3] as f32, coef[4] as f32],
+        quality,
+        count: count as u32,
+        k_sigma: (8.0 * rms / (r * r * count.sqrt())) as f32,
+        extent: r as f32,
+    })
+}
+
+fn collect(est: Vec<Estimate>) -> LocalGeometry {
+    fill(est.len(), 1 << 12, |row, i| est[(row << 12) + i])
+}
+
+/// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
+/// centroids lie within the radius, and each point takes the quadric fitted at its own cell's centroid, evaluated
+/// at its own position. On the analytic tests this moves the median curvature error by < 0.3 % (of κ) against
+/// fitting at every point.
+pub const SEED_SPACING: f32 = 0.35;
+
+/// Cell width of the organized path, as a fraction of the patch radius at the frame's median depth (in pixels:
+/// this × r × fx / z, at least 1): each pixel evaluates its cell's quadric at its own position.
+pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
+
+/// A voxel or pixel block's power sums about the frame's origin, and its points' bounds.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    sums: Moments,
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl Default for Cell {
+    fn default() -> Self {
+        Self { sums: Moments::default(), lo: [f32::INFINITY; 3], hi: [f32::NEG_INFINITY; 3] }
+    }
+}
+
+impl Cell {
+    fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
+        self.sums.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+        for ((lo, hi), x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
+            *lo = lo.min(*x);
+            *hi = hi.max(*x);
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.sums.count() == 0.0
+    }
+
+    /// The centroid in the cloud's frame.
+    fn centroid(&self, origin: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::from(self.sums.centroid()) + origin
+    }
+
+    fn diagonal2(&self) -> f32 {
+        (0..3).map(|k| (self.hi[k] - self.lo[k]).powi(2)).sum()
+    }
+}
+
+/// An origin near the points for the power sums (their precision falls with the distance from it): a valid point
+/// at the middle of the cloud's order, or 0.
+fn sums_origin(positions: &[[f32; 3]]) -> Vector3<f64> {
+    let mid = positions.len() / 2;
+    positions[mid..]
+        .iter()
+        .chain(&positions[..mid])
+        .find(|p| is_finite(p))
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .unwrap_or_else(Vector3::zeros)
+}
+
+/// Local geometry of every point of `cloud` (kd-tree search; any cloud). Invalid points get NaN.
+///
+/// In radius mode the points are summed into voxels [`SEED_SPACING`] × r wide (their power sums up to degree 4,
+/// [`moments`]); the patch of a voxel is every voxel whose centroid lies within r of its centroid, and the quadric
+/// fitted there from the patch's sums serves each of the voxel's points at its own position. k-NN mode fits at
+/// every point from its neighbours.
+pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
+    let view = cloud.viewpoint;
+    let Neighbourhood::Radius(r) = params.neighbourhood else {
+        let support: Vec<[f32; 3]> = cloud.positions.iter().copied().filter(is_finite).collect();
+        if support.is_empty() {
+            return collect(vec![NONE; cloud.len()]);
+        }
+        let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support);
+        let Neighbourhood::Knn(k) = params.neighbourhood else { unreachable!("radius mode handled below") };
+        let k = std::num::NonZero::new(k.max(1)).expect("k ≥ 1");
+        let est = cloud
+            .positions
+            .par_iter()
+            .map_init(Vec::new, |buf, p| {
+                if !is_finite(p) {
+                    return NONE;
+                }
+                buf.clear();
+                buf.extend(tree.nearest_n::<SquaredEuclidean>(p, k).iter().map(|nb| support[nb.item as usize]));
+                fit_quadric(p, buf, &view, params.min_neighbours)
+                    .map(|q| q.at(p))
+                    .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
+            })
+            .collect();
+        return collect(est);
+    };
+    let origin = sums_origin(&cloud.positions);
+    let (slots, voxels) = filter::voxel_slots(&cloud.positions, SEED_SPACING * r);
+    if voxels == 0 {
+        return collect(vec![NONE; cloud.len()]);
+    }
+    // Each half of the points sums into its own cells, then the halves add.
+    let half = cloud.len().div_ceil(2).max(1);
+    let cells = cloud
+        .positions
+        .par_chunks(half)
+        .zip(slots.par_chunks(half))
+        .map(|(pos, slot)| {
+            let mut cells = vec![Moments::default(); voxels];
+            for (q, &s) in pos.iter().zip(slot) {
+                if s != u32::MAX {
+                    cells[s as usize].add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+                }
+            }
+            cells
+        })
+        .reduce_with(|mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| x.merge(y));
+            a
+        })
+        .unwrap_or_default();
+    let centre: Vec<Vector3<f64>> = cells.iter().map(|c| Vector3::from(c.centroid()) + origin).collect();
+    let centroids: Vec<[f32; 3]> = centre.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&centroids);
+    // Each voxel's quadric, or the points its patch held when none could be fitted.
+    let fits: Vec<Result<Quadric, u32>> = (0..voxels)
+        .into_par_iter()
+        .map(|i| {
+            let mut patch = Moments::default();
+            for nb in tree.within_unsorted::<SquaredEuclidean>(&centroids[i], r * r) {
+                patch.merge(&cells[nb.item as usize]);
+            }
+            fit_moments(&patch, &origin, &centre[i], &view, params.min_neighbours).ok_or(patch.count() as u32)
+        })
+        .collect();
+    const ROW: usize = 1 << 12;
+    fill(cloud.len(), ROW, |row, j| match fits.get(slots[row * ROW + j] as usize) {
+        Some(Ok(q)) => q.at(&cloud.positions[row * ROW + j]),
+        Some(&Err(count)) => Estimate { count, ..NONE },
+        None => NONE,
+    })
+}
+
+/// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
+/// from the `support` points within `radius` of each, the normal oriented toward `view`. NaN where fewer than
+/// `min_neighbours` support points are near.
+pub fn estimate_at(
+    support: &[[f32; 3]],
+    queries: &[[f32; 3]],
+    radius: f32,
+    view: [f32; 3],
+    min_neighbours: usize,
+) -> LocalGeometry {
+    if support.is_empty() {
+        return collect(vec![NONE; queries.len()]);
+    }
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(support);
+    let mut buf = Vec::new();
+    let est = queries
+        .iter()
+        .map(|q| {
+            buf.clear();
+            buf.extend(
+                tree.within_unsorted::<SquaredEuclidean>(q, radius * radius).iter().map(|n| support[n.item as usize]),
+            );
+            fit_quadric(q, &buf, &view, min_neighbours)
+                .map(|f| f.at(q))
+                .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
+        })
+        .collect();
+    collect(est)
+}
+
+/// The organized fast path: the image in square cells [`ORGANIZED_SEED_SPACING`] × r wide at the median depth,
+/// each holding its pixels' power sums ([`moments`]). The patch about a point is the block of cells that a
+/// `radius` patch covers at its depth, less those whose centroid lies farther than 1.25 r from it (another surface,
+/// or the block's far corners on a slanted one); a cell that spans more than 2 r beyond its own footprint (a depth
+/// edge runs through it) adds only its pixels within r. The quadric fitted at each cell's centroid serves each of
+/// its pixels at its own position; a pixel more than 1.4 r from it takes the nearest neighbouring cell's, and
+/// failing that (at a depth edge) a patch of its own about itself. Needs intrinsics; otherwise (or in k-NN mode)
+/// it is [`estimate`].
+pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
+    let mut ws = Workspace::default();
+    ws.estimate_organized(cloud, params);
+    ws.out
+}
+
+/// The buffers of [`estimate_organized`], kept between frames by a caller that estimates many (a frame's output
+/// alone is 18 MB at 848×480, and fresh pages cost more than the estimates).
+#[derive(Debug, Default)]
+pub struct Workspace {
+    cells: Vec<Cell>,
+    mixed: Vec<bool>,
+    centre: Vec<Vector3<f64>>,
+    fits: Vec<Option<Quadric>>,
+    out: LocalGeometry,
+}
+
+impl Workspace {
+    /// [`estimate_organized`] into this workspace's buffers; the estimate stays here until the next call.
+    pub fn estimate_organized(&mut self, cloud: &PointCloud, params: &GeometryParams) -> &LocalGeometry {
+        let (Some((w, h)), Some(intr), Neighbourhood::Radius(r)) =
+            (cloud.organized, cloud.intrinsics, params.neighbourhood)
+        else {
+            self.out = estimate(cloud, params);
+            return &self.out;
+        };
+        let view = cloud.viewpoint;
+        let pos = &cloud.positions;
+        // Cell width (px) from the median depth: cells ~ORGANIZED_SEED_SPACING·r wide on the surface.
+        let mut zs: Vec<f32> = pos.iter().step_by(97).filter(|p| is_finite(p)).map(|p| p[2]).collect();
+        if zs.is_empty() {
+            fill_into(&mut self.out, pos.len(), w, |_, _| NONE);
+            return &self.out;
+        }
+        zs.sort_by(f32::total_cmp);
+        let z_med = zs[zs.len() / 2] as f64;
+        let stride = ((ORGANIZED_SEED_SPACING as f64 * r as f64 * intr.fx / z_med).floor() as usize).max(1);
+        let (gw, gh) = (w.div_ceil(stride), h.div_ceil(stride));
+        let origin = sums_origin(pos);
+        // The cells, a band of image rows at a time.
+        self.cells.resize(gw * gh, Cell::default());
+        self.cells.par_chunks_mut(gw).enumerate().for_each(|(gy, band)| {
+            band.fill(Cell::default());
+            for v in gy * stride..((gy + 1) * stride).min(h) {
+                for (cell, row) in band.iter_mut().zip(pos[v * w..(v + 1) * w].chunks(stride)) {
+                    row.iter().filter(|q| is_finite(q)).for_each(|q| cell.add(q, &origin));
+                }
+            }
+        });
+        let cells = &self.cells;
+        // A cell spans more than its own footprint (its pixels' width at its depth) and 2 r: a depth edge runs
+        // through it.
+        let px = stride as f32 / intr.fx as f32;
+        self.mixed.clear();
+        self.mixed.extend(
+            cells.iter().map(|c| !c.is_empty() && c.diagonal2() > (2.0 * r + px * 0.75 * (c.lo[2] + c.hi[2])).powi(2)),
+        );
+        self.centre.clear();
+        self.centre.extend(cells.iter().map(|c| c.centroid(&origin)));
+        let (mixed, centre) = (&self.mixed, &self.centre);
+        let reach2 = (1.25 * r as f64).powi(2);
+        let r2 = r * r;
+        // The fit of the patch about `p`, a point of cell (gx, gy).
+        let patch_fit = |p: &Vector3<f64>, gx: usize, gy: usize| -> Option<Quadric> {
+            let m = ((r as f64 * intr.fx / (p.z * stride as f64) - 0.5).round() as usize).clamp(1, 16);
+            let pf = [p.x as f32, p.y as f32, p.z as f32];
+            let mut patch = Moments::default();
+            for ny in gy.saturating_sub(m)..=(gy + m).min(gh - 1) {
+                for nx in gx.saturating_sub(m)..=(gx + m).min(gw - 1) {
+                    let k = ny * gw + nx;
+                    if cells[k].is_empty() {
+                        continue;
+                    }
+                    if !mixed[k] {
+                        if (centre[k] - p).norm_squared() <= reach2 {
+                            patch.merge(&cells[k].sums);
+                        }
+                        continue;
+                    }
+                    for v in ny * stride..((ny + 1) * stride).min(h) {
+                        for q in &pos[v * w + nx * stride..v * w + ((nx + 1) * stride).min(w)] {
+                            if is_finite(q) && dist2(q, &pf) <= r2 {
+                                patch.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+                            }
+                        }
+                    }
+                }
+            }
+            fit_moments(&patch, &origin, p, &view, params.min_neighbours)
+        };
+        self.fits.clear();
+        (0..gw * gh)
+            .into_par_iter()
+            .map(|g| if cells[g].is_empty() || mixed[g] { None } else { patch_fit(&centre[g], g % gw, g / gw) })
+            .collect_into_vec(&mut self.fits);
+        let fits = &self.fits;
+        // A cell's quadric serves points within twice its frontal half-diagonal at their depth (a 60° slope).
+        let reach_px = 2.0 * (stride as f64 / intr.fx).powi(2);
+        fill_into(&mut self.out, pos.len(), w, |v, u| {
+            let p = &pos[v * w + u];
+            if !is_finite(p) {
+                return NONE;
+            }
+            let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let (gx, gy) = (u / stride, v / stride);
+            let bound2 = reach_px * p64.z * p64.z;
+            let near = |g: usize| fits[g].as_ref().filter(|q| (q.origin - p64).norm_squared() <= bound2);
+            if let Some(q) = near(gy * gw + gx) {
+                return q.at(p);
+            }
+            // Across a depth edge the cell's seed lies on another surface (or has none): the nearest neighbour
+            // cell's, else a patch about this pixel.
+            let mut best: Option<(f64, &Quadric)> = None;
+            for ny in gy.saturating_sub(1)..=(gy + 1).min(gh - 1) {
+                for nx in gx.saturating_sub(1)..=(gx + 1).min(gw - 1) {
+                    if let Some(q) = near(ny * gw + nx) {
+                        let d = (q.origin - p64).norm_squared();
+                        if best.is_none_or(|(b, _)| d < b) {
+                            best = Some((d, q));
+                        }
+                    }
+                }
+            }
+            match best {
+                Some((_, q)) => q.at(p),
+                None => patch_fit(&p64, gx, gy).map_or(NONE, |q| q.at(p)),
+            }
+        });
+        &self.out
+    }
+}
+
+/// Each of `n` points' estimate from `f(row, column)` for the point row × `row_len` + column, written straight
+/// into the output's arrays, a row at a time in parallel.
+fn fill(n: usize, row_len: usize, f: impl Fn(usize, usize) -> Estimate + Sync) -> LocalGeometry {
+    let mut g = LocalGeometry::default();
+    fill_into(&mut g, n, row_len, f);
+    g
+}
+
+/// [`fill`] into `g`'s arrays, which keep their memory (a frame's 18 MB of fresh pages cost more than the estimates).
+fn fill_into(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usize, usize) -> Estimate + Sync) {
+    let row_len = row_len.max(1);
+    let LocalGeometry { normals, k1, k2, d1, quality, neighbours, curvature_sigma } = g;
+    normals.resize(n, [0.0; 3]);
+    k1.resize(n, 0.0);
+    k2.resize(n, 0.0);
+    d1.resize(n, [0.0; 3]);
+    quality.resize(n, 0.0);
+    neighbours.resize(n, 0);
+    curvature_sigma.resize(n, 0.0);
+    (
+        normals.par_chunks_mut(row_len),
+        k1.par_chunks_mut(row_len),
+        k2.par_chunks_mut(row_len),
+        d1.par_chunks_mut(row_len),
+        quality.par_chunks_mut(row_len),
+        neighbours.par_chunks_mut(row_len),
+        curvature_sigma.par_chunks_mut(row_len),
+    )
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
+            for i in 0..n.len() {
+                let e = f(row, i);
+                (n[i], k1[i], k2[i], d1[i], q[i], nb[i], ks[i]) =
+                    (e.n, e.k1, e.k2, e.d1, e.quality, e.count, e.k_sigma);
+            }
+        });
+}
+
+fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
+/// Median nearest-neighbour spacing of a sample of the points (m); 0 for fewer than two points.
+pub fn median_spacing(points: &[[f32; 3]]) -> f32 {
+    if points.len() < 2 {
+        return 0.0;
+    }
+    spacing_with(&ImmutableKdTree::new_from_slice(points), points)
+}
+
+/// [`median_spacing`] with a tree already built over `points`.
+fn spacing_with(tree: &ImmutableKdTree<f32, 3>, points: &[[f32; 3]]) -> f32 {
+    if points.len() < 2 {
+        return 0.0;
+    }
+    let step = (points.len() / 512).max(1);
+    let two = std::num::NonZero::new(2).expect("2 > 0");
+    let mut d: Vec<f32> = points
+        .iter()
+        .step_by(step)
+        .map(|p| tree.nearest_n::<SquaredEuclidean>(p, two).get(1).map(|n| n.distance.sqrt()).unwrap_or(0.0))
+        .collect();
+    d.sort_by(f32::total_cmp);
+    d[d.len() / 2]
+}
+
+/// Writes the valid points of `cloud` with their normals and `g`'s curvatures as a binary PLY (`x y z nx ny nz k1
+/// k2 d1x d1y d1z quality`; CloudCompare and MeshLab do not take NaN coordinates, so invalid points are left out),
+/// and returns how many of them have a curvature estimate.
+pub fn write_ply(
+    path: &std::path::Path,
+    cloud: &PointCloud,
+    g: &LocalGeometry,
+) -> Result<usize, crate::error::InputError> {
+    let keep: Vec<usize> = (0..cloud.len()).filter(|&i| is_finite(&cloud.positions[i])).collect();
+    let out = PointCloud {
+        positions: keep.iter().map(|&i| cloud.positions[i]).collect(),
+        normals: Some(keep.iter().map(|&i| g.normals[i]).collect()),
+        colors: cloud.colors.as_ref().map(|c| keep.iter().map(|&i| c[i]).collect()),
+        ..Default::default()
+    };
+    let col = |f: &dyn Fn(usize) -> f32| -> Vec<f32> { keep.iter().map(|&i| f(i)).collect() };
+    let (k1, k2) = (col(&|i| g.k1[i]), col(&|i| g.k2[i]));
+    let (d1x, d1y, d1z) = (col(&|i| g.d1[i][0]), col(&|i| g.d1[i][1]), col(&|i| g.d1[i][2]));
+    let quality = col(&|i| g.quality[i]);
+    crate::cloud::io::write_ply(
+        path,
+        &out,
+        &[("k1", &k1), ("k2", &k2), ("d1x", &d1x), ("d1y", &d1y), ("d1z", &d1z), ("quality", &quality)],
+    )?;
+    Ok(k1.iter().filter(|k| k.is_finite()).count())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn least_axis_is_the_smallest_eigenvector_and_falls_back_when_none_stands_out() {
+        // Random rotations of diag(λ₀, λ₁, λ₂) with λ₀/λ₁ from 1e-9 to 0.5 (the fallback's range included), and a
+        // rank-one matrix (a line: no plane).
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..500 {
+            let axis = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
+            let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 6.0 * rnd());
+            let l1 = 1e-4 * (1.0 + rnd());
+            let l0 = l1 * 10f64.powf(-9.0 + 8.7 * (i as f64 / 500.0));
+            let a = rot.matrix()
+                * Matrix3::from_diagonal(&Vector3::new(l0, l1, l1 * (1.0 + 3.0 * rnd())))
+                * rot.matrix().transpose();
+            let want = rot.matrix().column(0).into_owned();
+            let got = least_axis(&a);
+            assert!(1.0 - got.dot(&want).abs() < 5e-13, "{i}: λ₀/λ₁ {:.1e}, {got:?} vs {want:?}", l0 / l1);
+        }
+        let line = Vector3::new(0.0, 0.6, 0.8);
+        let got = least_axis(&(line * line.transpose()));
+        assert!(got.dot(&line).abs() < 1e-9 && (got.norm() - 1.0).abs() < 1e-12);
+    }
+}

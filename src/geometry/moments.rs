@@ -1,0 +1,372 @@
+//! Power sums of a point set up to degree 4, from which the quadric fit of [`super`] follows without another pass
+//! over the points: the PCA normal needs the sums of degree ≤ 2 and the least-squares height field, written in the
+//! tangent frame at any origin, needs those of degree ≤ 4 (its normal equations hold Σ xᵃyᵇ for a + b ≤ 4 and
+//! Σ xᵃyᵇh for a + b ≤ 2). Sums add, so the sums of a patch are the sums of the cells it covers: one pass over
+//! the cloud accumulates every cell, and each fit adds a few dozen cells instead of visiting hundreds of points.
+
+use nalgebra::{Matrix6, Vector3, Vector6};
+
+/// Monomials of degree ≤ 4 in three variables.
+pub(crate) const TERMS: usize = 35;
+
+/// Exponents (a, b, c) of xᵃyᵇzᶜ for each of the 35 monomials, by degree; within a degree the monomials are x
+/// times every one of the degree below, then y times those without x, then z times z's power — the order in
+/// which [`Moments::add`] builds them.
+const EXPONENTS: [[u8; 3]; TERMS] = {
+    let mut out = [[0u8; 3]; TERMS];
+    let (mut k, mut deg) = (0, 0i32);
+    while deg <= 4 {
+        let mut a = deg;
+        while a >= 0 {
+            let mut b = deg - a;
+            while b >= 0 {
+                out[k] = [a as u8, b as u8, (deg - a - b) as u8];
+                k += 1;
+                b -= 1;
+            }
+            a -= 1;
+        }
+        deg += 1;
+    }
+    out
+};
+
+/// How many monomials have degree ≤ d, for d = 0…4.
+const UP_TO: [usize; 5] = [1, 4, 10, 20, 35];
+
+const fn index_of(e: [u8; 3]) -> usize {
+    let mut k = 0;
+    while k < TERMS {
+        if EXPONENTS[k][0] == e[0] && EXPONENTS[k][1] == e[1] && EXPONENTS[k][2] == e[2] {
+            return k;
+        }
+        k += 1;
+    }
+    usize::MAX
+}
+
+/// INDEX[a][b][c]: the monomial xᵃyᵇzᶜ (a + b + c ≤ 4).
+const INDEX: [[[usize; 5]; 5]; 5] = {
+    let mut out = [[[usize::MAX; 5]; 5]; 5];
+    let mut k = 0;
+    while k < TERMS {
+        let e = EXPONENTS[k];
+        out[e[0] as usize][e[1] as usize][e[2] as usize] = k;
+        k += 1;
+    }
+    out
+};
+
+/// Binomial coefficients C(a, i) for a ≤ 4.
+const BINOMIAL: [[f64; 5]; 5] = [
+    [1.0, 0.0, 0.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0, 0.0, 0.0],
+    [1.0, 2.0, 1.0, 0.0, 0.0],
+    [1.0, 3.0, 3.0, 1.0, 0.0],
+    [1.0, 4.0, 6.0, 4.0, 1.0],
+];
+
+/// TIMES[k][j]: the monomial k times variable j (x, y, z), for k of degree ≤ 3.
+const TIMES: [[usize; 3]; 20] = {
+    let mut out = [[0usize; 3]; 20];
+    let mut k = 0;
+    while k < 20 {
+        let mut j = 0;
+        while j < 3 {
+            let mut e = EXPONENTS[k];
+            e[j] += 1;
+            out[k][j] = index_of(e);
+            j += 1;
+        }
+        k += 1;
+    }
+    out
+};
+
+/// Σ over a point set of every monomial of degree ≤ 4 in d = q − origin (f64), the count first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Moments(pub [f64; TERMS]);
+
+impl Default for Moments {
+    fn default() -> Self {
+        Self([0.0; TERMS])
+    }
+}
+
+/// What the quadric fit needs of a patch, in its tangent frame (u, v, n) about the fit's origin.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FrameSums {
+    /// Points.
+    pub n: f64,
+    /// Σ xᵃyᵇ for a + b ≤ 4, as s[a][b].
+    pub s: [[f64; 5]; 5],
+    /// Σ xᵃyᵇh for a + b ≤ 2, as sh[a][b].
+    pub sh: [[f64; 3]; 3],
+    /// Σ h².
+    pub hh: f64,
+}
+
+impl Moments {
+    /// Adds one point, d = q − origin.
+    #[inline]
+    pub fn add(&mut self, d: [f64; 3]) {
+        let [x, y, z] = d;
+        let m = &mut self.0;
+        // Degree 1 and 2.
+        let d2 = [x * x, x * y, x * z, y * y, y * z, z * z];
+        // Degree 3: x·(degree 2), y·(yy, yz, zz), z·zz.
+        let d3 = [
+            x * d2[0],
+            x * d2[1],
+            x * d2[2],
+            x * d2[3],
+            x * d2[4],
+            x * d2[5],
+            y * d2[3],
+            y * d2[4],
+            y * d2[5],
+            z * d2[5],
+        ];
+        m[0] += 1.0;
+        m[1] += x;
+        m[2] += y;
+        m[3] += z;
+        for (a, b) in m[4..10].iter_mut().zip(&d2) {
+            *a += b;
+        }
+        for (a, b) in m[10..20].iter_mut().zip(&d3) {
+            *a += b;
+        }
+        // Degree 4: x·(degree 3), y·(yyy, yyz, yzz, zzz), z·zzz.
+        for (a, b) in m[20..30].iter_mut().zip(&d3) {
+            *a += x * b;
+        }
+        for (a, b) in m[30..34].iter_mut().zip(&d3[6..10]) {
+            *a += y * b;
+        }
+        m[34] += z * d3[9];
+    }
+
+    /// Adds another set's sums (about the same origin).
+    #[inline]
+    pub fn merge(&mut self, o: &Moments) {
+        for (a, b) in self.0.iter_mut().zip(&o.0) {
+            *a += b;
+        }
+    }
+
+    /// Points summed.
+    pub fn count(&self) -> f64 {
+        self.0[0]
+    }
+
+    /// The centroid (relative to the origin), for a non-empty set.
+    pub fn centroid(&self) -> [f64; 3] {
+        let n = self.0[0];
+        [self.0[1] / n, self.0[2] / n, self.0[3] / n]
+    }
+
+    /// Covariance about the centroid (unnormalised: Σ (d − c)(d − c)ᵀ).
+    pub fn scatter(&self) -> nalgebra::Matrix3<f64> {
+        let m = &self.0;
+        let c = self.centroid();
+        let n = m[0];
+        let (xx, xy, xz, yy, yz, zz) = (m[4], m[5], m[6], m[7], m[8], m[9]);
+        nalgebra::Matrix3::new(
+            xx - n * c[0] * c[0],
+            xy - n * c[0] * c[1],
+            xz - n * c[0] * c[2],
+            xy - n * c[0] * c[1],
+            yy - n * c[1] * c[1],
+            yz - n * c[1] * c[2],
+            xz - n * c[0] * c[2],
+            yz - n * c[1] * c[2],
+            zz - n * c[2] * c[2],
+        )
+    }
+
+    /// The same set's sums about `e` (relative to the current origin): Σ (d − e)^α, by a binomial shift along
+    /// each axis in turn.
+    pub fn shifted(&self, e: &Vector3<f64>) -> Moments {
+        let mut m = self.0;
+        for axis in 0..3 {
+            let t = -e[axis];
+            // For each monomial, from the highest power of this axis down: add the lower powers' terms.
+            for k in (0..TERMS).rev() {
+                let mut ex = EXPONENTS[k];
+                let a = ex[axis] as usize;
+                if a == 0 {
+                    continue;
+                }
+                // Σ_{i<a} C(a, i) t^(a−i) M[.., i, ..]
+                let mut acc = 0.0;
+                let mut tp = 1.0;
+                for i in (0..a).rev() {
+                    tp *= t;
+                    ex[axis] = i as u8;
+                    acc += BINOMIAL[a][i] * tp * m[INDEX[ex[0] as usize][ex[1] as usize][ex[2] as usize]];
+                }
+                m[k] += acc;
+            }
+        }
+        Moments(m)
+    }
+
+    /// The sums in the frame x = u·(d − e), y = v·(d − e), h = n·(d − e): the set seen from `e` (relative to the
+    /// origin) with axes (u, v, n).
+    pub fn in_frame(&self, e: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, n: &Vector3<f64>) -> FrameSums {
+        let m = self.shifted(e);
+        let m = &m.0;
+        let (u, v, n) = ([u.x, u.y, u.z], [v.x, v.y, v.z], [n.x, n.y, n.z]);
+        let dot =
+            |p: &[f64], deg: usize| -> f64 { p.iter().zip(&m[UP_TO[deg - 1]..UP_TO[deg]]).map(|(a, b)| a * b).sum() };
+        let (x2, xy, y2) =
+            (times_linear::<3, 6>(&u, &u, 1), times_linear::<3, 6>(&u, &v, 1), times_linear::<3, 6>(&v, &v, 1));
+        let (x3, x2y) = (times_linear::<6, 10>(&x2, &u, 2), times_linear::<6, 10>(&x2, &v, 2));
+        let (xy2, y3) = (times_linear::<6, 10>(&y2, &u, 2), times_linear::<6, 10>(&y2, &v, 2));
+        let mut s = [[0.0; 5]; 5];
+        s[0][0] = m[0];
+        s[1][0] = dot(&u, 1);
+        s[0][1] = dot(&v, 1);
+        s[2][0] = dot(&x2, 2);
+        s[1][1] = dot(&xy, 2);
+        s[0][2] = dot(&y2, 2);
+        s[3][0] = dot(&x3, 3);
+        s[2][1] = dot(&x2y, 3);
+        s[1][2] = dot(&xy2, 3);
+        s[0][3] = dot(&y3, 3);
+        s[4][0] = dot(&times_linear::<10, 15>(&x3, &u, 3), 4);
+        s[3][1] = dot(&times_linear::<10, 15>(&x3, &v, 3), 4);
+        s[2][2] = dot(&times_linear::<10, 15>(&x2y, &v, 3), 4);
+        s[1][3] = dot(&times_linear::<10, 15>(&y3, &u, 3), 4);
+        s[0][4] = dot(&times_linear::<10, 15>(&y3, &v, 3), 4);
+        let mut sh = [[0.0; 3]; 3];
+        sh[0][0] = dot(&n, 1);
+        sh[1][0] = dot(&times_linear::<3, 6>(&u, &n, 1), 2);
+        sh[0][1] = dot(&times_linear::<3, 6>(&v, &n, 1), 2);
+        sh[2][0] = dot(&times_linear::<6, 10>(&x2, &n, 2), 3);
+        sh[1][1] = dot(&times_linear::<6, 10>(&xy, &n, 2), 3);
+        sh[0][2] = dot(&times_linear::<6, 10>(&y2, &n, 2), 3);
+        let hh = dot(&times_linear::<3, 6>(&n, &n, 1), 2);
+        FrameSums { n: m[0], s, sh, hh }
+    }
+}
+
+/// A homogeneous polynomial of degree `deg` (its I coefficients over that degree's monomials) times the linear
+/// form l·d: the O coefficients of degree `deg` + 1.
+fn times_linear<const I: usize, const O: usize>(p: &[f64; I], l: &[f64; 3], deg: usize) -> [f64; O] {
+    let (lo, hi) = (UP_TO[deg - 1], UP_TO[deg]);
+    let mut out = [0.0; O];
+    for (k, &c) in (lo..hi).zip(p) {
+        for (j, lj) in l.iter().enumerate() {
+            out[TIMES[k][j] - hi] += c * lj;
+        }
+    }
+    out
+}
+
+/// The least-squares height field h = a x² + b xy + c y² + d x + e y + f of a patch from its frame sums: the
+/// coefficients, the residual sum of squares, and the patch's radius R = √(2·mean(x² + y²)) (a uniform disk's
+/// radius). None when the normal equations are singular.
+pub(crate) fn solve_height_field(f: &FrameSums) -> Option<([f64; 6], f64, f64)> {
+    const E: [(usize, usize); 6] = [(2, 0), (1, 1), (0, 2), (1, 0), (0, 1), (0, 0)];
+    let r = (2.0 * (f.s[2][0] + f.s[0][2]) / f.n).sqrt();
+    if r.is_nan() || r <= 1e-9 {
+        return None;
+    }
+    let scale = |(a, b): (usize, usize)| r.powi(-((a + b) as i32));
+    let ata = Matrix6::from_fn(|i, j| f.s[E[i].0 + E[j].0][E[i].1 + E[j].1]);
+    let atb = Vector6::from_fn(|i, _| f.sh[E[i].0][E[i].1]);
+    let s = Vector6::from_fn(|i, _| scale(E[i]));
+    let scaled = Matrix6::from_fn(|i, j| ata[(i, j)] * s[i] * s[j]);
+    let sol = scaled.cholesky()?.solve(&atb.component_mul(&s)).component_mul(&s);
+    let rss = (f.hh - 2.0 * sol.dot(&atb) + sol.dot(&(ata * sol))).max(0.0);
+    Some(([sol[0], sol[1], sol[2], sol[3], sol[4], sol[5]], rss, r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_monomials_are_each_degree_in_add_order() {
+        assert_eq!(EXPONENTS[0], [0, 0, 0]);
+        assert_eq!(EXPONENTS[4..10], [[2, 0, 0], [1, 1, 0], [1, 0, 1], [0, 2, 0], [0, 1, 1], [0, 0, 2]]);
+        assert_eq!(EXPONENTS[34], [0, 0, 4]);
+        // add() against the exponents directly.
+        let d = [0.3, -1.7, 2.1];
+        let mut m = Moments::default();
+        m.add(d);
+        for (k, e) in EXPONENTS.iter().enumerate() {
+            let want = d[0].powi(e[0] as i32) * d[1].powi(e[1] as i32) * d[2].powi(e[2] as i32);
+            assert!((m.0[k] - want).abs() <= 1e-12 * want.abs().max(1.0), "{k} {e:?}: {} vs {want}", m.0[k]);
+        }
+    }
+
+    #[test]
+    fn shifted_sums_are_the_sums_about_the_new_origin() {
+        let pts: Vec<[f64; 3]> =
+            (0..50).map(|i| [(i as f64 * 0.13).sin(), (i as f64 * 0.29).cos(), 0.5 + 0.01 * i as f64]).collect();
+        let e = Vector3::new(0.3, -0.2, 0.7);
+        let (mut about_o, mut about_e) = (Moments::default(), Moments::default());
+        for p in &pts {
+            about_o.add(*p);
+            about_e.add([p[0] - e.x, p[1] - e.y, p[2] - e.z]);
+        }
+        let shifted = about_o.shifted(&e);
+        for k in 0..TERMS {
+            assert!((shifted.0[k] - about_e.0[k]).abs() <= 1e-12 * 50.0, "{k}: {} vs {}", shifted.0[k], about_e.0[k]);
+        }
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)] // triangular index ranges
+    fn frame_sums_equal_the_sums_taken_in_the_frame() {
+        // Points far from the origin (1 m), seen from a point near them in a tilted frame: the sums from the
+        // moments agree with those summed point by point to 1e-9 of their scale.
+        let pts: Vec<[f64; 3]> = (0..200)
+            .map(|i| {
+                let t = i as f64 * 0.37;
+                [0.4 + 0.02 * t.sin(), -0.3 + 0.02 * (1.3 * t).cos(), 1.1 + 0.01 * (0.7 * t).sin()]
+            })
+            .collect();
+        let mut m = Moments::default();
+        pts.iter().for_each(|p| m.add(*p));
+        let e = Vector3::new(0.405, -0.29, 1.102);
+        let n = Vector3::new(0.2, -0.1, 1.0).normalize();
+        let (u, v) = super::super::tangent_basis(&n);
+        let f = m.in_frame(&e, &u, &v, &n);
+        let mut s = [[0.0; 5]; 5];
+        let mut sh = [[0.0; 3]; 3];
+        let mut hh = 0.0;
+        for p in &pts {
+            let d = Vector3::new(p[0], p[1], p[2]) - e;
+            let (x, y, h) = (u.dot(&d), v.dot(&d), n.dot(&d));
+            for a in 0..5 {
+                for b in 0..5 - a {
+                    s[a][b] += x.powi(a as i32) * y.powi(b as i32);
+                }
+            }
+            for a in 0..3 {
+                for b in 0..3 - a {
+                    sh[a][b] += x.powi(a as i32) * y.powi(b as i32) * h;
+                }
+            }
+            hh += h * h;
+        }
+        let scale = |deg: i32| 200.0 * 0.03f64.powi(deg);
+        for a in 0..5 {
+            for b in 0..5 - a {
+                let tol = 1e-7 * scale((a + b) as i32);
+                assert!((f.s[a][b] - s[a][b]).abs() <= tol, "s[{a}][{b}] {} vs {}", f.s[a][b], s[a][b]);
+            }
+        }
+        for a in 0..3 {
+            for b in 0..3 - a {
+                let tol = 1e-7 * scale((a + b + 1) as i32);
+                assert!((f.sh[a][b] - sh[a][b]).abs() <= tol, "sh[{a}][{b}] {} vs {}", f.sh[a][b], sh[a][b]);
+            }
+        }
+        assert!((f.hh - hh).abs() <= 1e-7 * scale(2));
+    }
+}
