@@ -244,8 +244,7 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
 
 /// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
 /// centroids lie within the radius, and each point takes the quadric fitted at its own cell's centroid, evaluated
-/// at its own position. On the analytic tests this moves the median curvature error by < 0.3 % (of κ) against
-/// fitting at every point.
+/// at its own position.
 pub const SEED_SPACING: f32 = 0.35;
 
 /// Cell width of the organized path, as a fraction of the patch radius at the frame's median depth (in pixels:
@@ -415,9 +414,9 @@ pub fn estimate_at(
 /// `radius` patch covers at its depth, less those whose centroid lies farther than 1.25 r from it (another surface,
 /// or the block's far corners on a slanted one); a cell that spans more than 2 r beyond its own footprint (a depth
 /// edge runs through it) adds only its pixels within r. The quadric fitted at each cell's centroid serves each of
-/// its pixels at its own position; a pixel more than 1.4 r from it takes the nearest neighbouring cell's, and
-/// failing that (at a depth edge) a patch of its own about itself. Needs intrinsics; otherwise (or in k-NN mode)
-/// it is [`estimate`].
+/// its pixels at its own position; a pixel farther from it than twice the cell's frontal half-diagonal at its depth
+/// (a 60° slope) takes the nearest neighbouring cell's within that bound, and failing that (at a depth edge) a
+/// patch of its own about itself. Needs intrinsics; otherwise (or in k-NN mode) it is [`estimate`].
 pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let mut ws = Workspace::default();
     ws.estimate_organized(cloud, params);
