@@ -238,8 +238,11 @@ fn fit_moments(m: &Moments, origin: &Vector3<f64>, p: &Vector3<f64>, view: &[f32
     })
 }
 
+/// Row length of [`fill`] for clouds without an image.
+const ROW: usize = 1 << 12;
+
 fn collect(est: Vec<Estimate>) -> LocalGeometry {
-    fill(est.len(), 1 << 12, |row, i| est[(row << 12) + i])
+    fill(est.len(), ROW, |row, i| est[row * ROW + i])
 }
 
 /// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
@@ -267,7 +270,7 @@ impl Default for Cell {
 
 impl Cell {
     fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
-        self.sums.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+        self.sums.add_point(q, origin);
         for ((lo, hi), x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
             *lo = lo.min(*x);
             *hi = hi.max(*x);
@@ -308,29 +311,9 @@ fn sums_origin(positions: &[[f32; 3]]) -> Vector3<f64> {
 /// every point from its neighbours.
 pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let view = cloud.viewpoint;
-    let Neighbourhood::Radius(r) = params.neighbourhood else {
-        let support: Vec<[f32; 3]> = cloud.positions.iter().copied().filter(is_finite).collect();
-        if support.is_empty() {
-            return collect(vec![NONE; cloud.len()]);
-        }
-        let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support);
-        let Neighbourhood::Knn(k) = params.neighbourhood else { unreachable!("radius mode handled below") };
-        let k = std::num::NonZero::new(k.max(1)).expect("k ≥ 1");
-        let est = cloud
-            .positions
-            .par_iter()
-            .map_init(Vec::new, |buf, p| {
-                if !is_finite(p) {
-                    return NONE;
-                }
-                buf.clear();
-                buf.extend(tree.nearest_n::<SquaredEuclidean>(p, k).iter().map(|nb| support[nb.item as usize]));
-                fit_quadric(p, buf, &view, params.min_neighbours)
-                    .map(|q| q.at(p))
-                    .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
-            })
-            .collect();
-        return collect(est);
+    let r = match params.neighbourhood {
+        Neighbourhood::Radius(r) => r,
+        Neighbourhood::Knn(k) => return estimate_knn(cloud, k, params.min_neighbours),
     };
     let origin = sums_origin(&cloud.positions);
     let (slots, voxels) = filter::voxel_slots(&cloud.positions, SEED_SPACING * r);
@@ -347,7 +330,7 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
             let mut cells = vec![Moments::default(); voxels];
             for (q, &s) in pos.iter().zip(slot) {
                 if s != u32::MAX {
-                    cells[s as usize].add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+                    cells[s as usize].add_point(q, &origin);
                 }
             }
             cells
@@ -371,12 +354,35 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
             fit_moments(&patch, &origin, &centre[i], &view, params.min_neighbours).ok_or(patch.count() as u32)
         })
         .collect();
-    const ROW: usize = 1 << 12;
     fill(cloud.len(), ROW, |row, j| match fits.get(slots[row * ROW + j] as usize) {
         Some(Ok(q)) => q.at(&cloud.positions[row * ROW + j]),
         Some(&Err(count)) => Estimate { count, ..NONE },
         None => NONE,
     })
+}
+
+/// k-NN mode of [`estimate`]: a fit at every point from its k nearest valid points.
+fn estimate_knn(cloud: &PointCloud, k: usize, min_n: usize) -> LocalGeometry {
+    let view = cloud.viewpoint;
+    let support: Vec<[f32; 3]> = cloud.positions.iter().copied().filter(is_finite).collect();
+    if support.is_empty() {
+        return collect(vec![NONE; cloud.len()]);
+    }
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&support);
+    let k = std::num::NonZero::new(k.max(1)).expect("k ≥ 1");
+    let est = cloud
+        .positions
+        .par_iter()
+        .map_init(Vec::new, |buf, p| {
+            if !is_finite(p) {
+                return NONE;
+            }
+            buf.clear();
+            buf.extend(tree.nearest_n::<SquaredEuclidean>(p, k).iter().map(|nb| support[nb.item as usize]));
+            fit_quadric(p, buf, &view, min_n).map(|q| q.at(p)).unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
+        })
+        .collect();
+    collect(est)
 }
 
 /// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
@@ -499,7 +505,7 @@ impl Workspace {
                     for v in ny * stride..((ny + 1) * stride).min(h) {
                         for q in &pos[v * w + nx * stride..v * w + ((nx + 1) * stride).min(w)] {
                             if is_finite(q) && dist2(q, &pf) <= r2 {
-                                patch.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+                                patch.add_point(q, &origin);
                             }
                         }
                     }

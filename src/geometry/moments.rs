@@ -147,6 +147,12 @@ impl Moments {
         m[34] += z * d3[9];
     }
 
+    /// Adds a cloud point `q`, these sums being about `origin`.
+    #[inline]
+    pub fn add_point(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
+        self.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+    }
+
     /// Adds another set's sums (about the same origin).
     #[inline]
     pub fn merge(&mut self, o: &Moments) {
