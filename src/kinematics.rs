@@ -146,15 +146,6 @@ fn dh_sc(st: f64, ct: f64, d: f64, a: f64, (sa, ca): (f64, f64)) -> Matrix4<f64>
     Matrix4::new(ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, d, 0.0, 0.0, 0.0, 1.0)
 }
 
-fn inv_rigid(t: &Matrix4<f64>) -> Matrix4<f64> {
-    let r = t.fixed_view::<3, 3>(0, 0).transpose();
-    let p = -(r * t.fixed_view::<3, 1>(0, 3));
-    let mut m = Matrix4::identity();
-    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&p);
-    m
-}
-
 /// Joint limits in radians from `[min, max]` degrees, checking −360 ≤ min < max ≤ 360.
 pub fn joint_limits_from_deg(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], crate::error::ValueError> {
     joint_limits_from_deg_message(deg).map_err(crate::error::ValueError)
@@ -175,7 +166,7 @@ fn joint_limits_from_deg_message(deg: &[[f64; 2]; 6]) -> Result<[[f64; 2]; 6], S
 fn wrap_near(x: f64, near: f64) -> f64 {
     // Rounding by truncation (baseline x86-64 has no rounding instruction: `round` is a library call, and this
     // runs six times per solution); `round` itself for huge or non-finite turns.
-    let turns = (x - near) / TAU;
+    let turns = (x - near) * (1.0 / TAU);
     let k = if turns.abs() < 1e15 { ((turns.abs() + 0.5) as i64 as f64).copysign(turns) } else { turns.round() };
     x - TAU * k
 }
@@ -307,7 +298,7 @@ impl Robot {
         let (px, py) = (r(0, 3), r(1, 3));
         // Wrist centre p05 = p06 − d6 z6.
         let (wx, wy) = (px - d6 * r(0, 2), py - d6 * r(1, 2));
-        let rho = wx.hypot(wy);
+        let rho = (wx * wx + wy * wy).sqrt();
         if rho < d4 * (1.0 - SING_TOL) {
             return Err(Unreachable::InsideShoulderCylinder);
         }
@@ -333,18 +324,19 @@ impl Robot {
             let q5a = c5.acos();
             // sin(±q5a) = ±√(1 − c5²): one square root instead of a sine per wrist.
             let s5a = (1.0 - c5 * c5).max(0.0).sqrt();
-            // A1⁻¹ T, shared by both wrists of this shoulder.
-            let a1t = inv_rigid(&dh_sc(s1, c1, d1, 0.0, UP)) * t;
+            // Rows 0 and 1 of A1⁻¹ T (A1 = Rz(q1) Tz(d1) Rx(90°)), shared by both wrists of this shoulder: the
+            // planar problem below reads no other row.
+            let a1t = [[0, 1, 2, 3].map(|k| c1 * r(0, k) + s1 * r(1, k)), [r(2, 0), r(2, 1), r(2, 2), r(2, 3) - d1]];
             for wr in 0..2u8 {
                 let (q5, s5) = if wr == 0 { (q5a, s5a) } else { (-q5a, -s5a) };
                 let wrist_singular = s5.abs() < 1e-10;
                 if wrist_singular && wr == 1 {
                     continue;
                 }
-                // q6 = atan2(y, x); its sine and cosine are y/h and x/h (h = hypot(x, y)), not two more calls.
+                // q6 = atan2(y, x); its sine and cosine are y/h and x/h (h = |(x, y)|), not two more calls.
                 let (q6, s6, c6) = {
                     let (y, x) = ((-r(0, 1) * s1 + r(1, 1) * c1) / s5, (r(0, 0) * s1 - r(1, 0) * c1) / s5);
-                    let h = x.hypot(y);
+                    let h = (x * x + y * y).sqrt();
                     if wrist_singular {
                         let (s6, c6) = hint[5].sin_cos();
                         (hint[5], s6, c6)
@@ -355,8 +347,14 @@ impl Robot {
                     }
                 };
                 // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4: only the entries used below.
-                let t46 = inv_rigid(&(dh_sc(s5, c5, d5, 0.0, DOWN) * dh_sc(s6, c6, d6, 0.0, FLAT)));
-                let t14 = |i: usize, j: usize| (0..4).map(|k| a1t[(i, k)] * t46[(k, j)]).sum::<f64>();
+                // Columns 0, 1 and 3 of (A5 A6)⁻¹ in closed form (A5 = Rz(q5) Tz(d5) Rx(−90°), A6 = Rz(q6) Tz(d6)).
+                let t46 = [
+                    [c5 * c6, -c5 * s6, -s5, 0.0],
+                    [s5 * c6, -s5 * s6, c5, 0.0],
+                    [0.0; 4],
+                    [s6 * d5, c6 * d5, -d6, 1.0],
+                ];
+                let t14 = |i: usize, j: usize| (0..4).map(|k| a1t[i][k] * t46[j][k]).sum::<f64>();
                 // P13: origin of frame 3 in frame 1 (frame 4's origin minus d4 along its y axis).
                 let p13x = t14(0, 3) - d4 * t14(0, 1);
                 let p13y = t14(1, 3) - d4 * t14(1, 1);
