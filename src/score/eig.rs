@@ -1,8 +1,10 @@
-//! Fixed-size symmetric 6×6 eigenvalue solver for the hot path.
+//! Fixed-size symmetric eigenvalue solvers (N × N on stack arrays, N ≥ 2; the scoring core uses 6 and 3) for the hot
+//! path.
 //!
-//! Householder reduction to tridiagonal form followed by the implicit QL algorithm with Wilkinson-type shifts,
-//! eigenvalues only. It is a few hundred flops on stack arrays, several times faster than a general dynamic solver.
-//! [`crate::score::ism`] checks it against nalgebra's `SymmetricEigen` in tests.
+//! Householder reduction to tridiagonal form followed by the QL algorithm (root-free, with the implicit one as its
+//! fallback), eigenvalues only; λ_min alone by Laguerre's method on the Sturm pivots. A 6×6 is a few hundred flops,
+//! several times faster than a general dynamic solver. [`crate::score::ism`] checks it against nalgebra's
+//! `SymmetricEigen` in tests.
 
 // Index loops mirror the textbook algorithms (and their triangular bounds) far more readably than iterators.
 #![allow(clippy::needless_range_loop)]
@@ -10,11 +12,13 @@
 /// A 6×6 matrix as row arrays (row-major), the layout the fast path works in.
 pub type Mat6 = [[f64; 6]; 6];
 
-const N: usize = 6;
+/// An N × N matrix as row arrays.
+pub type Mat<const N: usize> = [[f64; N]; N];
 
 /// Reduces the symmetric matrix `a` (only its lower triangle is read) to tridiagonal form by Householder
-/// reflections. Returns the diagonal `d` and the sub-diagonal `e` (`e[i]` couples `d[i]` and `d[i+1]`, `e[5] = 0`).
-pub fn tridiagonalize(a: &Mat6) -> ([f64; N], [f64; N]) {
+/// reflections. Returns the diagonal `d` and the sub-diagonal `e` (`e[i]` couples `d[i]` and `d[i+1]`, `e[N − 1] = 0`).
+pub fn tridiagonalize<const N: usize>(a: &Mat<N>) -> ([f64; N], [f64; N]) {
+    const { assert!(N >= 2) };
     let mut a = *a;
     let mut d = [0.0; N];
     let mut e = [0.0; N];
@@ -92,7 +96,7 @@ pub enum EigenError {
 /// Eigenvalues of a symmetric tridiagonal matrix (diagonal `d`, sub-diagonal `e` as from [`tridiagonalize`]) by
 /// implicit QL iterations, in no particular order; an error for non-finite input or when an eigenvalue does not
 /// converge in 64 sweeps (which finite symmetric input does not reach).
-pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> Result<[f64; N], EigenError> {
+pub fn tridiagonal_eigenvalues<const N: usize>(mut d: [f64; N], mut e: [f64; N]) -> Result<[f64; N], EigenError> {
     if !(d.iter().chain(&e).all(|x| x.is_finite())) {
         return Err(EigenError::NonFinite);
     }
@@ -158,7 +162,7 @@ pub fn tridiagonal_eigenvalues(mut d: [f64; N], mut e: [f64; N]) -> Result<[f64;
 /// about half the time. Convergence is judged against ε·‖T‖ (absolute), which meets the scoring core's accuracy of
 /// 1e-12·λ_max. `None` for non-finite input or when an eigenvalue takes over 30 sweeps (the caller then uses
 /// [`tridiagonal_eigenvalues`]).
-pub fn tridiagonal_eigenvalues_rational(mut d: [f64; N], e: [f64; N]) -> Option<[f64; N]> {
+pub fn tridiagonal_eigenvalues_rational<const N: usize>(mut d: [f64; N], e: [f64; N]) -> Option<[f64; N]> {
     if !(d.iter().chain(&e).all(|x| x.is_finite())) {
         return None;
     }
@@ -190,7 +194,8 @@ pub fn tridiagonal_eigenvalues_rational(mut d: [f64; N], e: [f64; N]) -> Option<
             let s = e2[l].sqrt();
             let g = d[l];
             let p = (d[l + 1] - g) / (2.0 * s);
-            let r = p.hypot(1.0);
+            // √(p² + 1) without libm's hypot (a call as dear as the sweep); p² overflows only beyond 1e154.
+            let r = if p.abs() < 1e150 { (p * p + 1.0).sqrt() } else { p.abs() };
             d[l] = s / (p + r.copysign(p));
             let h = g - d[l];
             for di in d.iter_mut().skip(l + 1) {
@@ -236,26 +241,27 @@ pub fn tridiagonal_eigenvalues_rational(mut d: [f64; N], e: [f64; N]) -> Option<
     d.iter().all(|x| x.is_finite()).then_some(d)
 }
 
-/// The matrix with rows and columns in reverse order (same eigenvalues). Stiffness pencils put the large
-/// translational entries first; QL converges fastest, and most accurately, on matrices graded the other way.
-fn reversed(a: &Mat6) -> Mat6 {
-    std::array::from_fn(|i| std::array::from_fn(|j| a[N - 1 - i][N - 1 - j]))
+/// The symmetric matrix whose lower triangle is `a`'s, with rows and columns in reverse order (same eigenvalues).
+/// Stiffness pencils put the large translational entries first; QL converges fastest, and most accurately, on
+/// matrices graded the other way.
+fn reversed<const N: usize>(a: &Mat<N>) -> Mat<N> {
+    std::array::from_fn(|i| std::array::from_fn(|j| a[N - 1 - i.min(j)][N - 1 - i.max(j)]))
 }
 
 /// Every entry finite (the whole matrix: a NaN in the triangle not read is still a broken input).
-fn finite(a: &Mat6) -> Result<(), EigenError> {
+fn finite<const N: usize>(a: &Mat<N>) -> Result<(), EigenError> {
     if a.iter().flatten().all(|x| x.is_finite()) { Ok(()) } else { Err(EigenError::NonFinite) }
 }
 
-/// All six eigenvalues of a symmetric 6×6 matrix (lower triangle read), ascending.
-pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; N], EigenError> {
+/// Every eigenvalue of a symmetric N × N matrix (lower triangle read), ascending.
+pub fn sym_eigenvalues<const N: usize>(a: &Mat<N>) -> Result<[f64; N], EigenError> {
     finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
     if let Some(w) = tridiagonal_eigenvalues_rational(d, e) {
         return Ok(w);
     }
     let mut w = tridiagonal_eigenvalues(d, e)?;
-    // Insertion sort: six values, no call overhead.
+    // Insertion sort: a few values, no call overhead.
     for i in 1..N {
         let x = w[i];
         let mut j = i;
@@ -268,12 +274,109 @@ pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; N], EigenError> {
     Ok(w)
 }
 
-/// The smallest eigenvalue of a symmetric 6×6 matrix (lower triangle read): the tridiagonal form's, by
-/// [`tridiagonal_min_eigenvalue`], without the other five.
-pub fn sym6_min_eigenvalue(a: &Mat6) -> Result<f64, EigenError> {
+/// All six eigenvalues of a symmetric 6×6 matrix (lower triangle read), ascending: [`sym_eigenvalues`].
+pub fn sym6_eigenvalues(a: &Mat6) -> Result<[f64; 6], EigenError> {
+    sym_eigenvalues(a)
+}
+
+/// Closest a 3×3's invariant r = det(B)/(2p³) (B = A − tr(A)/3·I, p² = ‖B‖²_F/6) may come to ±1 for
+/// [`sym3_eigenvalues`] to take all three eigenvalues from the trigonometric closed form. Near ±1 two eigenvalues are
+/// close compared with the third's distance, the angle acos(r)/3 is ill-conditioned and the pair's error grows to
+/// ~ε‖A‖/√(1 − |r|) (5e-15·‖A‖ at this bound); closer, the pair comes from a deflation instead.
+const SYM3_CLOSED_MARGIN: f64 = 1e-4;
+
+/// The three eigenvalues of a symmetric 3×3 matrix (lower triangle read), ascending, accurate to a few ε·‖A‖ in
+/// absolute terms, without iteration.
+///
+/// Smith's trigonometric solution of the characteristic cubic gives them when no two are close compared with the
+/// third ([`SYM3_CLOSED_MARGIN`]). A stiffness block (one translation stiff, two rotations soft) is the other case:
+/// there the closed form still gives the isolated eigenvalue to rounding (its derivative in the ill-conditioned angle
+/// vanishes), its eigenvector is the largest cross product of two rows of A − λI, and the pair are the eigenvalues of
+/// A projected on the plane normal to it (a 2×2, in closed form). Non-finite input is an error.
+pub fn sym3_eigenvalues(a: &Mat<3>) -> Result<[f64; 3], EigenError> {
+    finite(a)?;
+    let (m, p, r) = sym3_invariants(a);
+    if p == 0.0 {
+        // A multiple of the identity.
+        return Ok([m; 3]);
+    }
+    // λ_k = m + 2p cos(φ + 2πk/3), φ = acos(r)/3 ∈ [0, π/3]: k = 0 the largest, k = 1 the smallest.
+    let (s, c) = (r.acos() * (1.0 / 3.0)).sin_cos();
+    let hi = m + 2.0 * p * c;
+    let lo = m - p * (c + 3f64.sqrt() * s);
+    let mut w = if 1.0 - r.abs() >= SYM3_CLOSED_MARGIN {
+        [lo, 3.0 * m - hi - lo, hi]
+    } else {
+        // r ≈ 1: the two smaller are the pair, the largest isolated; r ≈ −1 the other way round.
+        let iso = if r > 0.0 { hi } else { lo };
+        let (x, y) = deflated_pair(a, iso);
+        if r > 0.0 { [x, y, iso] } else { [iso, x, y] }
+    };
+    // Rounding can swap neighbours that are a few ε‖A‖ apart.
+    if w[1] < w[0] {
+        w.swap(0, 1);
+    }
+    if w[2] < w[1] {
+        w.swap(1, 2);
+    }
+    Ok(w)
+}
+
+/// (m, p, r) of the symmetric 3×3 `a` (lower triangle read): its mean eigenvalue tr(A)/3, p = ‖B‖_F/√6 for
+/// B = A − mI, and r = det(B)/(2p³) clamped to [−1, 1] (0 when p = 0).
+fn sym3_invariants(a: &Mat<3>) -> (f64, f64, f64) {
+    let (a00, a11, a22, a10, a20, a21) = (a[0][0], a[1][1], a[2][2], a[1][0], a[2][0], a[2][1]);
+    let m = (a00 + a11 + a22) * (1.0 / 3.0);
+    let (b00, b11, b22) = (a00 - m, a11 - m, a22 - m);
+    let p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a10 * a10 + a20 * a20 + a21 * a21)) * (1.0 / 6.0);
+    if p2 == 0.0 {
+        return (m, 0.0, 0.0);
+    }
+    let p = p2.sqrt();
+    let det = b00 * (b11 * b22 - a21 * a21) - a10 * (a10 * b22 - a21 * a20) + a20 * (a10 * a21 - b11 * a20);
+    (m, p, (det / (2.0 * p2 * p)).clamp(-1.0, 1.0))
+}
+
+/// The other two eigenvalues of the symmetric 3×3 `a` (lower triangle read), ascending, given an isolated one: those
+/// of `a` on the plane normal to its eigenvector.
+fn deflated_pair(a: &Mat<3>, iso: f64) -> (f64, f64) {
+    let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
+    let row = |i: usize| [0, 1, 2].map(|j| sym(i, j) - if i == j { iso } else { 0.0 });
+    let cross =
+        |u: [f64; 3], v: [f64; 3]| [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+    let (c0, c1, c2) = (row(0), row(1), row(2));
+    // A − λI has rank 2: its rows span the plane, their cross products the eigenvector; the longest are the best
+    // conditioned.
+    let best = |u: [f64; 3], v: [f64; 3]| if dot(u, u) >= dot(v, v) { u } else { v };
+    let n = best(best(cross(c0, c1), cross(c0, c2)), cross(c1, c2));
+    let u = best(best(c0, c1), c2);
+    let (nn, uu) = (dot(n, n), dot(u, u));
+    if !(nn > 0.0 && uu > 0.0 && nn.is_finite()) {
+        // A − λI vanishes (the pair equals the isolated value to rounding).
+        return (iso, iso);
+    }
+    let u = u.map(|x| x / uu.sqrt());
+    let v = cross(n, u).map(|x| x / nn.sqrt());
+    let au = [0, 1, 2].map(|i| dot([sym(i, 0), sym(i, 1), sym(i, 2)], u));
+    let av = [0, 1, 2].map(|i| dot([sym(i, 0), sym(i, 1), sym(i, 2)], v));
+    let (p, q, o) = (dot(u, au), dot(v, av), 0.5 * (dot(u, av) + dot(v, au)));
+    let (mean, half) = (0.5 * (p + q), 0.5 * (p - q));
+    let rad = (half * half + o * o).sqrt();
+    (mean - rad, mean + rad)
+}
+
+/// The smallest eigenvalue of a symmetric N × N matrix (lower triangle read): the tridiagonal form's, by
+/// [`tridiagonal_min_eigenvalue`], without the others.
+pub fn sym_min_eigenvalue<const N: usize>(a: &Mat<N>) -> Result<f64, EigenError> {
     finite(a)?;
     let (d, e) = tridiagonalize(&reversed(a));
     tridiagonal_min_eigenvalue(d, e)
+}
+
+/// The smallest eigenvalue of a symmetric 6×6 matrix: [`sym_min_eigenvalue`].
+pub fn sym6_min_eigenvalue(a: &Mat6) -> Result<f64, EigenError> {
+    sym_min_eigenvalue(a)
 }
 
 /// The smallest eigenvalue of a symmetric tridiagonal matrix (as from [`tridiagonalize`]) by Laguerre's method on
@@ -287,7 +390,7 @@ pub fn sym6_min_eigenvalue(a: &Mat6) -> Result<f64, EigenError> {
 /// ≤ 0): that point becomes an upper bound, and a later step that would reach it is replaced by the midpoint. A
 /// step, or a bracket, below 4 ulp of the spectrum's scale ends the iteration. A run that does not settle in 40
 /// steps falls back to the full QL solve, so the answer always agrees with [`tridiagonal_eigenvalues`] to rounding.
-pub fn tridiagonal_min_eigenvalue(d: [f64; N], e: [f64; N]) -> Result<f64, EigenError> {
+pub fn tridiagonal_min_eigenvalue<const N: usize>(d: [f64; N], e: [f64; N]) -> Result<f64, EigenError> {
     if !(d.iter().chain(&e).all(|x| x.is_finite())) {
         return Err(EigenError::NonFinite);
     }
@@ -299,7 +402,7 @@ pub fn tridiagonal_min_eigenvalue(d: [f64; N], e: [f64; N]) -> Result<f64, Eigen
 
 /// G = (ln p)′ and H = −(ln p)″ of p(x) = det(T − xI) at x from the pivots and their derivatives, or `None` when a
 /// pivot is ≤ 0 (x is above the smallest eigenvalue: a Sturm count ≥ 1).
-fn laguerre_terms(d: &[f64; N], e: &[f64; N], x: f64) -> Option<(f64, f64)> {
+fn laguerre_terms<const N: usize>(d: &[f64; N], e: &[f64; N], x: f64) -> Option<(f64, f64)> {
     let (mut q, mut q1, mut q2) = (d[0] - x, -1.0f64, 0.0f64);
     if q.is_nan() || q <= 0.0 {
         return None;
@@ -325,7 +428,7 @@ fn laguerre_terms(d: &[f64; N], e: &[f64; N], x: f64) -> Option<(f64, f64)> {
 /// [`tridiagonal_min_eigenvalue`]'s iteration (finite input): Laguerre steps from a lower bound `lo`, safeguarded by
 /// an upper bound `hi` (a point with a non-positive pivot): a step that reaches `hi` is replaced by the midpoint.
 /// `None` when it does not settle in 40 steps.
-fn laguerre_min(d: &[f64; N], e: &[f64; N]) -> Option<f64> {
+fn laguerre_min<const N: usize>(d: &[f64; N], e: &[f64; N]) -> Option<f64> {
     let off = |i: usize| if i == 0 { 0.0 } else { e[i - 1].abs() } + if i < N - 1 { e[i].abs() } else { 0.0 };
     let (mut lo, mut scale) = (f64::INFINITY, 0.0f64);
     for i in 0..N {
@@ -382,6 +485,7 @@ fn laguerre_min(d: &[f64; N], e: &[f64; N]) -> Option<f64> {
 /// In-place Cholesky factorisation of a symmetric 6×6 matrix (lower triangle read, lower factor written).
 /// Returns `false` as soon as a pivot is not positive, i.e. the matrix is not positive definite.
 pub fn cholesky6(a: &mut Mat6) -> bool {
+    const N: usize = 6;
     for j in 0..N {
         let mut s = a[j][j];
         for k in 0..j {
@@ -413,6 +517,7 @@ pub fn is_positive_definite6(a: &Mat6) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    const N: usize = 6;
     use nalgebra::{Matrix6, SymmetricEigen};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -515,6 +620,70 @@ mod tests {
                 assert!((a - b).abs() <= 1e-13 * norm, "{fast:?} vs {ql:?}");
             }
         }
+    }
+
+    #[test]
+    fn only_the_lower_triangle_is_read() {
+        // The solvers reverse the order of rows and columns; the reversed matrix must still come from the lower
+        // triangle (a zero upper triangle once made the 3×3 blocks read as diagonal).
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        for _ in 0..200 {
+            let mut full = [[0.0; 6]; 6];
+            for i in 0..6 {
+                for j in 0..=i {
+                    full[i][j] = rng.random_range(-1.0..1.0);
+                    full[j][i] = full[i][j];
+                }
+            }
+            let lower: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| if j <= i { full[i][j] } else { 0.0 }));
+            assert_eq!(sym6_eigenvalues(&lower), sym6_eigenvalues(&full));
+            assert_eq!(sym6_min_eigenvalue(&lower), sym6_min_eigenvalue(&full));
+        }
+    }
+
+    #[test]
+    fn the_3x3_closed_form_matches_nalgebra_on_spread_clustered_and_random_spectra() {
+        // Q diag(w) Qᵀ for random rotations Q: random spectra over sixteen decades, near pairs (both the smaller
+        // two and the larger two), stiffness-like blocks (one stiff translation, two soft rotations, as every
+        // pinch block has: the deflation), near multiples of the identity, and exact repeats.
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let mut deflated = 0;
+        for k in 0..30_000 {
+            let q = nalgebra::Matrix3::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+            let mut u = || rng.random_range(-1.0..1.0f64);
+            let w: [f64; 3] = match k % 7 {
+                0 => [u(), u() * 10f64.powf(8.0 * u()), u()],
+                1 => {
+                    let x = u();
+                    [x, x * (1.0 + 1e-3 * u().powi(5)), u()]
+                }
+                2 => {
+                    let x = u() * 1e6;
+                    [x, x + 1e-6 * u().powi(3) * x.abs(), u()]
+                }
+                3 => [u() * 10.0, u() * 100.0, 1e7 * (1.5 + u())],
+                4 => [-1e7 * (1.5 + u()), u() * 1e3, u() * 1e-3],
+                5 => [1.0 + 1e-9 * u(), 1.0 + 1e-12 * u(), 1.0],
+                _ => [2.0, 2.0, u()],
+            };
+            let m = q * nalgebra::Matrix3::from_diagonal(&w.into()) * q.transpose();
+            let a: Mat<3> = std::array::from_fn(|i| std::array::from_fn(|j| if j <= i { m[(i, j)] } else { 0.0 }));
+            let ours = sym3_eigenvalues(&a).unwrap();
+            let mut reference: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
+            reference.sort_by(f64::total_cmp);
+            let scale = reference.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for (x, y) in ours.iter().zip(&reference) {
+                assert!((x - y).abs() <= 1e-13 * scale, "case {k}: {ours:?} vs nalgebra {reference:?}");
+            }
+            assert!(ours[0] <= ours[1] && ours[1] <= ours[2]);
+            deflated += (1.0 - sym3_invariants(&a).2.abs() < SYM3_CLOSED_MARGIN) as usize;
+        }
+        // Both ways are exercised (most spread spectra deflate: a pair close next to a distant third).
+        assert!(deflated > 8000 && deflated < 29_000, "{deflated} of 30000 deflated");
+        let mut nan = [[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]];
+        assert_eq!(sym3_eigenvalues(&nan), Ok([1.0, 2.0, 3.0]));
+        nan[2][1] = f64::NAN;
+        assert_eq!(sym3_eigenvalues(&nan), Err(EigenError::NonFinite));
     }
 
     #[test]

@@ -196,6 +196,66 @@ pub struct PinchScorer {
 #[derive(Debug, Clone, Copy)]
 pub struct SiteScorer {
     metric: Metric,
+    /// The site's mirror split, when its mass matrix has one ([`MirrorMetric`]).
+    mirror: Option<MirrorMetric>,
+}
+
+/// Pinch-frame coordinates that the mirror through the nozzle axis and the site (the plane of the generator and the
+/// normal) reverses: u_x, θ_y, θ_z.
+const MIRROR_ODD: [usize; 3] = [0, 4, 5];
+/// Those it keeps: u_y, θ_x, u_z.
+const MIRROR_EVEN: [usize; 3] = [1, 3, 2];
+
+/// Largest ‖L_odd⁻¹ M_odd,even L_even⁻ᵀ‖_F (the mass coupling across the mirror, relative to the mass) that the
+/// split ignores: it moves every λ by at most this fraction of itself (Rayleigh quotients), far inside the scoring
+/// core's 1e-12·λ_max.
+const MIRROR_TOL: f64 = 1e-13;
+
+/// The mass matrix of a site split by the mirror: a spherical-tip pinch's K_o couples nothing across
+/// [`MIRROR_ODD`] and [`MIRROR_EVEN`] ([`SphereStiffness`]); when the body is symmetric about the mirror too (an
+/// axisymmetric target: every site of the shipped ones), M has no coupling across them either and the 6×6 pencil
+/// is two independent 3×3 ones, each reduced by its own block's L⁻¹ (lower triangular). Two 3×3 solves cost a
+/// fraction of one 6×6.
+#[derive(Debug, Clone, Copy)]
+struct MirrorMetric {
+    odd: Matrix3<f64>,
+    even: Matrix3<f64>,
+}
+
+impl MirrorMetric {
+    /// The split of the pinch-frame mass matrix `m`, or `None` when its coupling across the mirror exceeds
+    /// [`MIRROR_TOL`] (or a block is not positive definite).
+    fn new(m: &Matrix6<f64>) -> Option<Self> {
+        let block = |rows: [usize; 3], cols: [usize; 3]| Matrix3::from_fn(|i, j| m[(rows[i], cols[j])]);
+        let l_inv = |b: Matrix3<f64>| b.cholesky().and_then(|c| c.l().try_inverse());
+        let (odd, even) = (l_inv(block(MIRROR_ODD, MIRROR_ODD))?, l_inv(block(MIRROR_EVEN, MIRROR_EVEN))?);
+        let coupling = odd * block(MIRROR_ODD, MIRROR_EVEN) * even.transpose();
+        (coupling.norm() <= MIRROR_TOL).then_some(Self { odd, even })
+    }
+
+    /// L⁻¹ S L⁻ᵀ of one block for S = [[a, c, 0], [c, b, 0], [0, 0, z]] (lower triangle filled; L⁻¹ lower
+    /// triangular).
+    fn reduce_block(l: &Matrix3<f64>, a: f64, b: f64, c: f64, z: f64) -> eig::Mat<3> {
+        // B = L⁻¹ S by rows: row i of L⁻¹ has entries 0..=i.
+        let bm: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            let (l0, l1, l2) = (l[(i, 0)], l[(i, 1)], l[(i, 2)]);
+            [l0 * a + l1 * c, l0 * c + l1 * b, l2 * z]
+        });
+        // A = B L⁻ᵀ: A_ij = Σ_{k ≤ j} B_ik L⁻¹_jk.
+        let mut out = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..=i {
+                out[i][j] = (0..=j).map(|k| bm[i][k] * l[(j, k)]).sum();
+            }
+        }
+        out
+    }
+
+    /// The two reduced blocks of a spherical-tip pinch's sym(K_o).
+    fn reduce(&self, k: &SphereStiffness) -> (eig::Mat<3>, eig::Mat<3>) {
+        let (d, xr, yr) = k.symmetric();
+        (Self::reduce_block(&self.odd, d[0], d[4], xr, d[5]), Self::reduce_block(&self.even, d[1], d[3], yr, d[2]))
+    }
 }
 
 impl PinchScorer {
@@ -209,9 +269,9 @@ impl PinchScorer {
     pub fn at(&self, site: &WallSite) -> Result<SiteScorer, ScoreError> {
         let r = pinch_rotation(site);
         let body = self.body.transformed(&r, &(-(r * site.point)));
-        let metric = Metric::new(&body.spatial_matrix(&Vector3::zeros()))
-            .ok_or_else(|| ScoreError::Mass("mass matrix not positive definite".into()))?;
-        Ok(SiteScorer { metric })
+        let m = body.spatial_matrix(&Vector3::zeros());
+        let metric = Metric::new(&m).ok_or_else(|| ScoreError::Mass("mass matrix not positive definite".into()))?;
+        Ok(SiteScorer { metric, mirror: MirrorMetric::new(&m) })
     }
 
     /// All six λ (s⁻²), ascending, for one pinch (factors the site's mass matrix each call: prefer [`Self::at`]).
@@ -262,19 +322,34 @@ impl SiteScorer {
         Ok(k)
     }
 
+    /// `true` when this site's pencil splits by the mirror ([`MirrorMetric`]): spherical-tip pinches are then two
+    /// 3×3 solves.
+    pub fn is_mirror_split(&self) -> bool {
+        self.mirror.is_some()
+    }
+
     /// All six λ (s⁻²), ascending.
     pub fn eigenvalues(&self, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
-        match sphere(p) {
-            Some(k) => Ok(eig::sym6_eigenvalues(&k.reduce(&self.metric))?),
-            None => Ok(self.metric.eigenvalues(&self.stiffness(p)?)?),
+        match (sphere(p), &self.mirror) {
+            (Some(k), Some(mirror)) => {
+                let (odd, even) = mirror.reduce(&k);
+                Ok(merge_ascending(eig::sym3_eigenvalues(&odd)?, eig::sym3_eigenvalues(&even)?))
+            }
+            (Some(k), None) => Ok(eig::sym6_eigenvalues(&k.reduce(&self.metric))?),
+            (None, _) => Ok(self.metric.eigenvalues(&self.stiffness(p)?)?),
         }
     }
 
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
-        match sphere(p) {
-            Some(k) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
-            None => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
+        match (sphere(p), &self.mirror) {
+            (Some(k), Some(mirror)) => {
+                let (odd, even) = mirror.reduce(&k);
+                // Both blocks whole: the 3×3 closed form costs less than Laguerre's iteration for λ_min alone.
+                Ok(eig::sym3_eigenvalues(&odd)?[0].min(eig::sym3_eigenvalues(&even)?[0]))
+            }
+            (Some(k), None) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
+            (None, _) => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
         }
     }
 
@@ -286,6 +361,21 @@ impl SiteScorer {
             None => Ok(Metric::is_stable(&self.stiffness(p)?)),
         }
     }
+}
+
+/// Two ascending triples merged into one ascending list.
+fn merge_ascending(a: [f64; 3], b: [f64; 3]) -> [f64; 6] {
+    let (mut out, mut i, mut j) = ([0.0; 6], 0, 0);
+    for o in &mut out {
+        if j == 3 || (i < 3 && a[i] <= b[j]) {
+            *o = a[i];
+            i += 1;
+        } else {
+            *o = b[j];
+            j += 1;
+        }
+    }
+    out
 }
 
 /// The closed form's K_o when the tip is a sphere and the pinch in its domain.
@@ -528,6 +618,36 @@ mod tests {
             stable[chol as usize] += 1;
         }
         assert!(stable[0] > 0 && stable[1] > 0, "both kinds of pinch: {stable:?}");
+    }
+
+    #[test]
+    fn the_mirror_split_holds_on_axisymmetric_targets_only_and_gives_the_full_evaluation_s_lambda() {
+        let al = models::material("aluminium").unwrap();
+        let opts = ScoreOptions::default();
+        for name in ["star13b", "star24c", "star48b"] {
+            let t = models::target(name).unwrap();
+            // The same body with its COM moved off the axis and its inertia tilted: no mirror plane.
+            let mut skew = t.mass;
+            skew.com += Vector3::new(0.01, -0.02, 0.0);
+            skew.inertia[(0, 1)] += 0.05 * skew.inertia[(0, 0)];
+            skew.inertia[(1, 0)] = skew.inertia[(0, 1)];
+            for (body, split) in [(t.mass, true), (skew, false)] {
+                let scorer = PinchScorer::new(&body).unwrap();
+                for i in 0..24 {
+                    let site = t.wall_site(0.003 + 0.001 * i as f64, 0.27 * i as f64);
+                    let at = scorer.at(&site).unwrap();
+                    assert_eq!(at.is_mirror_split(), split, "{name} site {i}");
+                    let p = params(0.004 + 0.001 * i as f64, site.hoop_radius, 0.002, 20.0 + 15.0 * i as f64, 0.3, al);
+                    let full = evaluate_pinch(&body, &site, &p, &opts).unwrap().eigenvalues;
+                    let fast = at.eigenvalues(&p).unwrap();
+                    let scale = full.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    for (a, b) in fast.iter().zip(&full) {
+                        assert!((a - b).abs() <= 1e-12 * scale, "{name} {split}: {fast:?} vs {full:?}");
+                    }
+                    assert!((at.lambda_min(&p).unwrap() - full[0]).abs() <= 1e-12 * scale);
+                }
+            }
+        }
     }
 
     #[test]
