@@ -1,6 +1,7 @@
 //! Point-cloud stages on an 848×480 D435-like frame (~300k valid points): reading a binary PLY, and normals +
 //! principal curvatures at r = 20 mm through the kd-tree path and the organized (image-cell) path, fresh and into a
-//! reused workspace. Targets (issue 14): unorganized geometry ≤ 0.3 s; organized ≤ 10 ms (2 cores).
+//! reused workspace; and both paths on the shipped lab scene. Targets (issue 14): unorganized geometry ≤ 0.3 s;
+//! organized ≤ 10 ms (2 cores).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nozzle_grasp::cloud::{Intrinsics, PointCloud, io};
@@ -64,6 +65,22 @@ fn bench(c: &mut Criterion) {
     let mut ws = geometry::Workspace::default();
     g.bench_function("normals_curvatures_organized_r20mm_workspace", |b| {
         b.iter(|| ws.estimate_organized(&organized, &params).k1.len())
+    });
+    g.finish();
+
+    // The shipped lab scene (STAR-24C before a wall and floor that reach several metres, ~397k valid points): far
+    // surfaces are sparse, a voxel to a point or two, so the kd-tree path fits nearly once per point there.
+    let lab = io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).expect("sample scene");
+    let lab_loose =
+        PointCloud::from_positions(lab.positions.iter().copied().filter(nozzle_grasp::cloud::is_finite).collect());
+    eprintln!("lab frame: {} valid points", lab_loose.len());
+    let mut g = c.benchmark_group("cloud_lab_848x480");
+    g.sample_size(10);
+    g.bench_function("normals_curvatures_kdtree_r20mm", |b| {
+        b.iter(|| geometry::estimate(&lab_loose, &params).k1.len())
+    });
+    g.bench_function("normals_curvatures_organized_r20mm_workspace", |b| {
+        b.iter(|| ws.estimate_organized(&lab, &params).k1.len())
     });
     g.finish();
 }
