@@ -1,6 +1,6 @@
 //! The two-contact nozzle pinch scored end to end (build contacts → K_o → λ), single-threaded and as a rayon
-//! batch of 100k candidates. Targets (issue 2): ≥ 1 M grasps/s per core with all six λ, ≥ 3 M/s per core for the
-//! λ_min / positive-definiteness fast path.
+//! batch of 100k candidates, and the solvers alone. Targets (issue 14, per core): all six λ ≥ 2.5 M pinches/s,
+//! λ_min alone ≥ 5 M/s, positive definiteness ≥ 10 M/s; rayon batches ≥ 1.8× one thread on 2 cores.
 
 use std::hint::black_box;
 
@@ -63,6 +63,21 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("laguerre_min", |b| b.iter(|| eig::tridiagonal_min_eigenvalue(black_box(d), black_box(e))));
     g.bench_function("cholesky", |b| b.iter(|| eig::is_positive_definite6(black_box(&reduced))));
+    g.finish();
+
+    // The 3×3 solver of the mirror split: a stiffness-like block (one stiff translation, two soft rotations: the
+    // deflation) and a block with three well-separated eigenvalues (the closed form alone).
+    let block = |w: [f64; 3]| -> eig::Mat<3> {
+        let q = nalgebra::Matrix3::new(0.36, 0.48, -0.8, -0.8, 0.6, 0.0, 0.48, 0.64, 0.6);
+        let m = q * nalgebra::Matrix3::from_diagonal(&w.into()) * q.transpose();
+        std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+    };
+    let (stiff, spread) = (block([0.55, 38.9, 9.5e6]), block([4.9, 2.1e6, 8.5e6]));
+    let mut g = c.benchmark_group("eig3");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("stiff_block_deflation", |b| b.iter(|| eig::sym3_eigenvalues(black_box(&stiff))));
+    g.bench_function("separated_closed_form", |b| b.iter(|| eig::sym3_eigenvalues(black_box(&spread))));
+    g.bench_function("stiff_block_householder_ql", |b| b.iter(|| eig::sym_eigenvalues(black_box(&stiff))));
     g.finish();
 
     // 100k candidates around the rim: 1000 sites (azimuth × depth) × 100 yaw angles.
