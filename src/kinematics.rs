@@ -347,7 +347,8 @@ impl Robot {
                     }
                 };
                 // T14 = A1⁻¹ T (A5 A6)⁻¹, the planar 3-R problem of joints 2–4: only the entries used below.
-                // Columns 0, 1 and 3 of (A5 A6)⁻¹ in closed form (A5 = Rz(q5) Tz(d5) Rx(−90°), A6 = Rz(q6) Tz(d6)).
+                // Columns 0, 1 and 3 of (A5 A6)⁻¹ in closed form (A5 = Rz(q5) Tz(d5) Rx(−90°), A6 = Rz(q6) Tz(d6)),
+                // t46[j] being column j; column 2 is never read and left zero.
                 let t46 = [
                     [c5 * c6, -c5 * s6, -s5, 0.0],
                     [s5 * c6, -s5 * s6, c5, 0.0],

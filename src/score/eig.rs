@@ -3,17 +3,17 @@
 //!
 //! Householder reduction to tridiagonal form followed by the QL algorithm (root-free, with the implicit one as its
 //! fallback), eigenvalues only; λ_min alone by Laguerre's method on the Sturm pivots. A 6×6 is a few hundred flops,
-//! several times faster than a general dynamic solver. [`crate::score::ism`] checks it against nalgebra's
-//! `SymmetricEigen` in tests.
+//! several times faster than a general dynamic solver. A 3×3 also has a solver without iteration
+//! ([`sym3_eigenvalues`]). [`crate::score::ism`] checks them against nalgebra's `SymmetricEigen` in tests.
 
 // Index loops mirror the textbook algorithms (and their triangular bounds) far more readably than iterators.
 #![allow(clippy::needless_range_loop)]
 
-/// A 6×6 matrix as row arrays (row-major), the layout the fast path works in.
-pub type Mat6 = [[f64; 6]; 6];
-
-/// An N × N matrix as row arrays.
+/// An N × N matrix as row arrays (row-major), the layout the fast path works in.
 pub type Mat<const N: usize> = [[f64; N]; N];
+
+/// The 6×6 one.
+pub type Mat6 = Mat<6>;
 
 /// Reduces the symmetric matrix `a` (only its lower triangle is read) to tridiagonal form by Householder
 /// reflections. Returns the diagonal `d` and the sub-diagonal `e` (`e[i]` couples `d[i]` and `d[i+1]`, `e[N − 1] = 0`).

@@ -251,10 +251,12 @@ impl MirrorMetric {
         out
     }
 
-    /// The two reduced blocks of a spherical-tip pinch's sym(K_o).
-    fn reduce(&self, k: &SphereStiffness) -> (eig::Mat<3>, eig::Mat<3>) {
+    /// All six λ of a spherical-tip pinch's sym(K_o), ascending: the two reduced blocks' three each.
+    fn eigenvalues(&self, k: &SphereStiffness) -> Result<[f64; 6], eig::EigenError> {
         let (d, xr, yr) = k.symmetric();
-        (Self::reduce_block(&self.odd, d[0], d[4], xr, d[5]), Self::reduce_block(&self.even, d[1], d[3], yr, d[2]))
+        let odd = eig::sym3_eigenvalues(&Self::reduce_block(&self.odd, d[0], d[4], xr, d[5]))?;
+        let even = eig::sym3_eigenvalues(&Self::reduce_block(&self.even, d[1], d[3], yr, d[2]))?;
+        Ok(merge_ascending(odd, even))
     }
 }
 
@@ -331,10 +333,7 @@ impl SiteScorer {
     /// All six λ (s⁻²), ascending.
     pub fn eigenvalues(&self, p: &PinchParams) -> Result<[f64; 6], ScoreError> {
         match (sphere(p), &self.mirror) {
-            (Some(k), Some(mirror)) => {
-                let (odd, even) = mirror.reduce(&k);
-                Ok(merge_ascending(eig::sym3_eigenvalues(&odd)?, eig::sym3_eigenvalues(&even)?))
-            }
+            (Some(k), Some(mirror)) => Ok(mirror.eigenvalues(&k)?),
             (Some(k), None) => Ok(eig::sym6_eigenvalues(&k.reduce(&self.metric))?),
             (None, _) => Ok(self.metric.eigenvalues(&self.stiffness(p)?)?),
         }
@@ -343,11 +342,8 @@ impl SiteScorer {
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
         match (sphere(p), &self.mirror) {
-            (Some(k), Some(mirror)) => {
-                let (odd, even) = mirror.reduce(&k);
-                // Both blocks whole: the 3×3 closed form costs less than Laguerre's iteration for λ_min alone.
-                Ok(eig::sym3_eigenvalues(&odd)?[0].min(eig::sym3_eigenvalues(&even)?[0]))
-            }
+            // Both blocks whole: the 3×3 closed form costs less than Laguerre's iteration for λ_min alone.
+            (Some(k), Some(mirror)) => Ok(mirror.eigenvalues(&k)?[0]),
             (Some(k), None) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
             (None, _) => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
         }
