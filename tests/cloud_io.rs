@@ -306,3 +306,59 @@ fn a_cloud_in_millimetres_is_named_and_read_with_units_mm() {
     assert!(v["warnings"][0].as_str().unwrap().contains("metres? pass --units m"), "{v}");
     assert_eq!(nozzle_grasp::cloud::units_warning(&src, nozzle_grasp::cloud::Units::M), None);
 }
+
+/// A binary PLY of `n` vertices with mixed property types: double x, float y z, an int, normals named normal_*,
+/// uchar colours, a float after them, and a face element after the vertices; `lead` puts a one-value element first.
+fn mixed_ply(n: usize, big: bool, lead: bool) -> Vec<u8> {
+    let fmt = if big { "binary_big_endian" } else { "binary_little_endian" };
+    let camera = if lead { "element camera 1\nproperty float view_px\n" } else { "" };
+    let mut b = format!(
+        "ply\nformat {fmt} 1.0\n{camera}element vertex {n}\nproperty double x\nproperty float y\nproperty float z\nproperty int id\nproperty float normal_x\nproperty float normal_y\nproperty float normal_z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty float k1\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    .into_bytes();
+    let f = |b: &mut Vec<u8>, v: f32| b.extend_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    if lead {
+        f(&mut b, 0.25);
+    }
+    for i in 0..n {
+        let x = i as f64 * 1e-3 - 0.3;
+        b.extend_from_slice(&if big { x.to_be_bytes() } else { x.to_le_bytes() });
+        f(&mut b, (i % 97) as f32 * 0.01);
+        f(&mut b, 0.5 + (i % 13) as f32 * 0.1);
+        b.extend_from_slice(&if big { (i as i32).to_be_bytes() } else { (i as i32).to_le_bytes() });
+        for v in [0.0, 0.6, -0.8] {
+            f(&mut b, v);
+        }
+        b.extend_from_slice(&[(i % 256) as u8, 7, 200]);
+        f(&mut b, 3.5);
+    }
+    b.push(3);
+    for v in [0i32, 1, 2] {
+        b.extend_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+    }
+    b
+}
+
+#[test]
+fn binary_ply_records_read_directly_match_the_general_reader_in_memory_and_streamed() {
+    for big in [false, true] {
+        // The vertex element first: read from its records; behind another element: through ply-rs.
+        let direct = parse_ply(&mixed_ply(5, big, false)).unwrap();
+        let general = parse_ply(&mixed_ply(5, big, true)).unwrap();
+        assert_eq!(direct, general);
+        assert_eq!(direct.positions[2], [(2e-3 - 0.3) as f32, 0.02, 0.7]);
+        assert_eq!(direct.normals.as_ref().unwrap()[4], [0.0, 0.6, -0.8]);
+        assert_eq!(direct.colors.as_ref().unwrap()[3], [3, 7, 200]);
+        // From a file of 60k records (2.5 MB): streamed in chunks, records straddling their boundaries.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mixed.ply");
+        let bytes = mixed_ply(60_000, big, false);
+        std::fs::write(&path, &bytes).unwrap();
+        let streamed = io::read(&path, None).unwrap();
+        assert_eq!(streamed, parse_ply(&mixed_ply(60_000, big, true)).unwrap());
+        // Cut inside the vertices: an error naming them, from the file too.
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let e = io::read(&path, None).unwrap_err().to_string();
+        assert!(e.contains("vertex") && e.contains("mixed.ply"), "{e}");
+    }
+}

@@ -1,11 +1,11 @@
 //! Readers (PLY, PCD v0.7, 16-bit depth PNG + intrinsics JSON) into [`PointCloud`], and a binary PLY writer with
 //! extra per-point float properties. Every error names the file and the problem; nothing here panics on bad input.
 
-use std::io::{BufReader, Cursor, Write};
+use std::io::{Cursor, Write};
 use std::path::{Path, PathBuf};
 
 use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{PropertyAccess, PropertyAccessResult, PropertyType, ScalarType};
+use ply_rs_bw::ply::{ElementDef, Encoding, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType};
 
 use super::{Intrinsics, PointCloud, lzf};
 use crate::error::InputError;
@@ -15,7 +15,7 @@ use crate::error::InputError;
 pub fn read(path: &Path, intrinsics: Option<&Path>) -> Result<PointCloud, InputError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
-        "ply" => parse_ply(&read_bytes(path)?).map_err(|m| InputError::invalid(path, m)),
+        "ply" => read_ply(path),
         "pcd" => parse_pcd(&read_bytes(path)?).map_err(|m| InputError::invalid(path, m)),
         "png" => {
             let json = match intrinsics {
@@ -108,43 +108,72 @@ pub fn parse_ply(bytes: &[u8]) -> Result<PointCloud, crate::error::FormatError> 
     parse_ply_message(bytes).map_err(crate::error::FormatError)
 }
 
-fn parse_ply_message(bytes: &[u8]) -> Result<PointCloud, String> {
-    let mut reader = Reader::new(BufReader::new(Cursor::new(bytes)));
-    let vparser = Parser::<Vertex>::new();
-    let header = vparser.read_header(&mut reader).map_err(|e| format!("PLY header: {e}"))?;
-    let Some(vdef) = header.elements.get("vertex") else {
-        return Err("no 'vertex' element in the PLY header".into());
-    };
-    let float_prop = |name: &str| -> Result<bool, String> {
-        match vdef.properties.get(name).map(|p| &p.data_type) {
-            None => Ok(false),
-            Some(PropertyType::Scalar(ScalarType::Float | ScalarType::Double)) => Ok(true),
-            Some(t) => Err(format!("vertex property '{name}' has type {t:?}; expected float or double")),
+/// A PLY header read and checked: the vertex element has float x, y and z; normals and colours where all three of
+/// their properties are there.
+struct PlyHeader {
+    header: ply_rs_bw::ply::Header,
+    /// Bytes before the payload.
+    payload_start: usize,
+    has_normals: bool,
+    has_colors: bool,
+}
+
+impl PlyHeader {
+    fn read(bytes: &[u8]) -> Result<Self, String> {
+        // The bytes are in memory: the cursor is the buffered reader, and after the header its position is the
+        // payload's.
+        let mut reader = Reader::new(Cursor::new(bytes));
+        let header = Parser::<Vertex>::new().read_header(&mut reader).map_err(|e| format!("PLY header: {e}"))?;
+        let payload_start = reader.get_ref().position() as usize;
+        let Some(vdef) = header.elements.get("vertex") else {
+            return Err("no 'vertex' element in the PLY header".into());
+        };
+        let float_prop = |name: &str| -> Result<bool, String> {
+            match vdef.properties.get(name).map(|p| &p.data_type) {
+                None => Ok(false),
+                Some(PropertyType::Scalar(ScalarType::Float | ScalarType::Double)) => Ok(true),
+                Some(t) => Err(format!("vertex property '{name}' has type {t:?}; expected float or double")),
+            }
+        };
+        for c in ["x", "y", "z"] {
+            if !float_prop(c)? {
+                return Err(format!("vertex element has no '{c}' property"));
+            }
         }
-    };
-    for c in ["x", "y", "z"] {
-        if !float_prop(c)? {
-            return Err(format!("vertex element has no '{c}' property"));
-        }
+        let all_float = |names: [&str; 3]| -> Result<bool, String> {
+            Ok(names.iter().map(|n| float_prop(n)).collect::<Result<Vec<_>, _>>()?.iter().all(|b| *b))
+        };
+        let has_normals = all_float(["nx", "ny", "nz"])? || all_float(["normal_x", "normal_y", "normal_z"])?;
+        let uchar = |name: &str| {
+            matches!(vdef.properties.get(name).map(|p| &p.data_type), Some(PropertyType::Scalar(ScalarType::UChar)))
+        };
+        let has_colors = (uchar("red") && uchar("green") && uchar("blue")) || (uchar("r") && uchar("g") && uchar("b"));
+        Ok(Self { header, payload_start, has_normals, has_colors })
     }
-    let has_normals =
-        ["nx", "ny", "nz"].iter().map(|n| float_prop(n)).collect::<Result<Vec<_>, _>>()?.iter().all(|b| *b)
-            || ["normal_x", "normal_y", "normal_z"]
-                .iter()
-                .map(|n| float_prop(n))
-                .collect::<Result<Vec<_>, _>>()?
-                .iter()
-                .all(|b| *b);
-    let uchar = |name: &str| {
-        matches!(vdef.properties.get(name).map(|p| &p.data_type), Some(PropertyType::Scalar(ScalarType::UChar)))
-    };
-    let has_colors = (uchar("red") && uchar("green") && uchar("blue")) || (uchar("r") && uchar("g") && uchar("b"));
-    let skip = Parser::<Skip>::new();
+
+    /// The binary record layout of the vertices, where [`BinaryLayout`] applies.
+    fn binary_layout(&self) -> Option<BinaryLayout> {
+        BinaryLayout::of(&self.header, self.has_normals, self.has_colors)
+    }
+}
+
+fn parse_ply_message(bytes: &[u8]) -> Result<PointCloud, String> {
+    let head = PlyHeader::read(bytes)?;
+    let payload = &bytes[head.payload_start.min(bytes.len())..];
+    if let Some(layout) = head.binary_layout()
+        && payload.len() / layout.stride >= layout.count
+    {
+        let mut cloud = layout.cloud();
+        layout.decode(&payload[..layout.count * layout.stride], &mut cloud);
+        return nonempty(cloud);
+    }
+    let mut reader = Reader::new(Cursor::new(payload));
+    let (header, vparser, skip) = (&head.header, Parser::<Vertex>::new(), Parser::<Skip>::new());
     let mut vertices = None;
     for (name, def) in header.elements.iter() {
         if name == "vertex" {
             let v = vparser
-                .read_payload_for_element(&mut reader, def, &header)
+                .read_payload_for_element(&mut reader, def, header)
                 .map_err(|e| format!("vertex data (header declares {} vertices): {e}", def.count))?;
             if v.len() != def.count {
                 return Err(format!("vertex data holds {} vertices, the header declares {}", v.len(), def.count));
@@ -153,18 +182,196 @@ fn parse_ply_message(bytes: &[u8]) -> Result<PointCloud, String> {
             // Elements after the vertices are not needed.
             break;
         }
-        skip.read_payload_for_element(&mut reader, def, &header).map_err(|e| format!("element '{name}': {e}"))?;
+        skip.read_payload_for_element(&mut reader, def, header).map_err(|e| format!("element '{name}': {e}"))?;
     }
     let vertices = vertices.unwrap_or_default();
-    if vertices.is_empty() {
-        return Err("the PLY file holds no vertices".into());
-    }
-    Ok(PointCloud {
+    nonempty(PointCloud {
         positions: vertices.iter().map(|v| v.p).collect(),
-        normals: has_normals.then(|| vertices.iter().map(|v| v.n).collect()),
-        colors: has_colors.then(|| vertices.iter().map(|v| v.c).collect()),
+        normals: head.has_normals.then(|| vertices.iter().map(|v| v.n).collect()),
+        colors: head.has_colors.then(|| vertices.iter().map(|v| v.c).collect()),
         ..Default::default()
     })
+}
+
+fn nonempty(cloud: PointCloud) -> Result<PointCloud, String> {
+    if cloud.positions.is_empty() {
+        return Err("the PLY file holds no vertices".into());
+    }
+    Ok(cloud)
+}
+
+/// Reads a PLY file. A binary one whose layout [`BinaryLayout`] takes is decoded as it streams in, a chunk at a
+/// time (no copy of the whole file in memory: on a 400k-point frame its 4.8 MB of fresh pages cost more than the
+/// decoding); anything else, or a file shorter than its header says, is read whole and parsed by
+/// [`parse_ply`] (which names the problem).
+fn read_ply(path: &Path) -> Result<PointCloud, InputError> {
+    use std::io::{Read, Seek};
+    let io_err = |source| InputError::Io { path: path.into(), source };
+    let mut file = std::fs::File::open(path).map_err(io_err)?;
+    let len = file.metadata().map_err(io_err)?.len();
+    // The header is in the first chunk (a few hundred bytes in practice).
+    let mut buf = vec![0u8; 1 << 18];
+    let mut have = 0;
+    while have < buf.len() {
+        match file.read(&mut buf[have..]) {
+            Ok(0) => break,
+            Ok(n) => have += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(io_err(e)),
+        }
+    }
+    let streamed = PlyHeader::read(&buf[..have]).ok().and_then(|head| {
+        let layout = head.binary_layout()?;
+        // The whole payload is there (the count is checked against the file's size before anything is allocated).
+        let need = (layout.count as u64).checked_mul(layout.stride as u64)?.checked_add(head.payload_start as u64)?;
+        (need <= len && layout.stride <= buf.len() / 2).then_some((head, layout))
+    });
+    let Some((head, layout)) = streamed else {
+        file.seek(std::io::SeekFrom::Start(0)).map_err(io_err)?;
+        let mut bytes = Vec::with_capacity(len as usize);
+        file.read_to_end(&mut bytes).map_err(io_err)?;
+        return parse_ply(&bytes).map_err(|m| InputError::invalid(path, m));
+    };
+    let mut cloud = layout.cloud();
+    // Whole records from the buffer, the remainder carried to the front for the next read.
+    let (mut start, mut left) = (head.payload_start, layout.count);
+    loop {
+        let records = ((have - start) / layout.stride).min(left);
+        layout.decode(&buf[start..start + records * layout.stride], &mut cloud);
+        left -= records;
+        start += records * layout.stride;
+        if left == 0 {
+            break;
+        }
+        buf.copy_within(start..have, 0);
+        have -= start;
+        start = 0;
+        let n = loop {
+            match file.read(&mut buf[have..]) {
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                r => break r.map_err(io_err)?,
+            }
+        };
+        if n == 0 {
+            return Err(InputError::invalid(
+                path,
+                format!("vertex data holds {} vertices, the header declares {}", layout.count - left, layout.count),
+            ));
+        }
+        have += n;
+    }
+    nonempty(cloud).map_err(|m| InputError::invalid(path, m))
+}
+
+/// Bytes of one binary scalar.
+fn scalar_size(t: &ScalarType) -> usize {
+    match t {
+        ScalarType::Char | ScalarType::UChar => 1,
+        ScalarType::Short | ScalarType::UShort => 2,
+        ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+        ScalarType::Double => 8,
+    }
+}
+
+/// Where a binary PLY's vertex values lie in its fixed-size records, when the vertex element comes first and every
+/// one of its properties is a scalar: the values [`Vertex`] takes through ply-rs's per-property calls (x y z and
+/// normals from float or double properties, colours from uchar ones, the last of two names for one slot winning)
+/// read straight from the bytes, ~10× faster than those calls on a 400k-point frame.
+struct BinaryLayout {
+    little: bool,
+    /// Bytes per vertex.
+    stride: usize,
+    /// Vertices the header declares.
+    count: usize,
+    /// (offset in the record, is f64) of x, y, z.
+    position: [(usize, bool); 3],
+    normal: Option<[(usize, bool); 3]>,
+    color: Option<[usize; 3]>,
+}
+
+impl BinaryLayout {
+    fn of(header: &ply_rs_bw::ply::Header, has_normals: bool, has_colors: bool) -> Option<Self> {
+        let little = match header.encoding {
+            Encoding::BinaryLittleEndian => true,
+            Encoding::BinaryBigEndian => false,
+            Encoding::Ascii => return None,
+        };
+        let (name, def) = header.elements.first()?;
+        if name != "vertex" {
+            return None;
+        }
+        let def: &ElementDef = def;
+        let (mut slots, mut color) = ([None; 6], [None; 3]);
+        let mut stride = 0;
+        for p in def.properties.values() {
+            let PropertyType::Scalar(t) = &p.data_type else { return None };
+            let name = p.name.as_str();
+            match t {
+                ScalarType::Float | ScalarType::Double => {
+                    let slot = ["x", "y", "z", "nx", "ny", "nz"].iter().position(|n| *n == name).or_else(|| {
+                        ["normal_x", "normal_y", "normal_z"].iter().position(|n| *n == name).map(|k| k + 3)
+                    });
+                    if let Some(k) = slot {
+                        slots[k] = Some((stride, *t == ScalarType::Double));
+                    }
+                }
+                ScalarType::UChar => {
+                    if let Some(k) =
+                        [["red", "r"], ["green", "g"], ["blue", "b"]].iter().position(|n| n.contains(&name))
+                    {
+                        color[k] = Some(stride);
+                    }
+                }
+                _ => {}
+            }
+            stride += scalar_size(t);
+        }
+        let three = |s: &[Option<(usize, bool)>]| Some([s[0]?, s[1]?, s[2]?]);
+        Some(Self {
+            little,
+            stride: (stride > 0).then_some(stride)?,
+            count: def.count,
+            position: three(&slots[..3])?,
+            normal: if has_normals { Some(three(&slots[3..])?) } else { None },
+            color: if has_colors { Some([color[0]?, color[1]?, color[2]?]) } else { None },
+        })
+    }
+
+    /// An empty cloud with room for the vertices.
+    fn cloud(&self) -> PointCloud {
+        PointCloud {
+            positions: Vec::with_capacity(self.count),
+            normals: self.normal.map(|_| Vec::with_capacity(self.count)),
+            colors: self.color.map(|_| Vec::with_capacity(self.count)),
+            ..Default::default()
+        }
+    }
+
+    /// Appends the whole records of `bytes` to `cloud`.
+    fn decode(&self, bytes: &[u8], cloud: &mut PointCloud) {
+        if self.little { self.decode_in::<true>(bytes, cloud) } else { self.decode_in::<false>(bytes, cloud) }
+    }
+
+    /// [`Self::decode`] in one byte order (`LITTLE`), so that each value's read is a load, not a call.
+    fn decode_in<const LITTLE: bool>(&self, bytes: &[u8], cloud: &mut PointCloud) {
+        #[inline(always)]
+        fn value<const LITTLE: bool>(rec: &[u8], (off, double): (usize, bool)) -> f32 {
+            match (double, LITTLE) {
+                (true, true) => f64::from_le_bytes(rec[off..off + 8].try_into().expect("8 bytes")) as f32,
+                (true, false) => f64::from_be_bytes(rec[off..off + 8].try_into().expect("8 bytes")) as f32,
+                (false, true) => f32::from_le_bytes(rec[off..off + 4].try_into().expect("4 bytes")),
+                (false, false) => f32::from_be_bytes(rec[off..off + 4].try_into().expect("4 bytes")),
+            }
+        }
+        let records = bytes.chunks_exact(self.stride);
+        cloud.positions.extend(records.clone().map(|rec| self.position.map(|f| value::<LITTLE>(rec, f))));
+        if let (Some(n), Some(out)) = (self.normal, cloud.normals.as_mut()) {
+            out.extend(records.clone().map(|rec| n.map(|f| value::<LITTLE>(rec, f))));
+        }
+        if let (Some(c), Some(out)) = (self.color, cloud.colors.as_mut()) {
+            out.extend(records.map(|rec| c.map(|off| rec[off])));
+        }
+    }
 }
 
 /// Writes a binary little-endian PLY: x y z, then nx ny nz when the cloud has normals, then red green blue when it
