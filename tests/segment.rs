@@ -223,3 +223,21 @@ fn the_annulus_spans_hold_every_pixel_near_the_circle_and_scan_as_the_whole_imag
     let all: Vec<[usize; 3]> = (0..h).map(|v| [v, 0, w]).collect();
     assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &all), segment::edge_points(&cloud));
 }
+
+#[test]
+fn an_unorganized_cloud_in_any_order_has_the_depth_edges_of_its_image() {
+    // The shipped lab frame (nominal D435 848×480 intrinsics, which an unorganized cloud is re-projected with),
+    // its valid points shuffled and the image forgotten: the re-projection puts each point back on its pixel, so
+    // the edge points are the organized frame's, in image order.
+    let organized = nozzle_grasp::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+    let mut pts: Vec<[f32; 3]> = organized.positions.iter().copied().filter(nozzle_grasp::cloud::is_finite).collect();
+    let mut s: u64 = 7;
+    for i in (1..pts.len()).rev() {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        pts.swap(i, (s >> 33) as usize % (i + 1));
+    }
+    let loose = nozzle_grasp::cloud::PointCloud::from_positions(pts);
+    let (a, b) = (segment::edge_points(&organized), segment::edge_points(&loose));
+    assert!(a.len() > 1000, "{} edge points", a.len());
+    assert_eq!(a, b);
+}

@@ -17,8 +17,6 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use std::borrow::Cow;
-
 use crate::cloud::{Intrinsics, PointCloud, is_finite};
 use crate::geometry::tangent_basis;
 
@@ -221,29 +219,96 @@ fn nominal_intrinsics() -> Intrinsics {
 
 pub use crate::cloud::sensor::Sensor;
 
-/// An organized view of the cloud: the cloud itself when organized, else a z-buffer re-projection.
-pub(crate) fn organized(cloud: &PointCloud) -> (Cow<'_, [[f32; 3]]>, usize, usize) {
+/// The points of a depth image by pixel (row-major), NaN where none.
+pub(crate) trait Pixels: Sync {
+    fn at(&self, k: usize) -> &[f32; 3];
+}
+
+impl Pixels for [[f32; 3]] {
+    #[inline(always)]
+    fn at(&self, k: usize) -> &[f32; 3] {
+        &self[k]
+    }
+}
+
+/// An unorganized cloud's z-buffer re-projection: the index of each pixel's nearest point (`u32::MAX`: none), 4
+/// bytes a pixel where a copy of the points would be 12 (on this VM a frame's fresh pages cost more than its
+/// projection).
+pub(crate) struct Reprojected<'a> {
+    index: Vec<u32>,
+    points: &'a [[f32; 3]],
+}
+
+const NO_POINT: [f32; 3] = [f32::NAN; 3];
+
+impl Pixels for Reprojected<'_> {
+    #[inline(always)]
+    fn at(&self, k: usize) -> &[f32; 3] {
+        match self.index[k] {
+            u32::MAX => &NO_POINT,
+            i => &self.points[i as usize],
+        }
+    }
+}
+
+/// A cloud as a depth image: its own points when organized, else a z-buffer re-projection.
+pub(crate) enum Image<'a> {
+    Own(&'a [[f32; 3]]),
+    Reprojected(Reprojected<'a>),
+}
+
+impl Image<'_> {
+    /// Pixels.
+    fn len(&self) -> usize {
+        match self {
+            Image::Own(p) => p.len(),
+            Image::Reprojected(r) => r.index.len(),
+        }
+    }
+}
+
+/// An organized view of the cloud and its size: the cloud itself when organized, else a z-buffer re-projection
+/// through its intrinsics (or nominal D435 ones).
+pub(crate) fn organized(cloud: &PointCloud) -> (Image<'_>, usize, usize) {
+    use rayon::prelude::*;
     if let Some((w, h)) = cloud.organized {
-        return (Cow::Borrowed(&cloud.positions), w, h);
+        return (Image::Own(&cloud.positions), w, h);
     }
     let i = cloud.intrinsics.unwrap_or_else(nominal_intrinsics);
     let (w, h) = (i.width.max(1), i.height.max(1));
-    let mut img = vec![[f32::NAN; 3]; w * h];
-    for p in &cloud.positions {
+    // Each point's pixel (u32::MAX: none), in parallel; then the nearest point of each pixel, in the cloud's order.
+    // Rounding to the nearest pixel as x + 0.5 truncated (x ≥ −0.5 here): the same pixel as `round` but at exact
+    // half-pixel ties, without its library call per coordinate.
+    let (wf, hf) = (w as f64, h as f64);
+    let project = |p: &[f32; 3]| -> u32 {
         if !is_finite(p) || p[2] <= 0.0 {
+            return u32::MAX;
+        }
+        let iz = 1.0 / p[2] as f64;
+        let u = i.fx * p[0] as f64 * iz + i.cx + 0.5;
+        let v = i.fy * p[1] as f64 * iz + i.cy + 0.5;
+        // Written so that a NaN fails.
+        if !(u >= 0.0 && v >= 0.0 && u < wf && v < hf) {
+            return u32::MAX;
+        }
+        (v as usize * w + u as usize) as u32
+    };
+    let mut pixel = vec![0u32; cloud.len()];
+    pixel.par_chunks_mut(1 << 14).zip(cloud.positions.par_chunks(1 << 14)).for_each(|(out, pts)| {
+        out.iter_mut().zip(pts).for_each(|(o, p)| *o = project(p));
+    });
+    let points = &cloud.positions;
+    let mut index = vec![u32::MAX; w * h];
+    for (j, &k) in pixel.iter().enumerate() {
+        if k == u32::MAX {
             continue;
         }
-        let u = (i.fx * p[0] as f64 / p[2] as f64 + i.cx).round();
-        let v = (i.fy * p[1] as f64 / p[2] as f64 + i.cy).round();
-        if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
-            continue;
-        }
-        let k = v as usize * w + u as usize;
-        if !is_finite(&img[k]) || img[k][2] > p[2] {
-            img[k] = *p;
+        let q = &mut index[k as usize];
+        if *q == u32::MAX || points[*q as usize][2] > points[j][2] {
+            *q = j as u32;
         }
     }
-    (Cow::Owned(img), w, h)
+    (Image::Reprojected(Reprojected { index, points }), w, h)
 }
 
 /// A near-side depth-edge point: its position and the image direction (du, dv) toward the far side of the jump.
@@ -297,16 +362,41 @@ fn image_size(cloud: &PointCloud) -> (usize, usize) {
 /// [`edge_points_seen_in`] of the pixels in `spans` only: `[v, u0, u1]`, the pixels u0..u1 of row v, disjoint and
 /// in image order (as [`annulus_spans`] gives), so the points come in the order of a whole-image scan.
 pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[usize; 3]]) -> Vec<EdgePoint> {
-    use rayon::prelude::*;
     let (kept, w, h) = organized(cloud);
+    let sensor = Sensor::of(cloud);
+    if std::ptr::eq(cloud, scene) {
+        // The same cloud (nothing filtered): one re-projection serves both.
+        return match &kept {
+            Image::Own(k) => edges_of(*k, *k, w, h, &sensor, spans),
+            Image::Reprojected(k) => edges_of(k, k, w, h, &sensor, spans),
+        };
+    }
     let (img, ws, hs) = organized(scene);
     if (ws, hs) != (w, h) || kept.len() != img.len() {
         // Not the same image: judge the cloud by itself.
         return edge_points_in_spans(cloud, cloud, spans);
     }
+    match (&kept, &img) {
+        (Image::Own(k), Image::Own(i)) => edges_of(*k, *i, w, h, &sensor, spans),
+        (Image::Own(k), Image::Reprojected(i)) => edges_of(*k, i, w, h, &sensor, spans),
+        (Image::Reprojected(k), Image::Own(i)) => edges_of(k, *i, w, h, &sensor, spans),
+        (Image::Reprojected(k), Image::Reprojected(i)) => edges_of(k, i, w, h, &sensor, spans),
+    }
+}
+
+/// [`edge_points_in_spans`] of the `w`×`h` image `kept`, judged against `img`.
+fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
+    kept: &K,
+    img: &I,
+    w: usize,
+    h: usize,
+    sensor: &Sensor,
+    spans: &[[usize; 3]],
+) -> Vec<EdgePoint> {
+    use rayon::prelude::*;
     let jump = 0.03f32;
     // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
-    let sigma_1m = Sensor::of(cloud).sigma(1.0) as f32;
+    let sigma_1m = sensor.sigma(1.0) as f32;
     // Rows in parallel, collected in row order (the same list as a serial scan).
     let row = |&[v, u0, u1]: &[usize; 3]| {
         let mut out = Vec::new();
@@ -314,7 +404,7 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
             return out;
         }
         for u in u0.max(2)..u1.min(w.saturating_sub(2)) {
-            let p = kept[v * w + u];
+            let p = *kept.at(v * w + u);
             if !is_finite(&p) {
                 continue;
             }
@@ -323,13 +413,14 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
             // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
             let k = v * w + u;
             let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
-            if inside(&img[k - 2]) && inside(&img[k + 2]) && inside(&img[k - 2 * w]) && inside(&img[k + 2 * w]) {
+            if inside(img.at(k - 2)) && inside(img.at(k + 2)) && inside(img.at(k - 2 * w)) && inside(img.at(k + 2 * w))
+            {
                 continue;
             }
             for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
-                let q = img[(v as i64 + dv) as usize * w + (u as i64 + du) as usize];
+                let q = *img.at((v as i64 + dv) as usize * w + (u as i64 + du) as usize);
                 // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
-                let q1 = img[(v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize];
+                let q1 = *img.at((v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize);
                 let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
                 if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
                     continue;
@@ -344,8 +435,8 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
                             && y >= 0
                             && (x as usize) < w
                             && (y as usize) < h
-                            && is_finite(&img[y as usize * w + x as usize])
-                            && (img[y as usize * w + x as usize][2] - p[2]).abs() <= thresh
+                            && is_finite(img.at(y as usize * w + x as usize))
+                            && (img.at(y as usize * w + x as usize)[2] - p[2]).abs() <= thresh
                     });
                     if resumes {
                         continue;
