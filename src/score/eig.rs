@@ -324,6 +324,73 @@ pub fn sym3_eigenvalues(a: &Mat<3>) -> Result<[f64; 3], EigenError> {
 
 /// (m, p, r) of the symmetric 3×3 `a` (lower triangle read): its mean eigenvalue tr(A)/3, p = ‖B‖_F/√6 for
 /// B = A − mI, and r = det(B)/(2p³) clamped to [−1, 1] (0 when p = 0).
+/// Newton steps [`sym3_min_eigenvalue_from`] takes before it gives up.
+const SYM3_NEWTON_STEPS: usize = 8;
+
+/// Newton's step on det(A − λ I) at `lambda`, for the symmetric 3×3 `a` (lower triangle read): 1/tr (A − λ I)⁻¹,
+/// from the LDLᵀ of A − λ I (backward stable for a positive definite matrix, as a determinant by cofactors is
+/// not: its error grows as ‖A‖³). At λ = 0 it is the harmonic sum 1/Σ 1/λᵢ of A's eigenvalues, within a factor of
+/// 3 below λ_min. `None` where A − λ I is not positive definite (a NaN included).
+pub fn sym3_newton_step(a: &Mat<3>, lambda: f64) -> Option<f64> {
+    let d0 = a[0][0] - lambda;
+    if d0.is_nan() || d0 <= 0.0 {
+        return None;
+    }
+    // One reciprocal a pivot (four divisions in all).
+    let i0 = 1.0 / d0;
+    let (l10, l20) = (a[1][0] * i0, a[2][0] * i0);
+    let d1 = a[1][1] - lambda - l10 * a[1][0];
+    if d1.is_nan() || d1 <= 0.0 {
+        return None;
+    }
+    let i1 = 1.0 / d1;
+    let l21 = (a[2][1] - l20 * a[1][0]) * i1;
+    let d2 = a[2][2] - lambda - l20 * a[2][0] - l21 * l21 * d1;
+    if d2.is_nan() || d2 <= 0.0 {
+        return None;
+    }
+    // tr (L D Lᵀ)⁻¹ = Σ_j ‖row j of L⁻¹‖² / d_j, L⁻¹ = [[1], [−l10, 1], [l10 l21 − l20, −l21, 1]].
+    let r2 = l10 * l21 - l20;
+    Some(1.0 / (i0 + (1.0 + l10 * l10) * i1 + (1.0 + l21 * l21 + r2 * r2) / d2))
+}
+
+/// The least eigenvalue of a symmetric 3×3 (lower triangle read) by Newton's method on det(A − λ I) from
+/// `lambda` below it (A − λ I positive definite: [`sym3_newton_step`] checks it at every step): from the left of
+/// the least root of a polynomial whose roots are all real the iterates rise to it without passing it. A least
+/// eigenvalue well apart from the next (a stiffness block's soft rotation) takes two or three steps; it stops
+/// when a step falls below 1e-13·tr A (the error is then at most about twice the step, within 1e-12·λ_max), or
+/// where A − λ I is no longer positive definite (the root within rounding). `None` where A − `lambda` I is not
+/// positive definite or the steps have not settled after [`SYM3_NEWTON_STEPS`] (near or equal least
+/// eigenvalues converge only linearly): the caller then takes [`sym3_eigenvalues`].
+pub fn sym3_min_eigenvalue_from(a: &Mat<3>, mut lambda: f64) -> Option<f64> {
+    sym3_newton_step(a, lambda)?;
+    let tol = 1e-13 * (a[0][0] + a[1][1] + a[2][2]).abs();
+    for _ in 0..SYM3_NEWTON_STEPS {
+        let Some(step) = sym3_newton_step(a, lambda) else { return Some(lambda) };
+        lambda += step;
+        if step <= tol {
+            return Some(lambda);
+        }
+    }
+    None
+}
+
+/// Whether A − λ I is positive definite, for the symmetric 3×3 `a` (its lower triangle read): its LDLᵀ pivots, each
+/// tested before it divides (a NaN fails).
+pub fn sym3_is_positive_definite_above(a: &Mat<3>, lambda: f64) -> bool {
+    let d0 = a[0][0] - lambda;
+    if d0.is_nan() || d0 <= 0.0 {
+        return false;
+    }
+    let (l10, l20) = (a[1][0] / d0, a[2][0] / d0);
+    let d1 = a[1][1] - lambda - l10 * a[1][0];
+    if d1.is_nan() || d1 <= 0.0 {
+        return false;
+    }
+    let l21 = (a[2][1] - l20 * a[1][0]) / d1;
+    a[2][2] - lambda - l20 * a[2][0] - l21 * l21 * d1 > 0.0
+}
+
 fn sym3_invariants(a: &Mat<3>) -> (f64, f64, f64) {
     let (a00, a11, a22, a10, a20, a21) = (a[0][0], a[1][1], a[2][2], a[1][0], a[2][0], a[2][1]);
     let m = (a00 + a11 + a22) * (1.0 / 3.0);
@@ -684,6 +751,48 @@ mod tests {
         assert_eq!(sym3_eigenvalues(&nan), Ok([1.0, 2.0, 3.0]));
         nan[2][1] = f64::NAN;
         assert_eq!(sym3_eigenvalues(&nan), Err(EigenError::NonFinite));
+    }
+
+    #[test]
+    fn the_3x3_least_eigenvalue_by_newton_from_below_matches_nalgebra_or_declines() {
+        // Positive definite spectra as the pinch blocks have them (a soft least eigenvalue well below the rest),
+        // spread ones, a near double least pair (linear convergence: it may decline), and indefinite ones (it
+        // must decline).
+        let mut rng = ChaCha8Rng::seed_from_u64(29);
+        let (mut taken, mut declined_pd, mut pinch_like_declined) = (0, 0, 0);
+        for k in 0..30_000 {
+            let q = nalgebra::Matrix3::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+            let mut u = || rng.random_range(0.0..1.0f64);
+            let w: [f64; 3] = match k % 5 {
+                0 => [1e-2 * u() + 1e-9, 10.0 * u() + 1.0, 1e6 * (1.0 + u())],
+                1 => [u() + 1e-12, u() * 10f64.powf(6.0 * u()) + 1e-12, 10f64.powf(8.0 * u())],
+                2 => {
+                    let x = u() + 1e-3;
+                    [x, x * (1.0 + 1e-4 * u()), 1e5 * (1.0 + u())]
+                }
+                3 => [1.0, 1.0 + u(), 2.0 + u()],
+                _ => [-u() - 1e-9, u(), 1e6 * u()],
+            };
+            let m = q * nalgebra::Matrix3::from_diagonal(&w.into()) * q.transpose();
+            let a: Mat<3> = std::array::from_fn(|i| std::array::from_fn(|j| if j <= i { m[(i, j)] } else { 0.0 }));
+            let mut reference: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
+            reference.sort_by(f64::total_cmp);
+            match sym3_newton_step(&a, 0.0).and_then(|h| sym3_min_eigenvalue_from(&a, h)) {
+                Some(l) => {
+                    assert!(reference[0] > 0.0, "case {k}: {l} for an indefinite {reference:?}");
+                    assert!((l - reference[0]).abs() <= 1e-12 * reference[2], "case {k}: {l} vs {reference:?}");
+                    taken += 1;
+                }
+                None => {
+                    declined_pd += (reference[0] > 0.0) as usize;
+                    // (Not a least eigenvalue at the rounding level of the largest: numerically singular.)
+                    pinch_like_declined += (k % 5 == 0 && reference[0] > 1e-9 * reference[2]) as usize;
+                }
+            }
+        }
+        // Every pinch-like spectrum is taken; near or equal least pairs may decline (to the closed form).
+        assert_eq!(pinch_like_declined, 0);
+        assert!(taken > 12_000, "{taken} taken, {declined_pd} positive definite declined");
     }
 
     #[test]

@@ -251,12 +251,44 @@ impl MirrorMetric {
         out
     }
 
+    /// The two reduced blocks of a spherical-tip pinch's sym(K_o): odd, even.
+    fn blocks(&self, k: &SphereStiffness) -> [eig::Mat<3>; 2] {
+        let (d, xr, yr) = k.symmetric();
+        [Self::reduce_block(&self.odd, d[0], d[4], xr, d[5]), Self::reduce_block(&self.even, d[1], d[3], yr, d[2])]
+    }
+
     /// All six λ of a spherical-tip pinch's sym(K_o), ascending: the two reduced blocks' three each.
     fn eigenvalues(&self, k: &SphereStiffness) -> Result<[f64; 6], eig::EigenError> {
-        let (d, xr, yr) = k.symmetric();
-        let odd = eig::sym3_eigenvalues(&Self::reduce_block(&self.odd, d[0], d[4], xr, d[5]))?;
-        let even = eig::sym3_eigenvalues(&Self::reduce_block(&self.even, d[1], d[3], yr, d[2]))?;
-        Ok(merge_ascending(odd, even))
+        let [odd, even] = self.blocks(k);
+        Ok(merge_ascending(eig::sym3_eigenvalues(&odd)?, eig::sym3_eigenvalues(&even)?))
+    }
+
+    /// λ_min alone: the least eigenvalue of the block that likely holds it, by Newton's method from below
+    /// ([`eig::sym3_min_eigenvalue_from`], else the closed form), then the other block only when A − λ I is not
+    /// positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the smaller
+    /// harmonic sum of its eigenvalues (Newton's first step from 0, [`eig::sym3_newton_step`]), or the one that is
+    /// not positive definite. That sum is a lower bound on the other block's λ_min, so where it is at least λ no
+    /// test is needed. A test that passes on rounding where the other block's λ_min lies within ~ε‖A‖ below
+    /// λ errs by that much, inside the scoring core's 1e-12·λ_max.
+    fn lambda_min(&self, k: &SphereStiffness) -> Result<f64, eig::EigenError> {
+        let [odd, even] = self.blocks(k);
+        let (h_odd, h_even) = (eig::sym3_newton_step(&odd, 0.0), eig::sym3_newton_step(&even, 0.0));
+        let odd_first = match (h_odd, h_even) {
+            (Some(a), Some(b)) => a <= b,
+            (Some(_), None) => false,
+            (None, _) => true,
+        };
+        let (first, second, h, h_second) =
+            if odd_first { (odd, even, h_odd, h_even) } else { (even, odd, h_even, h_odd) };
+        let lambda = match h.and_then(|h| eig::sym3_min_eigenvalue_from(&first, h)) {
+            Some(l) => l,
+            None => eig::sym3_eigenvalues(&first)?[0],
+        };
+        // The other block's harmonic sum is a lower bound on its λ_min already.
+        if h_second.is_some_and(|hs| hs >= lambda) || eig::sym3_is_positive_definite_above(&second, lambda) {
+            return Ok(lambda);
+        }
+        Ok(lambda.min(eig::sym3_eigenvalues(&second)?[0]))
     }
 }
 
@@ -342,8 +374,8 @@ impl SiteScorer {
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
         match (sphere(p), &self.mirror) {
-            // Both blocks whole: the 3×3 closed form costs less than Laguerre's iteration for λ_min alone.
-            (Some(k), Some(mirror)) => Ok(mirror.eigenvalues(&k)?[0]),
+            // One block's closed form, the other's a positive-definiteness test in most cases.
+            (Some(k), Some(mirror)) => Ok(mirror.lambda_min(&k)?),
             (Some(k), None) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
             (None, _) => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
         }
@@ -614,6 +646,47 @@ mod tests {
             stable[chol as usize] += 1;
         }
         assert!(stable[0] > 0 && stable[1] > 0, "both kinds of pinch: {stable:?}");
+    }
+
+    #[test]
+    fn lambda_min_alone_is_the_least_of_all_six_on_stable_and_unstable_pinches() {
+        // Finger radii up to the hoop radius, forces, ψ, wall thicknesses and stiffness overrides (a soft tangential
+        // or torsional one makes some pinches unstable): λ_min alone (Newton on the likely block, a test or a
+        // solve of the other) against the least of the two blocks' closed forms.
+        let al = models::material("aluminium").unwrap();
+        let (mut negative, mut positive) = (0, 0);
+        for name in ["star13b", "star24c", "star48b"] {
+            let t = models::target(name).unwrap();
+            let scorer = PinchScorer::new(&t.mass).unwrap();
+            for i in 0..12 {
+                let site = t.wall_site(0.002 + 0.004 * i as f64, 0.5 * i as f64);
+                let at = scorer.at(&site).unwrap();
+                for (j, (rf_frac, f, psi, wall)) in [
+                    (0.05, 5.0, 0.0, 0.001),
+                    (0.2, 60.0, 0.4, 0.002),
+                    (0.5, 180.0, -0.7, 0.003),
+                    (0.9, 400.0, 1.2, 0.002),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    for stiffness in [
+                        StiffnessOverride::default(),
+                        StiffnessOverride { tangential: Some(1e-3), ..Default::default() },
+                        StiffnessOverride { torsional: Some(1e-9), normal: Some(1e9), ..Default::default() },
+                    ] {
+                        let mut p = params(rf_frac * site.hoop_radius, site.hoop_radius, wall, f, psi, al);
+                        p.finger.stiffness = stiffness;
+                        let Ok(all) = at.eigenvalues(&p) else { continue };
+                        let scale = all.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                        let l = at.lambda_min(&p).unwrap();
+                        assert!((l - all[0]).abs() <= 1e-12 * scale, "{name} site {i} case {j}: {l} vs {all:?}");
+                        (negative, positive) = (negative + (all[0] < 0.0) as usize, positive + (all[0] > 0.0) as usize);
+                    }
+                }
+            }
+        }
+        assert!(negative > 10 && positive > 100, "{negative} unstable, {positive} stable");
     }
 
     #[test]
