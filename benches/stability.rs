@@ -78,6 +78,13 @@ fn bench(c: &mut Criterion) {
     g.bench_function("stiff_block_deflation", |b| b.iter(|| eig::sym3_eigenvalues(black_box(&stiff))));
     g.bench_function("separated_closed_form", |b| b.iter(|| eig::sym3_eigenvalues(black_box(&spread))));
     g.bench_function("stiff_block_householder_ql", |b| b.iter(|| eig::sym_eigenvalues(black_box(&stiff))));
+    // λ_min alone: Newton's first step from 0 (the harmonic sum), then its steps up to λ_min.
+    g.bench_function("stiff_block_newton_min", |b| {
+        b.iter(|| {
+            let a = black_box(&stiff);
+            eig::sym3_newton_step(a, 0.0).and_then(|h| eig::sym3_min_eigenvalue_from(a, h))
+        })
+    });
     g.finish();
 
     // 100k candidates around the rim: 1000 sites (azimuth × depth) × 100 yaw angles.
