@@ -82,7 +82,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("stiff_block_newton_min", |b| {
         b.iter(|| {
             let a = black_box(&stiff);
-            eig::sym3_newton_step(a, 0.0).and_then(|h| eig::sym3_min_eigenvalue_from(a, h))
+            eig::sym3_newton_step(a, 0.0).and_then(|h| eig::sym3_min_eigenvalue_from_harmonic(a, h))
         })
     });
     g.finish();

@@ -324,7 +324,7 @@ pub fn sym3_eigenvalues(a: &Mat<3>) -> Result<[f64; 3], EigenError> {
 
 /// (m, p, r) of the symmetric 3×3 `a` (lower triangle read): its mean eigenvalue tr(A)/3, p = ‖B‖_F/√6 for
 /// B = A − mI, and r = det(B)/(2p³) clamped to [−1, 1] (0 when p = 0).
-/// Newton steps [`sym3_min_eigenvalue_from`] takes before it gives up.
+/// Newton steps [`sym3_min_eigenvalue_from_harmonic`] takes before it gives up.
 const SYM3_NEWTON_STEPS: usize = 8;
 
 /// Newton's step on det(A − λ I) at `lambda`, for the symmetric 3×3 `a` (lower triangle read): 1/tr (A − λ I)⁻¹,
@@ -354,23 +354,26 @@ pub fn sym3_newton_step(a: &Mat<3>, lambda: f64) -> Option<f64> {
     Some(1.0 / (i0 + (1.0 + l10 * l10) * i1 + (1.0 + l21 * l21 + r2 * r2) / d2))
 }
 
-/// The least eigenvalue of a symmetric 3×3 (lower triangle read) by Newton's method on det(A − λ I) from
-/// `lambda` below it (A − λ I positive definite: [`sym3_newton_step`] checks it at every step): from the left of
-/// the least root of a polynomial whose roots are all real the iterates rise to it without passing it. A least
-/// eigenvalue well apart from the next (a stiffness block's soft rotation) takes two or three steps; it stops
-/// when a step falls below 1e-13·tr A (the error is then at most about twice the step, within 1e-12·λ_max), or
-/// where A − λ I is no longer positive definite (the root within rounding). `None` where A − `lambda` I is not
-/// positive definite or the steps have not settled after [`SYM3_NEWTON_STEPS`] (near or equal least
-/// eigenvalues converge only linearly): the caller then takes [`sym3_eigenvalues`].
-pub fn sym3_min_eigenvalue_from(a: &Mat<3>, mut lambda: f64) -> Option<f64> {
-    sym3_newton_step(a, lambda)?;
+/// The least eigenvalue of a positive definite symmetric 3×3 (lower triangle read) by Newton's method on
+/// det(A − λ I), continued from `h`, its first step from 0 ([`sym3_newton_step`]`(a, 0.0)`, the harmonic sum of the
+/// eigenvalues): from the left of the least root of a polynomial whose roots are all real the iterates rise to it
+/// without passing it. A least eigenvalue well apart from the next (a stiffness block's soft rotation) takes one
+/// or two more steps. It stops where the error left after the last step s, predicted from quadratic convergence
+/// as s³/s_prev², is below tol/4 with tol = 1e-13·tr A (where convergence is only linear, at a near-double or
+/// triple least eigenvalue, the prediction is low by at most 4.5×: the error then stays within about tol, inside
+/// 1e-12·λ_max), or where A − λ I is no longer positive definite (the root within rounding). `None` where the
+/// steps have not settled after [`SYM3_NEWTON_STEPS`] (near-equal least eigenvalues): the caller then takes
+/// [`sym3_eigenvalues`].
+pub fn sym3_min_eigenvalue_from_harmonic(a: &Mat<3>, h: f64) -> Option<f64> {
     let tol = 1e-13 * (a[0][0] + a[1][1] + a[2][2]).abs();
+    let (mut lambda, mut last) = (h, h);
     for _ in 0..SYM3_NEWTON_STEPS {
         let Some(step) = sym3_newton_step(a, lambda) else { return Some(lambda) };
         lambda += step;
-        if step <= tol {
+        if step * step * step <= 0.25 * tol * last * last {
             return Some(lambda);
         }
+        last = step;
     }
     None
 }
@@ -777,7 +780,7 @@ mod tests {
             let a: Mat<3> = std::array::from_fn(|i| std::array::from_fn(|j| if j <= i { m[(i, j)] } else { 0.0 }));
             let mut reference: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
             reference.sort_by(f64::total_cmp);
-            match sym3_newton_step(&a, 0.0).and_then(|h| sym3_min_eigenvalue_from(&a, h)) {
+            match sym3_newton_step(&a, 0.0).and_then(|h| sym3_min_eigenvalue_from_harmonic(&a, h)) {
                 Some(l) => {
                     assert!(reference[0] > 0.0, "case {k}: {l} for an indefinite {reference:?}");
                     assert!((l - reference[0]).abs() <= 1e-12 * reference[2], "case {k}: {l} vs {reference:?}");

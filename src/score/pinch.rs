@@ -264,7 +264,7 @@ impl MirrorMetric {
     }
 
     /// λ_min alone: the least eigenvalue of the block that likely holds it, by Newton's method from below
-    /// ([`eig::sym3_min_eigenvalue_from`], else the closed form), then the other block only when A − λ I is not
+    /// ([`eig::sym3_min_eigenvalue_from_harmonic`], else the closed form), then the other block only when A − λ I is not
     /// positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the smaller
     /// harmonic sum of its eigenvalues (Newton's first step from 0, [`eig::sym3_newton_step`]), or the one that is
     /// not positive definite. That sum is a lower bound on the other block's λ_min, so where it is at least λ no
@@ -280,7 +280,7 @@ impl MirrorMetric {
         };
         let (first, second, h, h_second) =
             if odd_first { (odd, even, h_odd, h_even) } else { (even, odd, h_even, h_odd) };
-        let lambda = match h.and_then(|h| eig::sym3_min_eigenvalue_from(&first, h)) {
+        let lambda = match h.and_then(|h| eig::sym3_min_eigenvalue_from_harmonic(&first, h)) {
             Some(l) => l,
             None => eig::sym3_eigenvalues(&first)?[0],
         };
