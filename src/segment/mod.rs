@@ -291,7 +291,8 @@ pub(crate) fn organized(cloud: &PointCloud) -> (Image<'_>, usize, usize) {
         if !(u >= 0.0 && v >= 0.0 && u < wf && v < hf) {
             return u32::MAX;
         }
-        (v as usize * w + u as usize) as u32
+        // (A pixel or point beyond u32's range, at over 4·10⁹ of them, is left out.)
+        u32::try_from(v as usize * w + u as usize).unwrap_or(u32::MAX)
     };
     let mut pixel = vec![0u32; cloud.len()];
     pixel.par_chunks_mut(1 << 14).zip(cloud.positions.par_chunks(1 << 14)).for_each(|(out, pts)| {
@@ -299,7 +300,7 @@ pub(crate) fn organized(cloud: &PointCloud) -> (Image<'_>, usize, usize) {
     });
     let points = &cloud.positions;
     let mut index = vec![u32::MAX; w * h];
-    for (j, &k) in pixel.iter().enumerate() {
+    for (j, &k) in pixel.iter().enumerate().take(u32::MAX as usize) {
         if k == u32::MAX {
             continue;
         }
