@@ -264,8 +264,8 @@ impl MirrorMetric {
     }
 
     /// λ_min alone: the least eigenvalue of the block that likely holds it, by Newton's method from below
-    /// ([`eig::sym3_min_eigenvalue_from_harmonic`], else the closed form), then the other block only when A − λ I is not
-    /// positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the smaller
+    /// ([`eig::sym3_min_eigenvalue_from_harmonic`], else the closed form), then the other block only when A − λ I
+    /// is not positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the smaller
     /// harmonic sum of its eigenvalues (Newton's first step from 0, [`eig::sym3_newton_step`]), or the one that is
     /// not positive definite. That sum is a lower bound on the other block's λ_min, so where it is at least λ no
     /// test is needed. A test that passes on rounding where the other block's λ_min lies within ~ε‖A‖ below
@@ -374,7 +374,7 @@ impl SiteScorer {
     /// λ_min only (s⁻²).
     pub fn lambda_min(&self, p: &PinchParams) -> Result<f64, ScoreError> {
         match (sphere(p), &self.mirror) {
-            // One block's closed form, the other's a positive-definiteness test in most cases.
+            // One block by Newton from below; the other bounded by its harmonic sum or tested, in most cases.
             (Some(k), Some(mirror)) => Ok(mirror.lambda_min(&k)?),
             (Some(k), None) => Ok(eig::sym6_min_eigenvalue(&k.reduce(&self.metric))?),
             (None, _) => Ok(self.metric.lambda_min(&self.stiffness(p)?)?),
