@@ -356,6 +356,19 @@ fn binary_ply_records_read_directly_match_the_general_reader_in_memory_and_strea
         std::fs::write(&path, &bytes).unwrap();
         let streamed = io::read(&path, None).unwrap();
         assert_eq!(streamed, parse_ply(&mixed_ply(60_000, big, true)).unwrap());
+        // An ASCII file larger than the first chunk goes through ply-rs from the file: the chunk and the rest.
+        if !big {
+            let mut ascii = String::from(
+                "ply\nformat ascii 1.0\nelement vertex 30000\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+            );
+            for i in 0..30_000 {
+                ascii += &format!("{} {} 0.{:06}\n", i as f32 * 1e-3, -(i as f32) * 2e-3, i);
+            }
+            let text = dir.path().join("ascii.ply");
+            std::fs::write(&text, &ascii).unwrap();
+            assert!(ascii.len() > 1 << 18);
+            assert_eq!(io::read(&text, None).unwrap(), parse_ply(ascii.as_bytes()).unwrap());
+        }
         // Cut inside the vertices: an error naming them, from the file too.
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let e = io::read(&path, None).unwrap_err().to_string();

@@ -205,7 +205,7 @@ fn nonempty(cloud: PointCloud) -> Result<PointCloud, String> {
 /// decoding); anything else, or a file shorter than its header says, is read whole and parsed by
 /// [`parse_ply`] (which names the problem).
 fn read_ply(path: &Path) -> Result<PointCloud, InputError> {
-    use std::io::{Read, Seek};
+    use std::io::Read;
     let io_err = |source| InputError::Io { path: path.into(), source };
     let mut file = std::fs::File::open(path).map_err(io_err)?;
     let len = file.metadata().map_err(io_err)?.len();
@@ -227,10 +227,10 @@ fn read_ply(path: &Path) -> Result<PointCloud, InputError> {
         (need <= len && layout.stride <= buf.len() / 2).then_some((head, layout))
     });
     let Some((head, layout)) = streamed else {
-        file.seek(std::io::SeekFrom::Start(0)).map_err(io_err)?;
-        let mut bytes = Vec::with_capacity(len as usize);
-        file.read_to_end(&mut bytes).map_err(io_err)?;
-        return parse_ply(&bytes).map_err(|m| InputError::invalid(path, m));
+        // The first chunk and the rest, without seeking back (a named pipe cannot).
+        buf.truncate(have);
+        file.read_to_end(&mut buf).map_err(io_err)?;
+        return parse_ply(&buf).map_err(|m| InputError::invalid(path, m));
     };
     let mut cloud = layout.cloud();
     // Whole records from the buffer, the remainder carried to the front for the next read.
