@@ -71,25 +71,42 @@ impl PropertyAccess for Vertex {
         set_coord(self, name, v as f32)
     }
     fn set_uchar(&mut self, name: &str, v: u8) -> PropertyAccessResult {
-        match name {
-            "red" | "r" => self.c[0] = v,
-            "green" | "g" => self.c[1] = v,
-            "blue" | "b" => self.c[2] = v,
-            _ => return PropertyAccessResult::Ignored,
+        match color_slot(name) {
+            Some(k) => self.c[k] = v,
+            None => return PropertyAccessResult::Ignored,
         }
         PropertyAccessResult::Set
     }
 }
 
-fn set_coord(v: &mut Vertex, name: &str, x: f32) -> PropertyAccessResult {
+/// The slot a float vertex property fills: 0–2 the position (x y z), 3–5 the normal (nx ny nz or normal_*).
+fn coord_slot(name: &str) -> Option<usize> {
     match name {
-        "x" => v.p[0] = x,
-        "y" => v.p[1] = x,
-        "z" => v.p[2] = x,
-        "nx" | "normal_x" => v.n[0] = x,
-        "ny" | "normal_y" => v.n[1] = x,
-        "nz" | "normal_z" => v.n[2] = x,
-        _ => return PropertyAccessResult::Ignored,
+        "x" => Some(0),
+        "y" => Some(1),
+        "z" => Some(2),
+        "nx" | "normal_x" => Some(3),
+        "ny" | "normal_y" => Some(4),
+        "nz" | "normal_z" => Some(5),
+        _ => None,
+    }
+}
+
+/// The colour channel a uchar vertex property fills.
+fn color_slot(name: &str) -> Option<usize> {
+    match name {
+        "red" | "r" => Some(0),
+        "green" | "g" => Some(1),
+        "blue" | "b" => Some(2),
+        _ => None,
+    }
+}
+
+fn set_coord(v: &mut Vertex, name: &str, x: f32) -> PropertyAccessResult {
+    match coord_slot(name) {
+        Some(k @ 0..3) => v.p[k] = x,
+        Some(k) => v.n[k - 3] = x,
+        None => return PropertyAccessResult::Ignored,
     }
     PropertyAccessResult::Set
 }
@@ -209,17 +226,22 @@ fn read_ply(path: &Path) -> Result<PointCloud, InputError> {
     let io_err = |source| InputError::Io { path: path.into(), source };
     let mut file = std::fs::File::open(path).map_err(io_err)?;
     let len = file.metadata().map_err(io_err)?.len();
+    // Reads into `buf` until it is full or the file ends: the bytes read.
+    let fill = |file: &mut std::fs::File, buf: &mut [u8]| -> Result<usize, InputError> {
+        let mut have = 0;
+        while have < buf.len() {
+            match file.read(&mut buf[have..]) {
+                Ok(0) => break,
+                Ok(n) => have += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_err(e)),
+            }
+        }
+        Ok(have)
+    };
     // The header is in the first chunk (a few hundred bytes in practice).
     let mut buf = vec![0u8; 1 << 18];
-    let mut have = 0;
-    while have < buf.len() {
-        match file.read(&mut buf[have..]) {
-            Ok(0) => break,
-            Ok(n) => have += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(io_err(e)),
-        }
-    }
+    let mut have = fill(&mut file, &mut buf)?;
     let streamed = PlyHeader::read(&buf[..have]).ok().and_then(|head| {
         let layout = head.binary_layout()?;
         // The whole payload is there (the count is checked against the file's size before anything is allocated).
@@ -246,12 +268,7 @@ fn read_ply(path: &Path) -> Result<PointCloud, InputError> {
         buf.copy_within(start..have, 0);
         have -= start;
         start = 0;
-        let n = loop {
-            match file.read(&mut buf[have..]) {
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                r => break r.map_err(io_err)?,
-            }
-        };
+        let n = fill(&mut file, &mut buf[have..])?;
         if n == 0 {
             return Err(InputError::invalid(
                 path,
@@ -308,17 +325,12 @@ impl BinaryLayout {
             let name = p.name.as_str();
             match t {
                 ScalarType::Float | ScalarType::Double => {
-                    let slot = ["x", "y", "z", "nx", "ny", "nz"].iter().position(|n| *n == name).or_else(|| {
-                        ["normal_x", "normal_y", "normal_z"].iter().position(|n| *n == name).map(|k| k + 3)
-                    });
-                    if let Some(k) = slot {
+                    if let Some(k) = coord_slot(name) {
                         slots[k] = Some((stride, *t == ScalarType::Double));
                     }
                 }
                 ScalarType::UChar => {
-                    if let Some(k) =
-                        [["red", "r"], ["green", "g"], ["blue", "b"]].iter().position(|n| n.contains(&name))
-                    {
+                    if let Some(k) = color_slot(name) {
                         color[k] = Some(stride);
                     }
                 }

@@ -324,76 +324,6 @@ pub fn sym3_eigenvalues(a: &Mat<3>) -> Result<[f64; 3], EigenError> {
 
 /// (m, p, r) of the symmetric 3×3 `a` (lower triangle read): its mean eigenvalue tr(A)/3, p = ‖B‖_F/√6 for
 /// B = A − mI, and r = det(B)/(2p³) clamped to [−1, 1] (0 when p = 0).
-/// Newton steps [`sym3_min_eigenvalue_from_harmonic`] takes before it gives up.
-const SYM3_NEWTON_STEPS: usize = 8;
-
-/// Newton's step on det(A − λ I) at `lambda`, for the symmetric 3×3 `a` (lower triangle read): 1/tr (A − λ I)⁻¹,
-/// from the LDLᵀ of A − λ I (backward stable for a positive definite matrix, as a determinant by cofactors is
-/// not: its error grows as ‖A‖³). At λ = 0 it is the harmonic sum 1/Σ 1/λᵢ of A's eigenvalues, within a factor of
-/// 3 below λ_min. `None` where A − λ I is not positive definite (a NaN included).
-pub fn sym3_newton_step(a: &Mat<3>, lambda: f64) -> Option<f64> {
-    let d0 = a[0][0] - lambda;
-    if d0.is_nan() || d0 <= 0.0 {
-        return None;
-    }
-    // One reciprocal a pivot (four divisions in all).
-    let i0 = 1.0 / d0;
-    let (l10, l20) = (a[1][0] * i0, a[2][0] * i0);
-    let d1 = a[1][1] - lambda - l10 * a[1][0];
-    if d1.is_nan() || d1 <= 0.0 {
-        return None;
-    }
-    let i1 = 1.0 / d1;
-    let l21 = (a[2][1] - l20 * a[1][0]) * i1;
-    let d2 = a[2][2] - lambda - l20 * a[2][0] - l21 * l21 * d1;
-    if d2.is_nan() || d2 <= 0.0 {
-        return None;
-    }
-    // tr (L D Lᵀ)⁻¹ = Σ_j ‖row j of L⁻¹‖² / d_j, L⁻¹ = [[1], [−l10, 1], [l10 l21 − l20, −l21, 1]].
-    let r2 = l10 * l21 - l20;
-    Some(1.0 / (i0 + (1.0 + l10 * l10) * i1 + (1.0 + l21 * l21 + r2 * r2) / d2))
-}
-
-/// The least eigenvalue of a positive definite symmetric 3×3 (lower triangle read) by Newton's method on
-/// det(A − λ I), continued from `h`, its first step from 0 ([`sym3_newton_step`]`(a, 0.0)`, the harmonic sum of the
-/// eigenvalues): from the left of the least root of a polynomial whose roots are all real the iterates rise to it
-/// without passing it. A least eigenvalue well apart from the next (a stiffness block's soft rotation) takes one
-/// or two more steps. It stops where the error left after the last step s, predicted from quadratic convergence
-/// as s³/s_prev², is below tol/4 with tol = 1e-13·tr A (where convergence is only linear, at a near-double or
-/// triple least eigenvalue, the prediction is low by at most 4.5×: the error then stays within about tol, inside
-/// 1e-12·λ_max), or where A − λ I is no longer positive definite (the root within rounding). `None` where the
-/// steps have not settled after [`SYM3_NEWTON_STEPS`] (near-equal least eigenvalues): the caller then takes
-/// [`sym3_eigenvalues`].
-pub fn sym3_min_eigenvalue_from_harmonic(a: &Mat<3>, h: f64) -> Option<f64> {
-    let tol = 1e-13 * (a[0][0] + a[1][1] + a[2][2]).abs();
-    let (mut lambda, mut last) = (h, h);
-    for _ in 0..SYM3_NEWTON_STEPS {
-        let Some(step) = sym3_newton_step(a, lambda) else { return Some(lambda) };
-        lambda += step;
-        if step * step * step <= 0.25 * tol * last * last {
-            return Some(lambda);
-        }
-        last = step;
-    }
-    None
-}
-
-/// Whether A − λ I is positive definite, for the symmetric 3×3 `a` (its lower triangle read): its LDLᵀ pivots, each
-/// tested before it divides (a NaN fails).
-pub fn sym3_is_positive_definite_above(a: &Mat<3>, lambda: f64) -> bool {
-    let d0 = a[0][0] - lambda;
-    if d0.is_nan() || d0 <= 0.0 {
-        return false;
-    }
-    let (l10, l20) = (a[1][0] / d0, a[2][0] / d0);
-    let d1 = a[1][1] - lambda - l10 * a[1][0];
-    if d1.is_nan() || d1 <= 0.0 {
-        return false;
-    }
-    let l21 = (a[2][1] - l20 * a[1][0]) / d1;
-    a[2][2] - lambda - l20 * a[2][0] - l21 * l21 * d1 > 0.0
-}
-
 fn sym3_invariants(a: &Mat<3>) -> (f64, f64, f64) {
     let (a00, a11, a22, a10, a20, a21) = (a[0][0], a[1][1], a[2][2], a[1][0], a[2][0], a[2][1]);
     let m = (a00 + a11 + a22) * (1.0 / 3.0);
@@ -434,6 +364,74 @@ fn deflated_pair(a: &Mat<3>, iso: f64) -> (f64, f64) {
     let (mean, half) = (0.5 * (p + q), 0.5 * (p - q));
     let rad = (half * half + o * o).sqrt();
     (mean - rad, mean + rad)
+}
+
+/// Newton steps [`sym3_min_eigenvalue_from_harmonic`] takes before it gives up.
+const SYM3_NEWTON_STEPS: usize = 8;
+
+/// The LDLᵀ of A − λ I for the symmetric 3×3 `a` (lower triangle read): the last pivot d₂, the reciprocals of the
+/// first two, and L's l10, l20, l21; `None` as soon as a pivot is not positive (A − λ I not positive definite; a
+/// NaN included).
+fn sym3_ldlt(a: &Mat<3>, lambda: f64) -> Option<(f64, [f64; 2], [f64; 3])> {
+    let d0 = a[0][0] - lambda;
+    if d0.is_nan() || d0 <= 0.0 {
+        return None;
+    }
+    // One reciprocal a pivot.
+    let i0 = 1.0 / d0;
+    let (l10, l20) = (a[1][0] * i0, a[2][0] * i0);
+    let d1 = a[1][1] - lambda - l10 * a[1][0];
+    if d1.is_nan() || d1 <= 0.0 {
+        return None;
+    }
+    let i1 = 1.0 / d1;
+    let l21 = (a[2][1] - l20 * a[1][0]) * i1;
+    let d2 = a[2][2] - lambda - l20 * a[2][0] - l21 * l21 * d1;
+    if d2.is_nan() || d2 <= 0.0 {
+        return None;
+    }
+    Some((d2, [i0, i1], [l10, l20, l21]))
+}
+
+/// Newton's step on det(A − λ I) at `lambda`, for the symmetric 3×3 `a` (lower triangle read): 1/tr (A − λ I)⁻¹,
+/// from the LDLᵀ of A − λ I (backward stable for a positive definite matrix, as a determinant by cofactors is
+/// not: its error grows as ‖A‖³). At λ = 0 it is the harmonic sum 1/Σ 1/λᵢ of A's eigenvalues, within a factor of
+/// 3 below λ_min. `None` where A − λ I is not positive definite (a NaN included).
+pub fn sym3_newton_step(a: &Mat<3>, lambda: f64) -> Option<f64> {
+    let (d2, [i0, i1], [l10, l20, l21]) = sym3_ldlt(a, lambda)?;
+    // tr (L D Lᵀ)⁻¹ = Σ_j ‖row j of L⁻¹‖² / d_j, L⁻¹ = [[1], [−l10, 1], [l10 l21 − l20, −l21, 1]].
+    let r2 = l10 * l21 - l20;
+    Some(1.0 / (i0 + (1.0 + l10 * l10) * i1 + (1.0 + l21 * l21 + r2 * r2) / d2))
+}
+
+/// The least eigenvalue of a positive definite symmetric 3×3 (lower triangle read) by Newton's method on
+/// det(A − λ I), continued from `h`, its first step from 0 ([`sym3_newton_step`]`(a, 0.0)`, the harmonic sum of the
+/// eigenvalues): from the left of the least root of a polynomial whose roots are all real the iterates rise to it
+/// without passing it. A least eigenvalue well apart from the next (a stiffness block's soft rotation) takes one
+/// or two more steps. It stops where the error left after the last step s, predicted from quadratic convergence
+/// as s³/s_prev², is below tol/4 with tol = 1e-13·tr A (where convergence is only linear, at a near-double or
+/// triple least eigenvalue, the prediction is low by at most 4.5×: the error then stays within about tol, inside
+/// 1e-12·λ_max), or where A − λ I is no longer positive definite (the root within rounding). `None` where the
+/// steps have not settled after [`SYM3_NEWTON_STEPS`] (near-equal least eigenvalues): the caller then takes
+/// [`sym3_eigenvalues`].
+pub fn sym3_min_eigenvalue_from_harmonic(a: &Mat<3>, h: f64) -> Option<f64> {
+    let tol = 1e-13 * (a[0][0] + a[1][1] + a[2][2]).abs();
+    let (mut lambda, mut last) = (h, h);
+    for _ in 0..SYM3_NEWTON_STEPS {
+        let Some(step) = sym3_newton_step(a, lambda) else { return Some(lambda) };
+        lambda += step;
+        if step * step * step <= 0.25 * tol * last * last {
+            return Some(lambda);
+        }
+        last = step;
+    }
+    None
+}
+
+/// Whether A − λ I is positive definite, for the symmetric 3×3 `a` (its lower triangle read): its LDLᵀ pivots, each
+/// tested before it divides (a NaN fails).
+pub fn sym3_is_positive_definite_above(a: &Mat<3>, lambda: f64) -> bool {
+    sym3_ldlt(a, lambda).is_some()
 }
 
 /// The smallest eigenvalue of a symmetric N × N matrix (lower triangle read): the tridiagonal form's, by

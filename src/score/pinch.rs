@@ -265,11 +265,11 @@ impl MirrorMetric {
 
     /// λ_min alone: the least eigenvalue of the block that likely holds it, by Newton's method from below
     /// ([`eig::sym3_min_eigenvalue_from_harmonic`], else the closed form), then the other block only when A − λ I
-    /// is not positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the smaller
-    /// harmonic sum of its eigenvalues (Newton's first step from 0, [`eig::sym3_newton_step`]), or the one that is
-    /// not positive definite. That sum is a lower bound on the other block's λ_min, so where it is at least λ no
-    /// test is needed. A test that passes on rounding where the other block's λ_min lies within ~ε‖A‖ below
-    /// λ errs by that much, inside the scoring core's 1e-12·λ_max.
+    /// is not positive definite there (a 3×3 LDLᵀ: its λ_min lies below λ). The likely block is the one with the
+    /// smaller harmonic sum of its eigenvalues (Newton's first step from 0, [`eig::sym3_newton_step`]), or the one
+    /// that is not positive definite. That sum is a lower bound on the other block's λ_min, so where it is at least
+    /// λ no test is needed. A test that passes on rounding where the other block's λ_min lies within ~ε‖A‖ below λ
+    /// errs by that much, inside the scoring core's 1e-12·λ_max.
     fn lambda_min(&self, k: &SphereStiffness) -> Result<f64, eig::EigenError> {
         let [odd, even] = self.blocks(k);
         let (h_odd, h_even) = (eig::sym3_newton_step(&odd, 0.0), eig::sym3_newton_step(&even, 0.0));

@@ -365,19 +365,20 @@ fn image_size(cloud: &PointCloud) -> (usize, usize) {
 pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[usize; 3]]) -> Vec<EdgePoint> {
     let (kept, w, h) = organized(cloud);
     let sensor = Sensor::of(cloud);
-    if std::ptr::eq(cloud, scene) {
-        // The same cloud (nothing filtered): one re-projection serves both.
-        return match &kept {
-            Image::Own(k) => edges_of(*k, *k, w, h, &sensor, spans),
-            Image::Reprojected(k) => edges_of(k, k, w, h, &sensor, spans),
-        };
-    }
-    let (img, ws, hs) = organized(scene);
-    if (ws, hs) != (w, h) || kept.len() != img.len() {
-        // Not the same image: judge the cloud by itself.
-        return edge_points_in_spans(cloud, cloud, spans);
-    }
-    match (&kept, &img) {
+    // The same cloud (nothing filtered): one re-projection serves both.
+    let scene_image;
+    let img = if std::ptr::eq(cloud, scene) {
+        &kept
+    } else {
+        let (img, ws, hs) = organized(scene);
+        if (ws, hs) != (w, h) || kept.len() != img.len() {
+            // Not the same image: judge the cloud by itself.
+            return edge_points_in_spans(cloud, cloud, spans);
+        }
+        scene_image = img;
+        &scene_image
+    };
+    match (&kept, img) {
         (Image::Own(k), Image::Own(i)) => edges_of(*k, *i, w, h, &sensor, spans),
         (Image::Own(k), Image::Reprojected(i)) => edges_of(*k, i, w, h, &sensor, spans),
         (Image::Reprojected(k), Image::Own(i)) => edges_of(k, *i, w, h, &sensor, spans),
