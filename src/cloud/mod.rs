@@ -55,17 +55,32 @@ pub fn dist2(p: &[f32; 3], c: &[f32; 3]) -> f32 {
 pub type ViewBox = [f64; 4];
 
 /// The [`ViewBox`] that holds a sphere (centre, radius in m, camera frame), or `None` when the sphere reaches the
-/// camera's plane (z ≤ 1 mm: no box bounds it).
+/// camera's plane (z ≤ 1 mm: no box bounds it). Exact: each side is a plane through the camera centre tangent to
+/// the sphere (x = k·z with |c_x − k·c_z| = r·√(1 + k²), and the same in y), so the box is the bounding
+/// rectangle of the sphere's image.
 pub fn sphere_view_box(centre: [f64; 3], radius: f64) -> Option<ViewBox> {
-    let (z_lo, z_hi) = (centre[2] - radius, centre[2] + radius);
-    if z_lo <= 1e-3 {
+    let (cz, r) = (centre[2], radius.abs());
+    if cz - r <= 1e-3 {
         return None;
     }
+    // The two roots of k²(c_z² − r²) − 2k·c·c_z + c² − r² = 0; c_z > r keeps both real and the first the smaller.
+    let a = cz * cz - r * r;
     let range = |c: f64| {
-        let q = [(c - radius) / z_lo, (c - radius) / z_hi, (c + radius) / z_lo, (c + radius) / z_hi];
-        (q.iter().copied().fold(f64::INFINITY, f64::min), q.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        let s = r * (c * c + a).sqrt();
+        ((c * cz - s) / a, (c * cz + s) / a)
     };
     let ((x0, x1), (y0, y1)) = (range(centre[0]), range(centre[1]));
+    Some([x0, y0, x1, y1])
+}
+
+/// The [`ViewBox`] that holds an axis-aligned box (lowest and highest corner, m, camera frame), or `None` when it
+/// reaches the camera's plane (z ≤ 1 mm). Exact: x/z and y/z are extreme at the corners.
+pub fn aabb_view_box(lo: [f64; 3], hi: [f64; 3]) -> Option<ViewBox> {
+    if lo[2] <= 1e-3 || (0..3).any(|i| lo[i].is_nan() || hi[i].is_nan() || lo[i] > hi[i]) {
+        return None;
+    }
+    let range = |l: f64, h: f64| ((l / lo[2]).min(l / hi[2]), (h / lo[2]).max(h / hi[2]));
+    let ((x0, x1), (y0, y1)) = (range(lo[0], hi[0]), range(lo[1], hi[1]));
     Some([x0, y0, x1, y1])
 }
 
@@ -255,4 +270,57 @@ pub fn units_warning(cloud: &PointCloud, given: Units) -> Option<UnitsWarning> {
         return None;
     };
     Some(UnitsWarning { given, z_span: [lo, hi], likely })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points spread over a sphere's surface (a Fibonacci lattice), camera frame.
+    fn on_sphere(c: [f64; 3], r: f64, n: usize) -> Vec<[f64; 3]> {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+                let (s, a) = ((1.0 - z * z).sqrt(), golden * i as f64);
+                [c[0] + r * s * a.cos(), c[1] + r * s * a.sin(), c[2] + r * z]
+            })
+            .collect()
+    }
+
+    /// The smallest box over the points' projections, [x/z min, y/z min, x/z max, y/z max].
+    fn hull(points: &[[f64; 3]]) -> ViewBox {
+        points.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+            let (x, y) = (p[0] / p[2], p[1] / p[2]);
+            [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)]
+        })
+    }
+
+    #[test]
+    fn a_spheres_view_box_is_the_bounding_rectangle_of_its_image() {
+        for (c, r) in [([0.0, 0.0, 1.0], 0.5), ([-0.29, -0.08, 0.65], 0.26), ([0.4, -0.3, 2.0], 0.065)] {
+            let b = sphere_view_box(c, r).unwrap();
+            let h = hull(&on_sphere(c, r, 200_000));
+            for k in 0..4 {
+                // Holds every point, and no wider than the lattice's spacing allows.
+                let (inside, gap) = if k < 2 { (b[k] <= h[k], h[k] - b[k]) } else { (b[k] >= h[k], b[k] - h[k]) };
+                assert!(inside && gap < 1e-3 * (b[2] - b[0]), "side {k}: box {b:?}, points {h:?}");
+            }
+        }
+        // 30° either side for a sphere of half its distance's radius, straight ahead.
+        let b = sphere_view_box([0.0, 0.0, 1.0], 0.5).unwrap();
+        assert!((b[2] - 30f64.to_radians().tan()).abs() < 1e-12 && (b[0] + b[2]).abs() < 1e-12);
+        assert_eq!(sphere_view_box([0.0, 0.0, 0.5], 0.5), None);
+    }
+
+    #[test]
+    fn a_boxs_view_box_is_the_bounding_rectangle_of_its_corners() {
+        let (lo, hi) = ([-0.3, 0.1, 0.4], [0.2, 0.25, 0.9]);
+        let corners: Vec<[f64; 3]> =
+            (0..8).map(|i| [[lo[0], hi[0]][i & 1], [lo[1], hi[1]][(i >> 1) & 1], [lo[2], hi[2]][i >> 2]]).collect();
+        assert_eq!(aabb_view_box(lo, hi), Some(hull(&corners)));
+        assert_eq!(aabb_view_box([0.0, 0.0, 0.0], hi), None);
+        assert_eq!(aabb_view_box(hi, lo), None);
+        assert_eq!(aabb_view_box([f64::NAN, 0.0, 0.5], hi), None);
+    }
 }

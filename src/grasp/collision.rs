@@ -255,21 +255,22 @@ pub fn nozzle_mesh_within(
 /// Up to this many candidates, [`Obstacles::new`] reads the cloud about each one's boxes only.
 const FEW: usize = 8;
 
-/// A sphere (camera frame; centre, squared radius) that holds candidate `c`'s boxes at the grasp and at the
-/// pre-grasp, and a voxel's diagonal plus 5 mm about them.
-fn box_sphere(gripper: &Gripper, wall: f64, params: &CollisionParams, c: &Candidate) -> ([f32; 3], f32) {
+/// An axis-aligned box (camera frame; lowest and highest corner) that holds candidate `c`'s boxes at the grasp and
+/// at the pre-grasp (so the straight approach between them), grown by a voxel's diagonal plus 5 mm.
+fn box_bounds(gripper: &Gripper, wall: f64, params: &CollisionParams, c: &Candidate) -> ([f32; 3], [f32; 3]) {
     let boxes = [
         gripper_boxes(gripper, wall, params.contact_setback, None, 0.0),
         gripper_boxes(gripper, wall, params.contact_setback, Some(c.opening_width), params.pregrasp_offset),
     ];
-    let corners: Vec<Vector3<f64>> = boxes.iter().flatten().flat_map(|b| b.corners(&c.tcp)).collect();
-    let (lo, hi) =
-        corners.iter().fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| {
-            (lo.inf(q), hi.sup(q))
+    let (lo, hi) = boxes
+        .iter()
+        .flatten()
+        .flat_map(|b| b.corners(&c.tcp))
+        .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| {
+            (lo.inf(&q), hi.sup(&q))
         });
-    let centre = (lo + hi) / 2.0;
-    let r = corners.iter().map(|q| (q - centre).norm()).fold(0.0, f64::max) + 3f64.sqrt() * params.voxel as f64 + 0.005;
-    ([centre.x as f32, centre.y as f32, centre.z as f32], (r * r) as f32)
+    let m = 3f64.sqrt() * params.voxel as f64 + 0.005;
+    (lo.map(|x| (x - m) as f32).into(), hi.map(|x| (x + m) as f32).into())
 }
 
 impl Obstacles {
@@ -304,14 +305,16 @@ impl Obstacles {
         // A sphere about the rim's centre (the target frame's origin) that holds the reach cylinder.
         let bound_radius =
             (!candidates.is_empty()).then(|| (reach.0.abs().max(reach.1.abs()) + 0.01).hypot(reach.2 + 0.01) + 0.01);
-        // A few candidates (the last frame's grasps, when tracking): only the points within a sphere about each
-        // one's boxes count, with a margin over a voxel's diagonal, so that every voxel that can reach into a box is
-        // whole and the checks are those against the whole reach.
-        let spheres: Option<Vec<([f32; 3], f32)>> = (!candidates.is_empty() && candidates.len() <= FEW).then(|| {
-            candidates.iter().map(|c| box_sphere(gripper, target.nozzle.wall_thickness, &params, c)).collect()
-        });
-        let in_spheres =
-            |p: &[f32; 3]| spheres.as_ref().is_none_or(|s| s.iter().any(|(c, r2)| crate::cloud::dist2(p, c) < *r2));
+        // A few candidates (the last frame's grasps, when tracking): only the points within an axis-aligned box
+        // about each one's boxes count, with a margin over a voxel's diagonal, so that every voxel that can reach
+        // into a box is whole and the checks are those against the whole reach.
+        let bounds: Option<Vec<([f32; 3], [f32; 3])>> =
+            (!candidates.is_empty() && candidates.len() <= FEW).then(|| {
+                candidates.iter().map(|c| box_bounds(gripper, target.nozzle.wall_thickness, &params, c)).collect()
+            });
+        let in_bounds = |p: &[f32; 3]| {
+            bounds.as_ref().is_none_or(|b| b.iter().any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i])))
+        };
         // Every test below runs for each point in view (most of a frame): no division, square root or
         // trigonometry that a per-frame constant can take, distances compared squared.
         let (z_lo, z_hi, rho2) = (reach.0 - 0.01, reach.1 + 0.01, (reach.2 + 0.01).powi(2));
@@ -332,7 +335,7 @@ impl Obstacles {
         let cone = matches!(n.profile, NozzleProfile::Cone)
             .then(|| (n.exit_half_angle.cos(), (n.exit_radius - n.throat_radius) / n.length));
         let explained_or_out = |p: &[f32; 3]| {
-            if crate::cloud::dist2(p, &sc) > sr2 || !in_spheres(p) {
+            if crate::cloud::dist2(p, &sc) > sr2 || !in_bounds(p) {
                 return true;
             }
             let q = camera_to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -358,20 +361,27 @@ impl Obstacles {
             across * across + above * above < band * band
         };
         // Only the pixels that can see the reach (a sphere about the rim's centre that holds the cylinder), or the
-        // candidates' spheres.
-        let rows = match &spheres {
-            Some(s) => cloud.spans_in_view(
-                &s.iter()
-                    .map(|(c, r2)| crate::cloud::sphere_view_box(c.map(f64::from), (*r2 as f64).sqrt()))
+        // candidates' boxes.
+        let rows = match &bounds {
+            Some(b) => cloud.spans_in_view(
+                &b.iter()
+                    .map(|(lo, hi)| crate::cloud::aabb_view_box(lo.map(f64::from), hi.map(f64::from)))
                     .collect::<Vec<_>>(),
             ),
             None => cloud.rows_in_view(bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r))),
         };
+        // The depths that any of that can have, first: most pixels in view see the background beyond them, and
+        // one comparison pair (false for NaN) settles those.
+        let (mut z_min, mut z_max) = (sc[2] - sr2.sqrt(), sc[2] + sr2.sqrt());
+        if let Some(b) = &bounds {
+            z_min = z_min.max(b.iter().map(|(lo, _)| lo[2]).fold(f32::INFINITY, f32::min));
+            z_max = z_max.min(b.iter().map(|(_, hi)| hi[2]).fold(f32::NEG_INFINITY, f32::max));
+        }
         let mut c = PointCloud::from_positions(
             rows.par_iter()
                 .flat_map_iter(|row| row.iter())
                 .copied()
-                .filter(|p| is_finite(p) && !explained_or_out(p))
+                .filter(|p| p[2] >= z_min && p[2] <= z_max && is_finite(p) && !explained_or_out(p))
                 .collect(),
         );
         filter::voxel_grid(&mut c, params.voxel);
