@@ -28,7 +28,7 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::measure::{self, ContourFit};
+use super::measure;
 use super::{CircleFit, EdgePoint, NoRim, Rim, RimPrior, RimQuality, Sensor, arc_bins, band};
 use crate::cloud::{PointCloud, is_finite};
 use crate::geometry::tangent_basis;
@@ -212,15 +212,15 @@ impl<'a> View<'a> {
     /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
     /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
     /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
-    /// conversion.
-    /// `f` of each such point, its `Some`s in storage order; the image rows in parallel.
-    fn points_through_disk<T: Send>(
+    /// conversion. `f` classifies each such point as (inside, flagged) or neither; the counts
+    /// [inside, inside and flagged, outside, outside and flagged], the image rows in parallel.
+    fn rays_through_disk(
         &self,
         centre: &Vector3<f64>,
         axis: &Vector3<f64>,
         radius: f64,
-        f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
-    ) -> Vec<T> {
+        f: impl Fn(Vector3<f64>) -> Option<(bool, bool)> + Sync,
+    ) -> [usize; 4] {
         let (u, v) = tangent_basis(axis);
         let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         let mut all = true;
@@ -249,7 +249,15 @@ impl<'a> View<'a> {
             let (x, y) = ((p[0] - e.x) / z, (p[1] - e.y) / z);
             x >= bb[0] && x <= bb[2] && y >= bb[1] && y <= bb[3]
         };
-        rows.par_iter().flat_map_iter(|row| row.iter().filter(through).filter_map(|p| f(to_f64(p)))).collect()
+        let count = |mut n: [usize; 4], (inside, flagged): (bool, bool)| {
+            let k = if inside { 0 } else { 2 };
+            n[k] += 1;
+            n[k + 1] += flagged as usize;
+            n
+        };
+        rows.par_iter()
+            .map(|row| row.iter().filter(through).filter_map(|p| f(to_f64(p))).fold([0; 4], count))
+            .reduce(|| [0; 4], |a, b| std::array::from_fn(|i| a[i] + b[i]))
     }
 }
 
@@ -448,7 +456,16 @@ pub fn verify_in(
 
     // Free space and exterior along the camera rays.
     let eye = view.eye;
-    let wall_at = |d: f64| contour.as_ref().map_or(r_in, |k: &ContourFit| k.radius_at(d.clamp(0.0, k.depth_range[1])));
+    // The fitted contour's radius at depth d (its angle's tangent once, not per ray).
+    let contour_line = contour
+        .as_ref()
+        .map(|k| (k.radius_at_exit, k.half_angle_deg.to_radians().tan(), k.curvature, k.depth_range[1]));
+    let wall_at = |d: f64| {
+        contour_line.map_or(r_in, |(r0, tan, curv, deepest)| {
+            let d = d.clamp(0.0, deepest);
+            r0 - tan * d + curv * d * d
+        })
+    };
     let d_free = (0.25 * r_in).max(0.015);
     let margin = (3.0 * scatter).max(0.05 * r_in);
     let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
@@ -456,8 +473,9 @@ pub fn verify_in(
     let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
     let ce = (c - eye).dot(&n);
     // Only rays through the disk out to the exterior band can count. Each counted ray: (inside, and blocked or
-    // stopped).
-    let rays = view.points_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |p| {
+    // stopped); the radii compared squared.
+    let (in2, lo2, hi2) = ((0.7 * r_in).powi(2), ext_lo * ext_lo, ext_hi * ext_hi);
+    let rays = view.rays_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |p| {
         let dir = p - eye;
         let den = dir.dot(&n);
         if den.abs() < 1e-9 {
@@ -468,23 +486,20 @@ pub fn verify_in(
             return None;
         }
         let q = eye + dir * s - c;
-        let rho_q = (q - n * q.dot(&n)).norm();
+        let rho_q2 = (q - n * q.dot(&n)).norm_squared();
         let dp = p - c;
         let d = -dp.dot(&n);
-        let rho_p = (dp + n * d).norm();
-        if rho_q < 0.7 * r_in {
-            Some((true, d < d_free && rho_p < wall_at(d.max(0.0)) - margin))
-        } else if rho_q > ext_lo && rho_q < ext_hi {
-            Some((false, d.abs() <= plane_band && rho_p > ext_lo && rho_p < ext_hi))
+        let rho_p2 = (dp + n * d).norm_squared();
+        if rho_q2 < in2 {
+            let free_r = wall_at(d.max(0.0)) - margin;
+            Some((true, d < d_free && free_r > 0.0 && rho_p2 < free_r * free_r))
+        } else if rho_q2 > lo2 && rho_q2 < hi2 {
+            Some((false, d.abs() <= plane_band && rho_p2 > lo2 && rho_p2 < hi2))
         } else {
             None
         }
     });
-    let count = |inside: bool| {
-        let k = rays.iter().filter(|r| r.0 == inside);
-        (k.clone().count(), k.filter(|r| r.1).count())
-    };
-    let ((rays_in, blocked), (rays_out, stopped)) = (count(true), count(false));
+    let [rays_in, blocked, rays_out, stopped] = rays;
     let mut free = TestOutcome::new(T::FreeSpace, blocked as f64 / rays_in.max(1) as f64, 0.2, 0.2, true);
     free.applies = rays_in >= 30;
     tests.push(free);
