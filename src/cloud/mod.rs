@@ -190,6 +190,38 @@ impl PointCloud {
     }
 }
 
+/// `f` of each point of `rows` (slices of a cloud's positions, as [`PointCloud::rows_in_view`] gives them) whose
+/// depth z lies in `z_range` (m; NaN does not), its `Some`s in storage order. The depth test comes first, in the
+/// loop itself: in most image cuts most pixels see something nearer or farther than the region sought, and one
+/// comparison pair settles them. Pieces of up to 4096 points run in parallel, each as a plain loop (through rayon's
+/// per-item `flat_map_iter` the same scan took about twice as long).
+pub fn filter_map_rows<T: Send>(
+    rows: &[&[[f32; 3]]],
+    z_range: [f32; 2],
+    f: impl Fn(&[f32; 3]) -> Option<T> + Sync,
+) -> Vec<T> {
+    use rayon::prelude::*;
+    let [z0, z1] = z_range;
+    let pieces: Vec<&[[f32; 3]]> = rows.iter().flat_map(|r| r.chunks(4096)).collect();
+    let parts: Vec<Vec<T>> = pieces
+        .par_iter()
+        .map(|piece| {
+            let mut out = Vec::new();
+            for p in piece.iter() {
+                if p[2] >= z0 && p[2] <= z1 {
+                    out.extend(f(p));
+                }
+            }
+            out
+        })
+        .collect();
+    let mut out = Vec::with_capacity(parts.iter().map(Vec::len).sum());
+    for part in parts {
+        out.extend(part);
+    }
+    out
+}
+
 /// `true` when all three coordinates are finite.
 pub fn is_finite(p: &[f32; 3]) -> bool {
     p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
@@ -322,5 +354,18 @@ mod tests {
         assert_eq!(aabb_view_box([0.0, 0.0, 0.0], hi), None);
         assert_eq!(aabb_view_box(hi, lo), None);
         assert_eq!(aabb_view_box([f64::NAN, 0.0, 0.5], hi), None);
+    }
+
+    #[test]
+    fn filtered_rows_keep_storage_order_and_leave_out_depths_outside_the_window() {
+        // Rows longer and shorter than a parallel piece, NaN holes among them.
+        let pts: Vec<[f32; 3]> = (0..20_000)
+            .map(|i| if i % 7 == 3 { [f32::NAN; 3] } else { [i as f32, 0.0, (i % 100) as f32 / 4.0] })
+            .collect();
+        let rows: Vec<&[[f32; 3]]> = vec![&pts[..9000], &pts[9000..9001], &pts[9001..]];
+        let got = filter_map_rows(&rows, [5.0, 12.5], |p| (p[0] as usize % 3 != 0).then_some(p[0] as usize));
+        let want: Vec<usize> =
+            (0..20_000).filter(|i| i % 7 != 3 && (20..=50).contains(&(i % 100)) && i % 3 != 0).collect();
+        assert_eq!(got, want);
     }
 }

@@ -12,7 +12,6 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d::math::{Pose, Vector as PVec};
 use parry3d::shape::{Cuboid, TriMesh};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use super::candidates::{Candidate, rim_frame};
@@ -370,20 +369,15 @@ impl Obstacles {
             ),
             None => cloud.rows_in_view(bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r))),
         };
-        // The depths that any of that can have, first: most pixels in view see the background beyond them, and
-        // one comparison pair (false for NaN) settles those.
+        // The depths that any of that can have, tested first: most pixels in view see the background beyond them.
         let (mut z_min, mut z_max) = (sc[2] - sr2.sqrt(), sc[2] + sr2.sqrt());
         if let Some(b) = &bounds {
             z_min = z_min.max(b.iter().map(|(lo, _)| lo[2]).fold(f32::INFINITY, f32::min));
             z_max = z_max.min(b.iter().map(|(_, hi)| hi[2]).fold(f32::NEG_INFINITY, f32::max));
         }
-        let mut c = PointCloud::from_positions(
-            rows.par_iter()
-                .flat_map_iter(|row| row.iter())
-                .copied()
-                .filter(|p| p[2] >= z_min && p[2] <= z_max && is_finite(p) && !explained_or_out(p))
-                .collect(),
-        );
+        let mut c = PointCloud::from_positions(crate::cloud::filter_map_rows(&rows, [z_min, z_max], |p| {
+            (is_finite(p) && !explained_or_out(p)).then_some(*p)
+        }));
         filter::voxel_grid(&mut c, params.voxel);
         let tree = ImmutableKdTree::new_from_slice(&c.positions);
         Self {

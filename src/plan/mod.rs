@@ -1368,22 +1368,18 @@ fn rim_support(cloud: &PointCloud, rim: &Rim, target: &Target, focus: Option<&[[
     let in_focus = |p: &[f32; 3]| focus.is_none() || spheres.iter().any(|c| crate::cloud::dist2(p, c) < focus2);
     let (centre, reach2) = (rim.center.map(|x| x as f32), (reach * reach) as f32);
     let (rho2_lo, rho2_hi) = (if r > 0.06 { (r - 0.06).powi(2) } else { -1.0 }, (r + 0.06).powi(2));
-    let mut c = PointCloud::from_positions(
-        rows.par_iter()
-            .flat_map_iter(|row| row.iter())
-            .copied()
-            .filter(|p| {
-                // The sphere first (f32, camera frame), then the annular region in the rim's frame.
-                if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) || !in_focus(p) {
-                    return false;
-                }
-                // |ρ − r| < 6 cm as ρ² between the squared bounds: no square root per point.
-                let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                let rho2 = q.x * q.x + q.y * q.y;
-                q.z < 0.01 && q.z > -0.08 && rho2 < rho2_hi && rho2 > rho2_lo
-            })
-            .collect(),
-    );
+    // The sphere's depths (in the scan's loop), then the sphere itself (f32, camera frame), then the annular region
+    // in the rim's frame.
+    let z_range = [centre[2] - reach as f32, centre[2] + reach as f32];
+    let mut c = PointCloud::from_positions(crate::cloud::filter_map_rows(&rows, z_range, |p| {
+        if crate::cloud::dist2(p, &centre) > reach2 || !is_finite(p) || !in_focus(p) {
+            return None;
+        }
+        // |ρ − r| < 6 cm as ρ² between the squared bounds: no square root per point.
+        let q = to_target * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let rho2 = q.x * q.x + q.y * q.y;
+        (q.z < 0.01 && q.z > -0.08 && rho2 < rho2_hi && rho2 > rho2_lo).then_some(*p)
+    }));
     filter::voxel_grid(&mut c, 0.002);
     c.positions
 }

@@ -205,9 +205,10 @@ impl<'a> View<'a> {
         let c = [centre.x as f32, centre.y as f32, centre.z as f32];
         let r2 = (radius * radius) as f32;
         let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
-        rows.par_iter()
-            .flat_map_iter(|row| row.iter().filter(|p| crate::cloud::dist2(p, &c) < r2).filter_map(|p| f(to_f64(p))))
-            .collect()
+        let z_range = [c[2] - radius as f32, c[2] + radius as f32];
+        crate::cloud::filter_map_rows(&rows, z_range, |p| {
+            (crate::cloud::dist2(p, &c) < r2).then(|| f(to_f64(p))).flatten()
+        })
     }
     /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
     /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
