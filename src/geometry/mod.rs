@@ -398,7 +398,19 @@ pub fn estimate_at(
     if support.is_empty() {
         return collect(vec![NONE; queries.len()]);
     }
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(support);
+    estimate_in_tree(&ImmutableKdTree::new_from_slice(support), support, queries, radius, view, min_neighbours)
+}
+
+/// [`estimate_at`] with a k-d tree over `support` that the caller already has (built by
+/// `ImmutableKdTree::new_from_slice(support)`, so its items index `support`).
+pub fn estimate_in_tree(
+    tree: &ImmutableKdTree<f32, 3>,
+    support: &[[f32; 3]],
+    queries: &[[f32; 3]],
+    radius: f32,
+    view: [f32; 3],
+    min_neighbours: usize,
+) -> LocalGeometry {
     let mut buf = Vec::new();
     let est = queries
         .iter()
