@@ -202,28 +202,30 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
 /// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame, every radius
 /// moved by `radial_shift` (m; the fitted rim's radius less the model's, as the candidates are).
 pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize, radial_shift: f64) -> TriMesh {
-    nozzle_mesh_within(target, azimuths, rings, radial_shift, [f64::NEG_INFINITY, f64::INFINITY])
+    nozzle_mesh_within(target, azimuths, rings, radial_shift, [f64::NEG_INFINITY, f64::INFINITY], None)
 }
 
-/// [`nozzle_mesh`] with only the bands between rings that reach into `depths` (m below the exit, [from, to]):
-/// the same triangles there, none beyond, where no box of the gripper can be (a BVH over fewer triangles).
+/// [`nozzle_mesh`] with only the bands between rings that reach into `depths` (m below the exit, [from, to]),
+/// and with `sectors` only the azimuth sectors it marks (sector j spans azimuths j·2π/`azimuths` to the next; the
+/// wedge holds its triangles): the same triangles there, none elsewhere, where no box of the gripper can be (a BVH
+/// over fewer triangles).
 pub fn nozzle_mesh_within(
     target: &Target,
     azimuths: usize,
     rings: usize,
     radial_shift: f64,
     depths: [f64; 2],
+    sectors: Option<&[bool]>,
 ) -> TriMesh {
     let n = &target.nozzle;
     let t = n.wall_thickness;
     let mut v: Vec<PVec> = Vec::new();
     let mut idx: Vec<[u32; 3]> = Vec::new();
+    let unit: Vec<(f64, f64)> =
+        (0..azimuths).map(|j| (j as f64 * std::f64::consts::TAU / azimuths as f64).sin_cos()).collect();
     let ring = |d: f64, off: f64, v: &mut Vec<PVec>| {
         let r = n.inner_radius(d) + off / n.half_angle(d).cos() + radial_shift;
-        for j in 0..azimuths {
-            let a = j as f64 * std::f64::consts::TAU / azimuths as f64;
-            v.push(PVec::new((r * a.cos()) as f32, (r * a.sin()) as f32, -d as f32));
-        }
+        v.extend(unit.iter().map(|&(sin, cos)| PVec::new((r * cos) as f32, (r * sin) as f32, -d as f32)));
     };
     // Rings from the exit (d = 0) to the throat, inner face then outer face.
     for off in [0.0, t] {
@@ -233,7 +235,7 @@ pub fn nozzle_mesh_within(
     }
     let a = azimuths as u32;
     let quad = |r0: u32, r1: u32, idx: &mut Vec<[u32; 3]>| {
-        for j in 0..a {
+        for j in (0..a).filter(|&j| sectors.is_none_or(|s| s[j as usize])) {
             let k = (j + 1) % a;
             idx.push([r0 * a + j, r1 * a + j, r1 * a + k]);
             idx.push([r0 * a + j, r1 * a + k, r0 * a + k]);
@@ -253,6 +255,34 @@ pub fn nozzle_mesh_within(
 
 /// Up to this many candidates, [`Obstacles::new`] reads the cloud about each one's boxes only.
 const FEW: usize = 8;
+
+/// The collision mesh's azimuth steps and rings (exit to throat).
+const MESH_AZIMUTHS: usize = 96;
+const MESH_RINGS: usize = 24;
+
+/// Marks in `sectors` (one per mesh azimuth step) those that a box with these corners (target frame) can reach
+/// into. A box is convex: where it does not hold the axis its azimuths are those of its corners, an arc of less
+/// than π about its centroid's azimuth; where they span π or more it may hold the axis, and every sector is
+/// marked. One sector more on each side, for rounding.
+fn box_sectors(corners: &[Vector3<f64>], sectors: &mut [bool]) {
+    use std::f64::consts::{PI, TAU};
+    let n = sectors.len();
+    let mean = corners.iter().sum::<Vector3<f64>>() / corners.len() as f64;
+    let mid = mean.y.atan2(mean.x);
+    let (lo, hi) = corners.iter().fold((0.0f64, 0.0f64), |(lo, hi), q| {
+        let d = (q.y.atan2(q.x) - mid + PI).rem_euclid(TAU) - PI;
+        (lo.min(d), hi.max(d))
+    });
+    if hi - lo >= PI - 1e-6 || mean.xy().norm() < 1e-9 {
+        sectors.fill(true);
+        return;
+    }
+    let step = TAU / n as f64;
+    let (j0, j1) = (((mid + lo) / step).floor() as i64 - 1, ((mid + hi) / step).floor() as i64 + 1);
+    for j in j0..=j1 {
+        sectors[j.rem_euclid(n as i64) as usize] = true;
+    }
+}
 
 /// An axis-aligned box (camera frame; lowest and highest corner) that holds candidate `c`'s boxes at the grasp and
 /// at the pre-grasp (so the straight approach between them), grown by a voxel's diagonal plus 5 mm.
@@ -288,6 +318,10 @@ impl Obstacles {
         let radial_shift = rim.radius - target.nozzle.exit_radius;
         // (lowest and highest axial coordinate, largest distance from the axis) of any box corner, target frame.
         let mut reach = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        // For a few candidates, the mesh's azimuth sectors that some box reaches into ([`box_sectors`]); for many
+        // (a full search) their union is most of the observed arc, and the whole mesh is built.
+        let few = !candidates.is_empty() && candidates.len() <= FEW;
+        let mut sectors = few.then(|| vec![false; MESH_AZIMUTHS]);
         for c in candidates {
             let w = target.nozzle.wall_thickness;
             let boxes = [
@@ -296,8 +330,12 @@ impl Obstacles {
             ];
             let pose = camera_to_target * c.tcp;
             for b in boxes.iter().flatten() {
-                for q in b.corners(&pose) {
+                let corners = b.corners(&pose);
+                for q in &corners {
                     reach = (reach.0.min(q.z), reach.1.max(q.z), reach.2.max(q.xy().norm()));
+                }
+                if let Some(s) = &mut sectors {
+                    box_sectors(&corners, s);
                 }
             }
         }
@@ -385,9 +423,10 @@ impl Obstacles {
             tree,
             // Target z is minus the depth below the exit; every box lies within the reach's z range.
             mesh: if candidates.is_empty() {
-                nozzle_mesh(target, 96, 24, radial_shift)
+                nozzle_mesh(target, MESH_AZIMUTHS, MESH_RINGS, radial_shift)
             } else {
-                nozzle_mesh_within(target, 96, 24, radial_shift, [-reach.1 - 0.01, -reach.0 + 0.01])
+                let depths = [-reach.1 - 0.01, -reach.0 + 0.01];
+                nozzle_mesh_within(target, MESH_AZIMUTHS, MESH_RINGS, radial_shift, depths, sectors.as_deref())
             },
             camera_to_target,
             params,
@@ -510,6 +549,79 @@ mod tests {
         let y = c.tcp.rotation * Vector3::y();
         c.tcp.translation.vector += y * 0.01;
         assert!(obs.check(&c, &g, 0.002).is_some_and(|k| k.with == Obstacle::NozzleModel));
+    }
+
+    #[test]
+    fn a_boxs_sectors_hold_every_point_of_it() {
+        // Boxes at random about a rim (some holding the axis): every point inside lies in a marked sector.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let step = std::f64::consts::TAU / MESH_AZIMUTHS as f64;
+        let (mut partial, mut whole) = (0, 0);
+        for _ in 0..300 {
+            let (rho, phi) = (0.3 * rnd(), std::f64::consts::TAU * rnd());
+            let axis = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
+            let pose = Isometry3::from_parts(
+                Translation3::new(rho * phi.cos(), rho * phi.sin(), 0.1 * (rnd() - 0.5)),
+                nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 3.0 * rnd()),
+            );
+            let b = GripperBox {
+                part: "box",
+                centre: Vector3::zeros(),
+                half: Vector3::new(0.003 + 0.08 * rnd(), 0.003 + 0.08 * rnd(), 0.003 + 0.1 * rnd()),
+            };
+            let mut marked = vec![false; MESH_AZIMUTHS];
+            box_sectors(&b.corners(&pose), &mut marked);
+            if marked.iter().all(|&m| m) {
+                whole += 1;
+            } else {
+                partial += 1;
+            }
+            for _ in 0..2000 {
+                let s = Vector3::new(2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0);
+                let q = pose * Point3::from(b.half.component_mul(&s));
+                let j = (q.y.atan2(q.x).rem_euclid(std::f64::consts::TAU) / step) as usize % MESH_AZIMUTHS;
+                assert!(marked[j], "a point at azimuth {:.4} rad outside the marked sectors", q.y.atan2(q.x));
+            }
+        }
+        assert!(partial > 100 && whole > 0, "{partial} partial, {whole} whole");
+    }
+
+    #[test]
+    fn the_mesh_of_a_few_candidates_sectors_checks_them_as_the_whole_mesh_does() {
+        // Pinches at every ψ and depth, at azimuths around the rim (across 0/2π too), each also pushed into the
+        // wall, pulled off it and turned: checked against the mesh of their own boxes' sectors and the whole mesh.
+        let t = crate::models::target("star24c").unwrap();
+        let g = Gripper::load("robotiq-2f85").unwrap();
+        let (empty, params) = (PointCloud::from_positions(vec![]), CollisionParams::default());
+        let whole = Obstacles::new(&empty, &rim(), &t, &g, &[], params);
+        let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
+        let (mut checked, mut hits) = (0, 0);
+        for (i, c) in cands.iter().enumerate().step_by(5) {
+            for k in 0..4 {
+                let mut c = c.clone();
+                let (y, z) = (c.tcp.rotation * Vector3::y(), c.tcp.rotation * Vector3::z());
+                let turn =
+                    nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.3 * (k as f64 - 1.5));
+                match k {
+                    0 => {}
+                    1 => c.tcp.translation.vector += y * 0.008,
+                    2 => c.tcp.translation.vector -= z * 0.02 + y * 0.004,
+                    _ => c.tcp.rotation *= turn,
+                }
+                let mine = Obstacles::new(&empty, &rim(), &t, &g, std::slice::from_ref(&c), params);
+                let r = whole.check(&c, &g, 0.002);
+                assert_eq!(mine.check(&c, &g, 0.002), r, "candidate {i}, change {k}");
+                checked += 1;
+                hits += usize::from(r.is_some());
+            }
+        }
+        assert!(hits > 0 && hits < checked, "{hits} of {checked} collide");
     }
 
     #[test]
