@@ -256,8 +256,9 @@ pub fn nozzle_mesh_within(
 /// Up to this many candidates, [`Obstacles::new`] reads the cloud about each one's boxes only.
 const FEW: usize = 8;
 
-/// The collision mesh's azimuth steps and rings (exit to throat).
+/// The collision mesh's azimuth steps.
 const MESH_AZIMUTHS: usize = 96;
+/// The collision mesh's rings, exit to throat.
 const MESH_RINGS: usize = 24;
 
 /// Marks in `sectors` (one per mesh azimuth step) those that a box with these corners (target frame) can reach
@@ -345,10 +346,9 @@ impl Obstacles {
         // A few candidates (the last frame's grasps, when tracking): only the points within an axis-aligned box
         // about each one's boxes count, with a margin over a voxel's diagonal, so that every voxel that can reach
         // into a box is whole and the checks are those against the whole reach.
-        let bounds: Option<Vec<([f32; 3], [f32; 3])>> =
-            (!candidates.is_empty() && candidates.len() <= FEW).then(|| {
-                candidates.iter().map(|c| box_bounds(gripper, target.nozzle.wall_thickness, &params, c)).collect()
-            });
+        let bounds: Option<Vec<([f32; 3], [f32; 3])>> = few.then(|| {
+            candidates.iter().map(|c| box_bounds(gripper, target.nozzle.wall_thickness, &params, c)).collect()
+        });
         let in_bounds = |p: &[f32; 3]| {
             bounds.as_ref().is_none_or(|b| b.iter().any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i])))
         };

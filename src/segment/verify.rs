@@ -214,7 +214,7 @@ impl<'a> View<'a> {
     /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
     /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
     /// conversion. `f` classifies each such point as (inside, flagged) or neither; the counts
-    /// [inside, inside and flagged, outside, outside and flagged], the image rows in parallel.
+    /// [inside, inside and flagged, outside, outside and flagged], pieces of the image rows in parallel.
     fn rays_through_disk(
         &self,
         centre: &Vector3<f64>,
@@ -256,8 +256,11 @@ impl<'a> View<'a> {
             n[k + 1] += flagged as usize;
             n
         };
-        rows.par_iter()
-            .map(|row| row.iter().filter(through).filter_map(|p| f(to_f64(p))).fold([0; 4], count))
+        // Pieces of a row at most 4096 long: an unorganized cloud is one row.
+        let pieces: Vec<&[[f32; 3]]> = rows.iter().flat_map(|r| r.chunks(4096)).collect();
+        pieces
+            .par_iter()
+            .map(|piece| piece.iter().filter(through).filter_map(|p| f(to_f64(p))).fold([0; 4], count))
             .reduce(|| [0; 4], |a, b| std::array::from_fn(|i| a[i] + b[i]))
     }
 }
