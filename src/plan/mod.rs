@@ -1090,21 +1090,34 @@ impl Run<'_> {
         let (g, wall) = (&self.cfg.gripper, target.nozzle.wall_thickness);
         self.counts.clusters = labels.iter().copied().max().map_or(0, |m| m + 1);
         let order = self.cluster_order(pulling, cands, alive, labels);
-        let mut chosen = Vec::new();
-        for members in order {
-            let cl = labels[members[0]];
-            for j in members {
-                self.pull(pulling, cands, alive, &[j]);
+        // Each cluster's members in order until one is free. The clusters take their turns side by side: in each
+        // round every cluster still looking checks its next member, the checks in parallel (the same checks, and
+        // so the same counts, as one cluster after another).
+        let mut next = vec![0usize; order.len()];
+        let mut free: Vec<Option<usize>> = vec![None; order.len()];
+        let mut looking: Vec<usize> = (0..order.len()).filter(|&k| !order[k].is_empty()).collect();
+        while !looking.is_empty() {
+            let round: Vec<usize> = looking.iter().map(|&k| order[k][next[k]]).collect();
+            self.pull(pulling, cands, alive, &round);
+            let hits: Vec<_> = round.par_iter().map(|&j| obstacles.check(&cands[alive[j].index], g, wall)).collect();
+            let mut still = Vec::new();
+            for ((&k, &j), hit) in looking.iter().zip(&round).zip(hits) {
                 self.counts.collision_checked += 1;
-                match obstacles.check(&cands[alive[j].index], g, wall) {
-                    None => {
-                        chosen.push((j, cl));
-                        break;
+                match hit {
+                    None => free[k] = Some(j),
+                    Some(hit) => {
+                        *self.counts.collision.entry(hit.kind()).or_default() += 1;
+                        next[k] += 1;
+                        if next[k] < order[k].len() {
+                            still.push(k);
+                        }
                     }
-                    Some(hit) => *self.counts.collision.entry(hit.kind()).or_default() += 1,
                 }
             }
+            looking = still;
         }
+        let mut chosen: Vec<(usize, usize)> =
+            order.iter().zip(&free).filter_map(|(members, f)| f.map(|j| (j, labels[members[0]]))).collect();
         if chosen.is_empty() {
             let (checked, by_kind) = (self.counts.collision_checked, self.counts.collision.clone());
             return Err(self.no_grasp(NoGraspReason::AllCollide { checked, by_kind }));
