@@ -583,6 +583,7 @@ pub struct CircleFit {
 /// Seeded adaptive RANSAC over the edge points: the best few distinct circles in the prior's radius window,
 /// each refined by PCA of its plane and a Kåsa fit, best first.
 pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<CircleFit> {
+    use rayon::prelude::*;
     let pts: Vec<Vector3<f64>> = edges.iter().map(|e| e.p).collect();
     let r_lo = prior.inner_radius * (1.0 - prior.radius_tolerance);
     let r_hi = (prior.inner_radius + prior.wall_thickness) * (1.0 + prior.radius_tolerance);
@@ -599,12 +600,8 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
     // below uses them all): the count ratios between hypotheses are what matters. Each with its squared band.
     let stride = pts.len().div_ceil(PROBE_POINTS).max(1);
     let probe: Vec<[f64; 4]> = pts.iter().step_by(stride).map(|p| [p.x, p.y, p.z, band(p).powi(2)]).collect();
-    // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
-    // RANSAC_MIN and at most RANSAC_MAX hypotheses.
-    let mut needed = RANSAC_MAX;
-    let mut it = 0;
-    while it < needed {
-        it += 1;
+    // One hypothesis: three points and their circle, or `None` where the draw gives none in the radius window.
+    let hypothesis = |rng: &mut ChaCha8Rng| -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
         // Local sampling: the second and third points within a rim diameter of the first.
         let a = pts[rng.random_range(0..pts.len())];
         // Each drawn uniformly among them: by rejection from all points (a few tries where the edges are mostly
@@ -612,7 +609,7 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
         let draw = |rng: &mut ChaCha8Rng| {
             (0..32).map(|_| pts[rng.random_range(0..pts.len())]).find(|q| (q - a).norm_squared() <= reach2)
         };
-        let (b, c) = match (draw(&mut rng), draw(&mut rng)) {
+        let (b, c) = match (draw(rng), draw(rng)) {
             (Some(b), Some(c)) => (b, c),
             (b, c) => {
                 let tree = tree.get_or_init(|| {
@@ -620,32 +617,52 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
                 });
                 let near = tree.within_unsorted::<kiddo::SquaredEuclidean>(&[a.x, a.y, a.z], reach2);
                 if near.len() < 3 {
-                    continue;
+                    return None;
                 }
                 let mut pick = || pts[near[rng.random_range(0..near.len())].item as usize];
                 (b.unwrap_or_else(&mut pick), c.unwrap_or_else(&mut pick))
             }
         };
-        let Some((centre, n, r)) = circle3(&a, &b, &c) else { continue };
-        if r < r_lo || r > r_hi || (b - a).norm() < 0.3 * r || (c - a).norm() < 0.3 * r || (c - b).norm() < 0.3 * r {
-            continue;
-        }
-        let count = probe.iter().filter(|q| near_circle(q, &centre, &n, r)).count();
-        if best.len() == HYPOTHESES_VERIFIED && count <= best[HYPOTHESES_VERIFIED - 1].0 {
-            continue;
-        }
-        let same = best.iter().position(|h| (h.1 - centre).norm() < 0.25 * r && (h.3 - r).abs() < 0.1 * r);
-        match same {
-            Some(k) if best[k].0 >= count => continue,
-            Some(k) => best[k] = (count, centre, n, r),
-            None => best.push((count, centre, n, r)),
-        }
-        best.sort_by_key(|h| std::cmp::Reverse(h.0));
-        best.truncate(HYPOTHESES_VERIFIED);
-        if best[0].0 == count {
-            let w = (count as f64 / probe.len() as f64).min(0.999);
-            let n_req = ((1.0 - 0.999f64).ln() / (1.0 - w.powi(3)).ln()).ceil();
-            needed = (n_req as usize).clamp(RANSAC_MIN, RANSAC_MAX);
+        let (centre, n, r) = circle3(&a, &b, &c)?;
+        let out =
+            r < r_lo || r > r_hi || (b - a).norm() < 0.3 * r || (c - a).norm() < 0.3 * r || (c - b).norm() < 0.3 * r;
+        (!out).then_some((centre, n, r))
+    };
+    // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
+    // RANSAC_MIN and at most RANSAC_MAX hypotheses. They are drawn in batches, the same draws in the same order as
+    // one at a time, their probe counts in parallel, and then taken in order; a stop within a batch leaves its end
+    // unused (nothing after the search draws again), so the result is the one-at-a-time search's.
+    const BATCH: usize = 32;
+    let mut needed = RANSAC_MAX;
+    let mut it = 0;
+    'search: while it < needed {
+        let batch: Vec<_> = (0..BATCH).map(|_| hypothesis(&mut rng)).collect();
+        let counts: Vec<Option<usize>> = batch
+            .par_iter()
+            .map(|h| h.map(|(c, n, r)| probe.iter().filter(|q| near_circle(q, &c, &n, r)).count()))
+            .collect();
+        for (h, count) in batch.into_iter().zip(counts) {
+            if it >= needed {
+                break 'search;
+            }
+            it += 1;
+            let (Some((centre, n, r)), Some(count)) = (h, count) else { continue };
+            if best.len() == HYPOTHESES_VERIFIED && count <= best[HYPOTHESES_VERIFIED - 1].0 {
+                continue;
+            }
+            let same = best.iter().position(|h| (h.1 - centre).norm() < 0.25 * r && (h.3 - r).abs() < 0.1 * r);
+            match same {
+                Some(k) if best[k].0 >= count => continue,
+                Some(k) => best[k] = (count, centre, n, r),
+                None => best.push((count, centre, n, r)),
+            }
+            best.sort_by_key(|h| std::cmp::Reverse(h.0));
+            best.truncate(HYPOTHESES_VERIFIED);
+            if best[0].0 == count {
+                let w = (count as f64 / probe.len() as f64).min(0.999);
+                let n_req = ((1.0 - 0.999f64).ln() / (1.0 - w.powi(3)).ln()).ceil();
+                needed = (n_req as usize).clamp(RANSAC_MIN, RANSAC_MAX);
+            }
         }
     }
     best.into_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
