@@ -299,7 +299,7 @@ fn curvature_sigma_predicts_the_scatter_of_the_estimates() {
     let cloud = render(&s, 0.001, 5);
     let support: Vec<[f32; 3]> = cloud.positions.iter().filter(|p| p[0].is_finite()).copied().collect();
     let queries: Vec<[f32; 3]> = support.iter().step_by(support.len() / 200).copied().collect();
-    let geo = geometry::estimate_at(&support, &queries, 0.015, [0.0; 3], 20);
+    let geo = geometry::estimate_at(&support, None, &queries, 0.015, [0.0; 3], 20);
     let (mut err2, mut sig, mut n) = (0.0, 0.0, 0);
     for (k, p) in queries.iter().enumerate() {
         if geo.k1[k].is_finite() && (p[0] as f64).hypot(p[1] as f64) < 0.05 {

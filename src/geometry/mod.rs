@@ -387,9 +387,11 @@ fn estimate_knn(cloud: &PointCloud, k: usize, min_n: usize) -> LocalGeometry {
 
 /// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
 /// from the `support` points within `radius` of each, the normal oriented toward `view`. NaN where fewer than
-/// `min_neighbours` support points are near.
+/// `min_neighbours` support points are near. `tree`: a k-d tree over `support` that the caller already has (built
+/// by `ImmutableKdTree::new_from_slice(support)`, so its items index `support`); `None` builds one.
 pub fn estimate_at(
     support: &[[f32; 3]],
+    tree: Option<&ImmutableKdTree<f32, 3>>,
     queries: &[[f32; 3]],
     radius: f32,
     view: [f32; 3],
@@ -398,19 +400,14 @@ pub fn estimate_at(
     if support.is_empty() {
         return collect(vec![NONE; queries.len()]);
     }
-    estimate_in_tree(&ImmutableKdTree::new_from_slice(support), support, queries, radius, view, min_neighbours)
-}
-
-/// [`estimate_at`] with a k-d tree over `support` that the caller already has (built by
-/// `ImmutableKdTree::new_from_slice(support)`, so its items index `support`).
-pub fn estimate_in_tree(
-    tree: &ImmutableKdTree<f32, 3>,
-    support: &[[f32; 3]],
-    queries: &[[f32; 3]],
-    radius: f32,
-    view: [f32; 3],
-    min_neighbours: usize,
-) -> LocalGeometry {
+    let built;
+    let tree = match tree {
+        Some(t) => t,
+        None => {
+            built = ImmutableKdTree::new_from_slice(support);
+            &built
+        }
+    };
     let mut buf = Vec::new();
     let est = queries
         .iter()

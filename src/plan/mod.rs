@@ -1463,7 +1463,7 @@ impl Seen {
         let Some(tree) = self.tree.as_ref().filter(|_| !queries.is_empty()) else { return };
         let radius = patch_radius.clamp(0.015, 0.06) as f32;
         // The support's tree from the ranking serves the fits too.
-        let geo = crate::geometry::estimate_in_tree(tree, &self.support, &queries, radius, view, 20);
+        let geo = crate::geometry::estimate_at(&self.support, Some(tree), &queries, radius, view, 20);
         for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
             if geo.k1[k].is_finite() {
                 c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
