@@ -190,11 +190,17 @@ impl PointCloud {
     }
 }
 
+/// `rows` (slices of a cloud's positions) cut into pieces of at most 4096 points, in order: the units an image scan
+/// runs in parallel (an unorganized cloud is one row).
+pub fn row_pieces<'a>(rows: &[&'a [[f32; 3]]]) -> Vec<&'a [[f32; 3]]> {
+    rows.iter().flat_map(|r| r.chunks(4096)).collect()
+}
+
 /// `f` of each point of `rows` (slices of a cloud's positions, as [`PointCloud::rows_in_view`] gives them) whose
 /// depth z lies in `z_range` (m; NaN does not), its `Some`s in storage order. The depth test comes first, in the
 /// loop itself: in most image cuts most pixels see something nearer or farther than the region sought, and one
-/// comparison pair settles them. Pieces of up to 4096 points run in parallel, each as a plain loop (through rayon's
-/// per-item `flat_map_iter` the same scan took about twice as long).
+/// comparison pair settles them. Pieces of up to 4096 points ([`row_pieces`]) run in parallel, each as a plain
+/// loop (through rayon's per-item `flat_map_iter` the same scan took about twice as long).
 pub fn filter_map_rows<T: Send>(
     rows: &[&[[f32; 3]]],
     z_range: [f32; 2],
@@ -202,8 +208,7 @@ pub fn filter_map_rows<T: Send>(
 ) -> Vec<T> {
     use rayon::prelude::*;
     let [z0, z1] = z_range;
-    let pieces: Vec<&[[f32; 3]]> = rows.iter().flat_map(|r| r.chunks(4096)).collect();
-    let parts: Vec<Vec<T>> = pieces
+    let parts: Vec<Vec<T>> = row_pieces(rows)
         .par_iter()
         .map(|piece| {
             let mut out = Vec::new();

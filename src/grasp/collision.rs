@@ -119,6 +119,17 @@ pub struct CollisionParams {
     pub pregrasp_offset: f64,
 }
 
+impl CollisionParams {
+    /// The gripper's boxes at the grasp (closed on a wall of thickness `wall`, m) and on the approach (open to
+    /// `opening`, m, swept back by the pre-grasp offset) ([`gripper_boxes`]), in that order.
+    pub fn phase_boxes(&self, g: &Gripper, wall: f64, opening: f64) -> [[GripperBox; 3]; 2] {
+        [
+            gripper_boxes(g, wall, self.contact_setback, None, 0.0),
+            gripper_boxes(g, wall, self.contact_setback, Some(opening), self.pregrasp_offset),
+        ]
+    }
+}
+
 impl Default for CollisionParams {
     fn default() -> Self {
         Self {
@@ -285,24 +296,6 @@ fn box_sectors(corners: &[Vector3<f64>], sectors: &mut [bool]) {
     }
 }
 
-/// An axis-aligned box (camera frame; lowest and highest corner) that holds candidate `c`'s boxes at the grasp and
-/// at the pre-grasp (so the straight approach between them), grown by a voxel's diagonal plus 5 mm.
-fn box_bounds(gripper: &Gripper, wall: f64, params: &CollisionParams, c: &Candidate) -> ([f32; 3], [f32; 3]) {
-    let boxes = [
-        gripper_boxes(gripper, wall, params.contact_setback, None, 0.0),
-        gripper_boxes(gripper, wall, params.contact_setback, Some(c.opening_width), params.pregrasp_offset),
-    ];
-    let (lo, hi) = boxes
-        .iter()
-        .flatten()
-        .flat_map(|b| b.corners(&c.tcp))
-        .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| {
-            (lo.inf(&q), hi.sup(&q))
-        });
-    let m = 3f64.sqrt() * params.voxel as f64 + 0.005;
-    (lo.map(|x| (x - m) as f32).into(), hi.map(|x| (x + m) as f32).into())
-}
-
 impl Obstacles {
     /// Obstacles from the cloud (voxel-thinned) and the target model placed at the fitted rim. Only the part of
     /// the cloud that the gripper of some candidate can reach is kept: the cylinder about the rim axis that holds
@@ -323,12 +316,14 @@ impl Obstacles {
         // (a full search) their union is most of the observed arc, and the whole mesh is built.
         let few = !candidates.is_empty() && candidates.len() <= FEW;
         let mut sectors = few.then(|| vec![false; MESH_AZIMUTHS]);
+        // A few candidates (the last frame's grasps, when tracking): only the points within an axis-aligned box
+        // (camera frame; lowest and highest corner) about each one's boxes at the grasp and the pre-grasp (so the
+        // straight approach between them) count, grown by a voxel's diagonal plus 5 mm, so that every voxel that
+        // can reach into a box is whole and the checks are those against the whole reach.
+        let mut bounds: Option<Vec<([f32; 3], [f32; 3])>> = few.then(Vec::new);
+        let grow = 3f64.sqrt() * params.voxel as f64 + 0.005;
         for c in candidates {
-            let w = target.nozzle.wall_thickness;
-            let boxes = [
-                gripper_boxes(gripper, w, params.contact_setback, None, 0.0),
-                gripper_boxes(gripper, w, params.contact_setback, Some(c.opening_width), params.pregrasp_offset),
-            ];
+            let boxes = params.phase_boxes(gripper, target.nozzle.wall_thickness, c.opening_width);
             let pose = camera_to_target * c.tcp;
             for b in boxes.iter().flatten() {
                 let corners = b.corners(&pose);
@@ -339,16 +334,20 @@ impl Obstacles {
                     box_sectors(&corners, s);
                 }
             }
+            if let Some(bounds) = &mut bounds {
+                let (lo, hi) = boxes
+                    .iter()
+                    .flatten()
+                    .flat_map(|b| b.corners(&c.tcp))
+                    .fold((Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| {
+                        (lo.inf(&q), hi.sup(&q))
+                    });
+                bounds.push((lo.map(|x| (x - grow) as f32).into(), hi.map(|x| (x + grow) as f32).into()));
+            }
         }
         // A sphere about the rim's centre (the target frame's origin) that holds the reach cylinder.
         let bound_radius =
             (!candidates.is_empty()).then(|| (reach.0.abs().max(reach.1.abs()) + 0.01).hypot(reach.2 + 0.01) + 0.01);
-        // A few candidates (the last frame's grasps, when tracking): only the points within an axis-aligned box
-        // about each one's boxes count, with a margin over a voxel's diagonal, so that every voxel that can reach
-        // into a box is whole and the checks are those against the whole reach.
-        let bounds: Option<Vec<([f32; 3], [f32; 3])>> = few.then(|| {
-            candidates.iter().map(|c| box_bounds(gripper, target.nozzle.wall_thickness, &params, c)).collect()
-        });
         let in_bounds = |p: &[f32; 3]| {
             bounds.as_ref().is_none_or(|b| b.iter().any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i])))
         };
@@ -500,8 +499,7 @@ impl Obstacles {
     /// [`Obstacles::check`] for a TCP pose (camera frame) and pre-grasp opening.
     pub fn check_pose(&self, tcp: &Isometry3<f64>, opening: f64, g: &Gripper, wall: f64) -> Option<Collision> {
         let p = &self.params;
-        let grasp = gripper_boxes(g, wall, p.contact_setback, None, 0.0);
-        let approach = gripper_boxes(g, wall, p.contact_setback, Some(opening), p.pregrasp_offset);
+        let [grasp, approach] = p.phase_boxes(g, wall, opening);
         for (phase, boxes) in [(Phase::Grasp, &grasp), (Phase::Approach, &approach)] {
             for b in boxes.iter() {
                 if self.hits_model(tcp, b) {

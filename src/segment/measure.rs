@@ -57,7 +57,12 @@ pub struct ContourFit {
 impl ContourFit {
     /// The inner radius at depth d below the exit (m).
     pub fn radius_at(&self, d: f64) -> f64 {
-        self.radius_at_exit - self.half_angle_deg.to_radians().tan() * d + self.curvature * d * d
+        self.radius_fn()(d)
+    }
+    /// [`Self::radius_at`] as a function, the angle's tangent taken once: for a radius per point of a scan.
+    pub fn radius_fn(&self) -> impl Fn(f64) -> f64 + Copy + Sync + use<> {
+        let (r0, tan, curv) = (self.radius_at_exit, self.half_angle_deg.to_radians().tan(), self.curvature);
+        move |d| r0 - tan * d + curv * d * d
     }
     /// The contour angle to the axis at depth d (rad).
     pub fn half_angle_at(&self, d: f64) -> f64 {

@@ -256,9 +256,7 @@ impl<'a> View<'a> {
             n[k + 1] += flagged as usize;
             n
         };
-        // Pieces of a row at most 4096 long: an unorganized cloud is one row.
-        let pieces: Vec<&[[f32; 3]]> = rows.iter().flat_map(|r| r.chunks(4096)).collect();
-        pieces
+        crate::cloud::row_pieces(&rows)
             .par_iter()
             .map(|piece| piece.iter().filter(through).filter_map(|p| f(to_f64(p))).fold([0; 4], count))
             .reduce(|| [0; 4], |a, b| std::array::from_fn(|i| a[i] + b[i]))
@@ -461,15 +459,8 @@ pub fn verify_in(
     // Free space and exterior along the camera rays.
     let eye = view.eye;
     // The fitted contour's radius at depth d (its angle's tangent once, not per ray).
-    let contour_line = contour
-        .as_ref()
-        .map(|k| (k.radius_at_exit, k.half_angle_deg.to_radians().tan(), k.curvature, k.depth_range[1]));
-    let wall_at = |d: f64| {
-        contour_line.map_or(r_in, |(r0, tan, curv, deepest)| {
-            let d = d.clamp(0.0, deepest);
-            r0 - tan * d + curv * d * d
-        })
-    };
+    let contour_line = contour.as_ref().map(|k| (k.radius_fn(), k.depth_range[1]));
+    let wall_at = |d: f64| contour_line.map_or(r_in, |(radius, deepest)| radius(d.clamp(0.0, deepest)));
     let d_free = (0.25 * r_in).max(0.015);
     let margin = (3.0 * scatter).max(0.05 * r_in);
     let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
