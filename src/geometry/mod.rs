@@ -150,6 +150,66 @@ impl Quadric {
             k_sigma: (self.k_sigma * self.k_sigma + truncation * truncation).sqrt(),
         }
     }
+
+    /// [`Quadric::at`] for four points, each with its own quadric, a SIMD lane each: the same operations in the
+    /// same order as the scalar form (IEEE add, multiply, divide and square root are exact per lane), so the same
+    /// bits, at about a third of the instructions per point.
+    fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
+        use wide::f32x4;
+        let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);
+        let of = |f: fn(&Quadric) -> f32| f32x4::new([f(qs[0]), f(qs[1]), f(qs[2]), f(qs[3])]);
+        let d = |k: usize| lanes(&|i| (ps[i][k] as f64 - qs[i].origin[k]) as f32);
+        let (d0, d1, d2) = (d(0), d(1), d(2));
+        let (u0, u1, u2) = (of(|q| q.u.x), of(|q| q.u.y), of(|q| q.u.z));
+        let (v0, v1, v2) = (of(|q| q.v.x), of(|q| q.v.y), of(|q| q.v.z));
+        let (n0, n1, n2) = (of(|q| q.n.x), of(|q| q.n.y), of(|q| q.n.z));
+        let (x, y) = (d0 * u0 + d1 * u1 + d2 * u2, d0 * v0 + d1 * v1 + d2 * v2);
+        let (a, b, c) = (of(|q| q.coef[0]), of(|q| q.coef[1]), of(|q| q.coef[2]));
+        let (dx0, dy0) = (of(|q| q.coef[3]), of(|q| q.coef[4]));
+        let (one, two) = (f32x4::splat(1.0), f32x4::splat(2.0));
+        let (hx, hy) = (two * a * x + b * y + dx0, b * x + two * c * y + dy0);
+        let ig = one / (one + hx * hx + hy * hy).sqrt();
+        let ig3 = ig * ig * ig;
+        let (e, f, gg) = (one + hx * hx, hx * hy, one + hy * hy);
+        let (w00, w01) = ((gg * two * a - f * b) * ig3, (gg * b - f * two * c) * ig3);
+        let (w10, w11) = ((e * b - f * two * a) * ig3, (e * two * c - f * b) * ig3);
+        let (tr, det) = (w00 + w11, w00 * w11 - w01 * w10);
+        let half = f32x4::splat(0.5);
+        let disc = (f32x4::splat(0.25) * tr * tr - det).max(f32x4::ZERO).sqrt();
+        let (e_hi, e_lo) = (half * tr + disc, half * tr - disc);
+        let (k1, k2) = (-e_lo, -e_hi);
+        let (c1, c2) = ((w01, e_lo - w00), (e_lo - w11, w10));
+        let (m1, m2) = (c1.0 * c1.0 + c1.1 * c1.1, c2.0 * c2.0 + c2.1 * c2.1);
+        let stands = m1.max(m2).simd_gt(f32x4::splat(1e-20) * (tr * tr + f32x4::splat(1e-30)));
+        let first = m1.simd_ge(m2);
+        let dir0 = stands.select(first.select(c1.0, c2.0), one);
+        let dir1 = stands.select(first.select(c1.1, c2.1), f32x4::ZERO);
+        let s = hx * dir0 + hy * dir1;
+        let (t0, t1, t2) =
+            (u0 * dir0 + v0 * dir1 + n0 * s, u1 * dir0 + v1 * dir1 + n1 * s, u2 * dir0 + v2 * dir1 + n2 * s);
+        let norm = (t0 * t0 + t1 * t1 + t2 * t2).sqrt();
+        let (t0, t1, t2) = ((t0 / norm).to_array(), (t1 / norm).to_array(), (t2 / norm).to_array());
+        let (f0, f1, f2) = (
+            ((n0 - u0 * hx - v0 * hy) * ig).to_array(),
+            ((n1 - u1 * hx - v1 * hy) * ig).to_array(),
+            ((n2 - u2 * hx - v2 * hy) * ig).to_array(),
+        );
+        let k_max = k1.abs().max(k2.abs());
+        let t = k_max * of(|q| q.extent);
+        let truncation = k_max * (t * t) / f32x4::splat(4.0);
+        let ks = of(|q| q.k_sigma);
+        let k_sigma = (ks * ks + truncation * truncation).sqrt().to_array();
+        let (k1, k2) = (k1.to_array(), k2.to_array());
+        std::array::from_fn(|i| Estimate {
+            n: [f0[i], f1[i], f2[i]],
+            k1: k1[i],
+            k2: k2[i],
+            d1: [t0[i], t1[i], t2[i]],
+            quality: qs[i].quality,
+            count: qs[i].count,
+            k_sigma: k_sigma[i],
+        })
+    }
 }
 
 /// The unit eigenvector of the symmetric positive semi-definite `a`'s smallest eigenvalue (a patch's normal): by
@@ -242,7 +302,7 @@ fn fit_moments(m: &Moments, origin: &Vector3<f64>, p: &Vector3<f64>, view: &[f32
 const ROW: usize = 1 << 12;
 
 fn collect(est: Vec<Estimate>) -> LocalGeometry {
-    fill(est.len(), ROW, |row, i| est[row * ROW + i])
+    fill(est.len(), ROW, |row, i| Eval::Done(est[row * ROW + i]))
 }
 
 /// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
@@ -355,9 +415,9 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
         })
         .collect();
     fill(cloud.len(), ROW, |row, j| match fits.get(slots[row * ROW + j] as usize) {
-        Some(Ok(q)) => q.at(&cloud.positions[row * ROW + j]),
-        Some(&Err(count)) => Estimate { count, ..NONE },
-        None => NONE,
+        Some(Ok(q)) => Eval::At(q, &cloud.positions[row * ROW + j]),
+        Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
+        None => Eval::Done(NONE),
     })
 }
 
@@ -463,7 +523,7 @@ impl Workspace {
         // Cell width (px) from the median depth: cells ~ORGANIZED_SEED_SPACING·r wide on the surface.
         let mut zs: Vec<f32> = pos.iter().step_by(97).filter(|p| is_finite(p)).map(|p| p[2]).collect();
         if zs.is_empty() {
-            fill_into(&mut self.out, pos.len(), w, |_, _| NONE);
+            fill_into(&mut self.out, pos.len(), w, |_, _| Eval::Done(NONE));
             return &self.out;
         }
         zs.sort_by(f32::total_cmp);
@@ -533,14 +593,14 @@ impl Workspace {
         fill_into(&mut self.out, pos.len(), w, |v, u| {
             let p = &pos[v * w + u];
             if !is_finite(p) {
-                return NONE;
+                return Eval::Done(NONE);
             }
             let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             let (gx, gy) = (u / stride, v / stride);
             let bound2 = reach_px * p64.z * p64.z;
             let near = |g: usize| fits[g].as_ref().filter(|q| (q.origin - p64).norm_squared() <= bound2);
             if let Some(q) = near(gy * gw + gx) {
-                return q.at(p);
+                return Eval::At(q, p);
             }
             // Across a depth edge the cell's seed lies on another surface (or has none): the nearest neighbour
             // cell's, else a patch about this pixel.
@@ -556,24 +616,31 @@ impl Workspace {
                 }
             }
             match best {
-                Some((_, q)) => q.at(p),
-                None => patch_fit(&p64, gx, gy).map_or(NONE, |q| q.at(p)),
+                Some((_, q)) => Eval::At(q, p),
+                None => Eval::Done(patch_fit(&p64, gx, gy).map_or(NONE, |q| q.at(p))),
             }
         });
         &self.out
     }
 }
 
+/// A point's estimate as a fill's closure gives it: done, or its quadric evaluated at the point (which [`fill_into`]
+/// batches four at a time, [`Quadric::at4`]).
+enum Eval<'a> {
+    Done(Estimate),
+    At(&'a Quadric, &'a [f32; 3]),
+}
+
 /// Each of `n` points' estimate from `f(row, column)` for the point row × `row_len` + column, written straight
 /// into the output's arrays, a row at a time in parallel.
-fn fill(n: usize, row_len: usize, f: impl Fn(usize, usize) -> Estimate + Sync) -> LocalGeometry {
+fn fill<'a>(n: usize, row_len: usize, f: impl Fn(usize, usize) -> Eval<'a> + Sync) -> LocalGeometry {
     let mut g = LocalGeometry::default();
     fill_into(&mut g, n, row_len, f);
     g
 }
 
 /// [`fill`] into `g`'s arrays, which keep their memory (a frame's 18 MB of fresh pages cost more than the estimates).
-fn fill_into(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usize, usize) -> Estimate + Sync) {
+fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usize, usize) -> Eval<'a> + Sync) {
     let row_len = row_len.max(1);
     let LocalGeometry { normals, k1, k2, d1, quality, neighbours, curvature_sigma } = g;
     normals.resize(n, [0.0; 3]);
@@ -595,11 +662,29 @@ fn fill_into(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usize, 
         .into_par_iter()
         .enumerate()
         .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
-            for i in 0..n.len() {
-                let e = f(row, i);
-                (n[i], k1[i], k2[i], d1[i], q[i], nb[i], ks[i]) =
-                    (e.n, e.k1, e.k2, e.d1, e.quality, e.count, e.k_sigma);
+            let len = n.len();
+            let mut put = |i: usize, e: Estimate| {
+                (n[i], k1[i], k2[i], d1[i], q[i], nb[i], ks[i]) = (e.n, e.k1, e.k2, e.d1, e.quality, e.count, e.k_sigma)
+            };
+            // Points waiting for their quadric, evaluated four at a time; the last few of a row one by one.
+            let mut lanes: [Option<(usize, &Quadric, &[f32; 3])>; 4] = [None; 4];
+            let mut waiting = 0;
+            for i in 0..len {
+                match f(row, i) {
+                    Eval::Done(e) => put(i, e),
+                    Eval::At(quadric, p) => {
+                        lanes[waiting] = Some((i, quadric, p));
+                        waiting += 1;
+                        if waiting == 4 {
+                            let l = lanes.map(|l| l.expect("four waiting"));
+                            let es = Quadric::at4(l.map(|l| l.1), l.map(|l| l.2));
+                            l.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                            waiting = 0;
+                        }
+                    }
+                }
             }
+            lanes[..waiting].iter().flatten().for_each(|&(i, quadric, p)| put(i, quadric.at(p)));
         });
 }
 
@@ -686,5 +771,62 @@ mod tests {
         let line = Vector3::new(0.0, 0.6, 0.8);
         let got = least_axis(&(line * line.transpose()));
         assert!(got.dot(&line).abs() < 1e-9 && (got.norm() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn four_lanes_give_the_scalar_evaluations_bits() {
+        // Random quadrics (umbilic and flat ones among them, where k1's direction falls back to u) at random points,
+        // four different quadrics at a time: every field of every estimate bit for bit as `at` gives it.
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let quadrics: Vec<Quadric> = (0..400)
+            .map(|i| {
+                let n = Vector3::new(rnd(), rnd(), rnd() - 1.0).normalize();
+                let (u, v) = tangent_basis(&n);
+                let k = 40.0 * rnd() as f32;
+                let coef = match i % 4 {
+                    0 => [k, 0.0, k, 0.0, 0.0],
+                    1 => [0.0; 5],
+                    _ => [k, 30.0 * rnd() as f32, 40.0 * rnd() as f32, rnd() as f32, rnd() as f32],
+                };
+                Quadric {
+                    origin: Vector3::new(rnd(), rnd(), 1.0 + rnd()),
+                    u: u.cast(),
+                    v: v.cast(),
+                    n: n.cast(),
+                    coef,
+                    quality: rnd() as f32,
+                    count: i,
+                    k_sigma: rnd().abs() as f32,
+                    extent: 0.02,
+                }
+            })
+            .collect();
+        let points: Vec<[f32; 3]> = quadrics
+            .iter()
+            .map(|q| {
+                [
+                    (q.origin.x + 0.03 * rnd()) as f32,
+                    (q.origin.y + 0.03 * rnd()) as f32,
+                    (q.origin.z + 0.03 * rnd()) as f32,
+                ]
+            })
+            .collect();
+        let bits = |e: &Estimate| {
+            let mut b: Vec<u32> = e.n.iter().chain(&e.d1).map(|x| x.to_bits()).collect();
+            b.extend([e.k1, e.k2, e.quality, e.k_sigma].map(f32::to_bits));
+            b.push(e.count);
+            b
+        };
+        for i in (0..400).step_by(4) {
+            let idx = [i, (i + 101) % 400, (i + 202) % 400, (i + 303) % 400];
+            let four = Quadric::at4(idx.map(|j| &quadrics[j]), idx.map(|j| &points[j]));
+            for (k, &j) in idx.iter().enumerate() {
+                assert_eq!(bits(&four[k]), bits(&quadrics[j].at(&points[j])), "quadric {j}");
+            }
+        }
     }
 }
