@@ -367,7 +367,8 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
     let sensor = Sensor::of(cloud);
     // The same cloud (nothing filtered): one re-projection serves both.
     let scene_image;
-    let img = if std::ptr::eq(cloud, scene) {
+    let same = std::ptr::eq(cloud, scene);
+    let img = if same {
         &kept
     } else {
         let (img, ws, hs) = organized(scene);
@@ -379,10 +380,10 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
         &scene_image
     };
     match (&kept, img) {
-        (Image::Own(k), Image::Own(i)) => edges_of(*k, *i, w, h, &sensor, spans),
-        (Image::Own(k), Image::Reprojected(i)) => edges_of(*k, i, w, h, &sensor, spans),
-        (Image::Reprojected(k), Image::Own(i)) => edges_of(k, *i, w, h, &sensor, spans),
-        (Image::Reprojected(k), Image::Reprojected(i)) => edges_of(k, i, w, h, &sensor, spans),
+        (Image::Own(k), Image::Own(i)) => edges_of(*k, *i, same, w, h, &sensor, spans),
+        (Image::Own(k), Image::Reprojected(i)) => edges_of(*k, i, same, w, h, &sensor, spans),
+        (Image::Reprojected(k), Image::Own(i)) => edges_of(k, *i, same, w, h, &sensor, spans),
+        (Image::Reprojected(k), Image::Reprojected(i)) => edges_of(k, i, same, w, h, &sensor, spans),
     }
 }
 
@@ -390,76 +391,145 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
 fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     kept: &K,
     img: &I,
+    same: bool,
     w: usize,
     h: usize,
     sensor: &Sensor,
     spans: &[[usize; 3]],
 ) -> Vec<EdgePoint> {
     use rayon::prelude::*;
+    use wide::f32x4;
     let jump = 0.03f32;
     // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
     let sigma_1m = sensor.sigma(1.0) as f32;
-    // Rows in parallel, collected in row order (the same list as a serial scan).
-    let row = |&[v, u0, u1]: &[usize; 3]| {
-        let mut out = Vec::new();
-        if v < 2 || v + 2 >= h {
-            return out;
+    let five_sigma = 5.0 * sigma_1m;
+    // The whole test of one pixel, in the order a scan meets it.
+    let pixel = |v: usize, u: usize, out: &mut Vec<EdgePoint>| {
+        let p = *kept.at(v * w + u);
+        if !is_finite(&p) {
+            return;
         }
-        for u in u0.max(2)..u1.min(w.saturating_sub(2)) {
-            let p = *kept.at(v * w + u);
-            if !is_finite(&p) {
+        // The jump must stand out of the depth noise at this depth (5 σ).
+        let thresh = (jump * p[2]).max(five_sigma * p[2] * p[2]);
+        // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
+        let k = v * w + u;
+        let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
+        if inside(img.at(k - 2)) && inside(img.at(k + 2)) && inside(img.at(k - 2 * w)) && inside(img.at(k + 2 * w)) {
+            return;
+        }
+        for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
+            let q = *img.at((v as i64 + dv) as usize * w + (u as i64 + du) as usize);
+            // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
+            let q1 = *img.at((v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize);
+            let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
+            if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
                 continue;
             }
-            // The jump must stand out of the depth noise at this depth (5 σ).
-            let thresh = (jump * p[2]).max(5.0 * sigma_1m * p[2] * p[2]);
-            // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
-            let k = v * w + u;
-            let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
-            if inside(img.at(k - 2)) && inside(img.at(k + 2)) && inside(img.at(k - 2 * w)) && inside(img.at(k + 2 * w))
-            {
-                continue;
-            }
-            for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
-                let q = *img.at((v as i64 + dv) as usize * w + (u as i64 + du) as usize);
-                // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
-                let q1 = *img.at((v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize);
-                let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
-                if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
+            // A gap that the same surface resumes after (within HOLE_PX pixels, at this depth) is a hole in it
+            // (specular or speckle drop-outs on metal), not its boundary.
+            if !is_finite(&q) {
+                let (ui, vi) = (u as i64, v as i64);
+                let resumes = (3..=HOLE_PX).any(|k| {
+                    let (x, y) = (ui + du / 2 * k, vi + dv / 2 * k);
+                    x >= 0
+                        && y >= 0
+                        && (x as usize) < w
+                        && (y as usize) < h
+                        && is_finite(img.at(y as usize * w + x as usize))
+                        && (img.at(y as usize * w + x as usize)[2] - p[2]).abs() <= thresh
+                });
+                if resumes {
                     continue;
                 }
-                // A gap that the same surface resumes after (within HOLE_PX pixels, at this depth) is a hole in it
-                // (specular or speckle drop-outs on metal), not its boundary.
-                if !is_finite(&q) {
-                    let (ui, vi) = (u as i64, v as i64);
-                    let resumes = (3..=HOLE_PX).any(|k| {
-                        let (x, y) = (ui + du / 2 * k, vi + dv / 2 * k);
-                        x >= 0
-                            && y >= 0
-                            && (x as usize) < w
-                            && (y as usize) < h
-                            && is_finite(img.at(y as usize * w + x as usize))
-                            && (img.at(y as usize * w + x as usize)[2] - p[2]).abs() <= thresh
-                    });
-                    if resumes {
-                        continue;
+            }
+            let to_boundary_px = match (is_finite(&q1), far(&q1)) {
+                (false, _) if is_finite(&q) => 1.0,
+                (false, _) | (true, true) => 0.5,
+                (true, false) => 1.5,
+            };
+            out.push(EdgePoint {
+                p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
+                toward_far: [(du / 2) as i8, (dv / 2) as i8],
+                to_boundary_px,
+            });
+            break;
+        }
+    };
+    // Spans in bands, in parallel, collected in band order (the same list as a serial scan). A band keeps the depth
+    // rows it read (NaN where a pixel is not finite): a row serves as a pixel's own, and as the row above and below
+    // the pixels two rows away. Four pixels at a time are then tested for the common case, all four neighbours
+    // present and not farther, in SIMD lanes; any other pixel takes the whole test above.
+    spans
+        .par_chunks(16)
+        .flat_map_iter(|band| {
+            let mut out = Vec::new();
+            let mut rows: Vec<(usize, usize, usize, Vec<f32>)> = Vec::with_capacity(6);
+            let mut own: Vec<f32> = Vec::new();
+            for &[v, u0, u1] in band {
+                let (c0, c1) = (u0.max(2), u1.min(w.saturating_sub(2)));
+                if v < 2 || v + 2 >= h || c0 >= c1 {
+                    continue;
+                }
+                // Depth rows of the image over c0 − 2..c1 + 2.
+                let (a, b) = (c0 - 2, c1 + 2);
+                for r in [v - 2, v, v + 2] {
+                    if !rows.iter().any(|e| (e.0, e.1, e.2) == (r, a, b)) {
+                        let mut z = if rows.len() >= 5 {
+                            let oldest = (0..rows.len()).min_by_key(|&i| rows[i].0).unwrap_or(0);
+                            rows.swap_remove(oldest).3
+                        } else {
+                            Vec::new()
+                        };
+                        z.clear();
+                        z.extend((a..b).map(|u| depth(img.at(r * w + u))));
+                        rows.push((r, a, b, z));
                     }
                 }
-                let to_boundary_px = match (is_finite(&q1), far(&q1)) {
-                    (false, _) if is_finite(&q) => 1.0,
-                    (false, _) | (true, true) => 0.5,
-                    (true, false) => 1.5,
+                let row = |r: usize| &rows.iter().find(|e| (e.0, e.1, e.2) == (r, a, b)).expect("read above").3;
+                let (up, mid, down) = (row(v - 2), row(v), row(v + 2));
+                let centre = if same {
+                    &mid[2..]
+                } else {
+                    own.clear();
+                    own.extend((c0..c1).map(|u| depth(kept.at(v * w + u))));
+                    &own[..]
                 };
-                out.push(EdgePoint {
-                    p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
-                    toward_far: [(du / 2) as i8, (dv / 2) as i8],
-                    to_boundary_px,
-                });
-                break;
+                let mut u = c0;
+                while u + 4 <= c1 {
+                    let i = u - a;
+                    let lane = |z: &[f32], j: usize| f32x4::new([z[j], z[j + 1], z[j + 2], z[j + 3]]);
+                    let z = lane(centre, u - c0);
+                    let thresh = (f32x4::splat(jump) * z).max(f32x4::splat(five_sigma) * z * z);
+                    let inside = |q: f32x4| (q - z).simd_le(thresh);
+                    let all = inside(lane(mid, i - 2))
+                        & inside(lane(mid, i + 2))
+                        & inside(lane(up, i))
+                        & inside(lane(down, i));
+                    let mask = all.to_bitmask();
+                    if mask != 0b1111 {
+                        for j in 0..4 {
+                            if mask & (1 << j) == 0 {
+                                pixel(v, u + j, &mut out);
+                            }
+                        }
+                    }
+                    u += 4;
+                }
+                for u in u..c1 {
+                    pixel(v, u, &mut out);
+                }
             }
-        }
-        out
-    };
-    spans.par_iter().flat_map_iter(row).collect()
+            out
+        })
+        .collect()
+}
+
+/// A pixel's depth for the lanes of [`edges_of`]: NaN unless every coordinate is finite (as [`is_finite`]), so a
+/// comparison with it fails where the scalar test's `is_finite` would.
+#[inline(always)]
+fn depth(q: &[f32; 3]) -> f32 {
+    // Without a branch per coordinate (`&`, not `&&`): a select the compiler can make four or eight at a time.
+    if q[0].is_finite() & q[1].is_finite() & q[2].is_finite() { q[2] } else { f32::NAN }
 }
 
 /// The pixel spans (`[v, u0, u1]`, as [`edge_points_in_spans`] takes) whose rays can see a point within `reach` (m)
