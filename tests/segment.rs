@@ -221,7 +221,36 @@ fn the_annulus_spans_hold_every_pixel_near_the_circle_and_scan_as_the_whole_imag
     let covered = inside.iter().filter(|x| **x).count();
     assert!(covered < w * h / 3, "the spans are the annulus, not the frame: {covered} px");
     let all: Vec<[usize; 3]> = (0..h).map(|v| [v, 0, w]).collect();
-    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &all), segment::edge_points(&cloud));
+    let whole = segment::edge_points(&cloud);
+    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &all), whole);
+    // The annulus's own edge points are the whole image's that lie in its spans.
+    let key = |p: &[f32; 3]| p.map(f32::to_bits);
+    let in_spans: std::collections::HashSet<[u32; 3]> =
+        (0..w * h).filter(|&k| inside[k]).map(|k| key(&cloud.positions[k])).collect();
+    let expected: Vec<_> =
+        whole.iter().filter(|e| in_spans.contains(&key(&e.p.map(|x| x as f32).into()))).copied().collect();
+    assert!(expected.len() > 100, "{} edge points in the annulus", expected.len());
+    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &spans), expected);
+    // Every row cut into pieces of 1 to 40 pixels (several spans a row, each with its own columns, many narrower
+    // than the scan's four-pixel lanes): the whole image's points, for the cloud alone and for a prefiltered copy
+    // judged against it.
+    let mut s: u64 = 3;
+    let mut pieces = Vec::new();
+    for v in 0..h {
+        let mut u = 0;
+        while u < w {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let n = 1 + (s >> 33) as usize % 40;
+            pieces.push([v, u, (u + n).min(w)]);
+            u += n;
+        }
+    }
+    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &pieces), whole);
+    let mut near = cloud.clone();
+    near.positions.iter_mut().filter(|p| p[2] > 1.6).for_each(|p| *p = [f32::NAN; 3]);
+    let judged = segment::edge_points_seen_in(&near, &cloud, None);
+    assert!(!judged.is_empty() && judged != whole);
+    assert_eq!(segment::edge_points_in_spans(&near, &cloud, &pieces), judged);
 }
 
 #[test]

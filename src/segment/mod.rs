@@ -472,18 +472,25 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                 }
                 // Depth rows of the image over c0 − 2..c1 + 2.
                 let (a, b) = (c0 - 2, c1 + 2);
-                for r in [v - 2, v, v + 2] {
-                    if !rows.iter().any(|e| (e.0, e.1, e.2) == (r, a, b)) {
-                        let mut z = if rows.len() >= 5 {
-                            let oldest = (0..rows.len()).min_by_key(|&i| rows[i].0).unwrap_or(0);
-                            rows.swap_remove(oldest).3
-                        } else {
-                            Vec::new()
-                        };
-                        z.clear();
-                        z.extend((a..b).map(|u| depth(img.at(r * w + u))));
-                        rows.push((r, a, b, z));
+                let need = [(v - 2, a, b), (v, a, b), (v + 2, a, b)];
+                for key in need {
+                    if rows.iter().any(|e| (e.0, e.1, e.2) == key) {
+                        continue;
                     }
+                    // At most six kept: of those this span does not need, the one nearest the image's top makes way
+                    // (a row may hold several spans, each with its own columns).
+                    let mut z = if rows.len() >= 6 {
+                        let spare = (0..rows.len())
+                            .filter(|&i| !need.contains(&(rows[i].0, rows[i].1, rows[i].2)))
+                            .min_by_key(|&i| rows[i].0)
+                            .expect("six kept, three needed");
+                        rows.swap_remove(spare).3
+                    } else {
+                        Vec::new()
+                    };
+                    z.clear();
+                    z.extend((a..b).map(|u| depth(img.at(key.0 * w + u))));
+                    rows.push((key.0, a, b, z));
                 }
                 let row = |r: usize| &rows.iter().find(|e| (e.0, e.1, e.2) == (r, a, b)).expect("read above").3;
                 let (up, mid, down) = (row(v - 2), row(v), row(v + 2));
