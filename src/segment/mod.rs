@@ -403,58 +403,8 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     // The depth noise grows as z² (`DepthNoise`): σ(z) = σ(1 m)·z², without a division per pixel.
     let sigma_1m = sensor.sigma(1.0) as f32;
     let five_sigma = 5.0 * sigma_1m;
-    // The whole test of one pixel, in the order a scan meets it.
-    let pixel = |v: usize, u: usize, out: &mut Vec<EdgePoint>| {
-        let p = *kept.at(v * w + u);
-        if !is_finite(&p) {
-            return;
-        }
-        // The jump must stand out of the depth noise at this depth (5 σ).
-        let thresh = (jump * p[2]).max(five_sigma * p[2] * p[2]);
-        // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
-        let k = v * w + u;
-        let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
-        if inside(img.at(k - 2)) && inside(img.at(k + 2)) && inside(img.at(k - 2 * w)) && inside(img.at(k + 2 * w)) {
-            return;
-        }
-        for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
-            let q = *img.at((v as i64 + dv) as usize * w + (u as i64 + du) as usize);
-            // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
-            let q1 = *img.at((v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize);
-            let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
-            if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
-                continue;
-            }
-            // A gap that the same surface resumes after (within HOLE_PX pixels, at this depth) is a hole in it
-            // (specular or speckle drop-outs on metal), not its boundary.
-            if !is_finite(&q) {
-                let (ui, vi) = (u as i64, v as i64);
-                let resumes = (3..=HOLE_PX).any(|k| {
-                    let (x, y) = (ui + du / 2 * k, vi + dv / 2 * k);
-                    x >= 0
-                        && y >= 0
-                        && (x as usize) < w
-                        && (y as usize) < h
-                        && is_finite(img.at(y as usize * w + x as usize))
-                        && (img.at(y as usize * w + x as usize)[2] - p[2]).abs() <= thresh
-                });
-                if resumes {
-                    continue;
-                }
-            }
-            let to_boundary_px = match (is_finite(&q1), far(&q1)) {
-                (false, _) if is_finite(&q) => 1.0,
-                (false, _) | (true, true) => 0.5,
-                (true, false) => 1.5,
-            };
-            out.push(EdgePoint {
-                p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
-                toward_far: [(du / 2) as i8, (dv / 2) as i8],
-                to_boundary_px,
-            });
-            break;
-        }
-    };
+    let scan = EdgeScan { kept, img, w, h, jump, five_sigma };
+    let pixel = |v: usize, u: usize, out: &mut Vec<EdgePoint>| scan.pixel(v, u, out);
     // Spans in bands, in parallel, collected in band order (the same list as a serial scan). A band keeps the depth
     // rows it read (NaN where a pixel is not finite): a row serves as a pixel's own, and as the row above and below
     // the pixels two rows away. Four pixels at a time are then tested for the common case, all four neighbours
@@ -468,6 +418,13 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
             for &[v, u0, u1] in band {
                 let (c0, c1) = (u0.max(2), u1.min(w.saturating_sub(2)));
                 if v < 2 || v + 2 >= h || c0 >= c1 {
+                    continue;
+                }
+                // A span of less than half a row (the annulus's arcs, whose columns differ from row to row, so a
+                // row read for one span seldom serves the next) reads its pixels directly: copying three rows of
+                // depths for it would cost more than the lanes save.
+                if 2 * (c1 - c0) < w {
+                    (c0..c1).for_each(|u| pixel(v, u, &mut out));
                     continue;
                 }
                 // Depth rows of the image over c0 − 2..c1 + 2.
@@ -529,6 +486,75 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
             out
         })
         .collect()
+}
+
+/// What [`edges_of`]'s test of one pixel reads: the kept and scene images, their size, and the jump thresholds
+/// (a fraction of the depth, and 5 σ of the depth noise at 1 m).
+struct EdgeScan<'a, K: ?Sized, I: ?Sized> {
+    kept: &'a K,
+    img: &'a I,
+    w: usize,
+    h: usize,
+    jump: f32,
+    five_sigma: f32,
+}
+
+impl<K: Pixels + ?Sized, I: Pixels + ?Sized> EdgeScan<'_, K, I> {
+    /// The whole test of pixel (u, v), which must lie two pixels or more inside the image; an edge point found is
+    /// pushed to `out`.
+    #[inline(always)]
+    fn pixel(&self, v: usize, u: usize, out: &mut Vec<EdgePoint>) {
+        let Self { kept, img, w, h, jump, five_sigma } = *self;
+        let p = *kept.at(v * w + u);
+        if !is_finite(&p) {
+            return;
+        }
+        // The jump must stand out of the depth noise at this depth (5 σ).
+        let thresh = (jump * p[2]).max(five_sigma * p[2] * p[2]);
+        // Most pixels lie inside a smooth surface: all four neighbours two pixels away present and not farther.
+        let k = v * w + u;
+        let inside = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] <= thresh;
+        if inside(img.at(k - 2)) && inside(img.at(k + 2)) && inside(img.at(k - 2 * w)) && inside(img.at(k + 2 * w)) {
+            return;
+        }
+        for (du, dv) in [(-2i64, 0i64), (2, 0), (0, -2), (0, 2)] {
+            let q = *img.at((v as i64 + dv) as usize * w + (u as i64 + du) as usize);
+            // A missing neighbour counts as an edge only for a real gap (a drop-out is one pixel).
+            let q1 = *img.at((v as i64 + dv / 2) as usize * w + (u as i64 + du / 2) as usize);
+            let far = |q: &[f32; 3]| is_finite(q) && q[2] - p[2] > thresh;
+            if !((!is_finite(&q) && !is_finite(&q1)) || far(&q)) {
+                continue;
+            }
+            // A gap that the same surface resumes after (within HOLE_PX pixels, at this depth) is a hole in it
+            // (specular or speckle drop-outs on metal), not its boundary.
+            if !is_finite(&q) {
+                let (ui, vi) = (u as i64, v as i64);
+                let resumes = (3..=HOLE_PX).any(|k| {
+                    let (x, y) = (ui + du / 2 * k, vi + dv / 2 * k);
+                    x >= 0
+                        && y >= 0
+                        && (x as usize) < w
+                        && (y as usize) < h
+                        && is_finite(img.at(y as usize * w + x as usize))
+                        && (img.at(y as usize * w + x as usize)[2] - p[2]).abs() <= thresh
+                });
+                if resumes {
+                    continue;
+                }
+            }
+            let to_boundary_px = match (is_finite(&q1), far(&q1)) {
+                (false, _) if is_finite(&q) => 1.0,
+                (false, _) | (true, true) => 0.5,
+                (true, false) => 1.5,
+            };
+            out.push(EdgePoint {
+                p: Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64),
+                toward_far: [(du / 2) as i8, (dv / 2) as i8],
+                to_boundary_px,
+            });
+            break;
+        }
+    }
 }
 
 /// A pixel's depth for the lanes of [`edges_of`]: NaN unless every coordinate is finite (as [`is_finite`]), so a
