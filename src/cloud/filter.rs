@@ -57,8 +57,12 @@ pub fn voxel_slots(positions: &[[f32; 3]], size: f32) -> (Vec<u32>, usize) {
     // kept in one growing array of structs cost several times the hashing (fresh pages and copies at each growth).
     // A fast, fixed-seed hasher (the default SipHash dominated the cost on small clouds); the voxels' order is
     // their first point's, whatever the hasher.
+    // Room for a voxel a point up to 64k points (a thinned rim support is nearly that: growing the map three times
+    // cost a third of its time), a quarter of them beyond (a frame's points share voxels, and a map of one voxel a
+    // point would be most of the memory).
+    let room = if positions.len() <= 1 << 16 { positions.len() } else { positions.len() / 4 };
     let mut index: HashMap<(u64, u64, u64), u32, foldhash::fast::FixedState> =
-        HashMap::with_capacity_and_hasher(positions.len() / 4, foldhash::fast::FixedState::default());
+        HashMap::with_capacity_and_hasher(room, foldhash::fast::FixedState::default());
     let slots: Vec<u32> = positions
         .iter()
         .map(|p| {
