@@ -112,15 +112,26 @@ pub fn add_contact(k_o: &mut Matrix6<f64>, s: &ContactStiffness, reference: &Vec
 
 /// Tᵀ X T for a contact-frame 6×6 matrix X of contact `s` (Eq. 5's transform to world axes about `reference`).
 pub fn to_reference(x: &Matrix6<f64>, s: &ContactStiffness, reference: &Vector3<f64>) -> Matrix6<f64> {
-    let r = &s.frame;
+    about(&world_blocks(x, &s.frame), &s.position, reference)
+}
+
+/// The half of [`to_reference`] that does not depend on the reference point: X's 3×3 blocks in world axes,
+/// R A Rᵀ, R B Rᵀ, R C Rᵀ, R D Rᵀ for the contact frame R.
+fn world_blocks(x: &Matrix6<f64>, r: &Matrix3<f64>) -> [Matrix3<f64>; 4] {
     let rt = r.transpose();
     let [a, b, c, d] = blocks(x);
-    let (a, b, c, d) = (r * a * rt, r * b * rt, r * c * rt, r * d * rt);
-    let p = skew(&(s.position - reference));
+    [r * a * rt, r * b * rt, r * c * rt, r * d * rt]
+}
+
+/// The other half: world-axis blocks of a contact at `position` moved to `reference` (p = position − reference:
+/// B − A[p×], [p×]A + C, [p×](B − A[p×]) − C[p×] + D).
+fn about(w: &[Matrix3<f64>; 4], position: &Vector3<f64>, reference: &Vector3<f64>) -> Matrix6<f64> {
+    let [a, b, c, d] = w;
+    let p = skew(&(position - reference));
     let b2 = b - a * p;
     let c2 = p * a + c;
     let d2 = p * b2 - c * p + d;
-    from_blocks(&a, &b2, &c2, &d2)
+    from_blocks(a, &b2, &c2, &d2)
 }
 
 /// The gravity term of Eq. 5: force f_g = m g at the COM adds [[0, 0], [[f_g×], −[f_g×][c×]]], c = COM − reference.
@@ -461,11 +472,18 @@ fn pencil_about_com(
     gravity: &Vector3<f64>,
     stiff: &[ContactStiffness],
 ) -> (Matrix6<f64>, Matrix6<f64>) {
+    pencil_about_com_with(body, gravity, |k_com, com| stiff.iter().for_each(|s| add_contact(k_com, s, com)))
+}
+
+/// [`pencil_about_com`] with the contacts' terms added to K about the COM by `add_contacts(K, COM)`.
+fn pencil_about_com_with(
+    body: &MassProperties,
+    gravity: &Vector3<f64>,
+    add_contacts: impl Fn(&mut Matrix6<f64>, &Vector3<f64>),
+) -> (Matrix6<f64>, Matrix6<f64>) {
     let com = body.com;
     let mut k_com = gravity_stiffness(body, gravity, &com);
-    for s in stiff {
-        add_contact(&mut k_com, s, &com);
-    }
+    add_contacts(&mut k_com, &com);
     ((k_com + k_com.transpose()) * 0.5, body.spatial_matrix(&com))
 }
 
@@ -493,7 +511,9 @@ pub fn spectrum(grasp: &Grasp, opts: &ScoreOptions) -> Result<Spectrum, ScoreErr
 /// each placing the target differently in the pinch frame) computes it once.
 #[derive(Debug, Clone)]
 pub struct ContactPencil {
-    stiff: Vec<ContactStiffness>,
+    /// Each contact's K_c in world axes ([`world_blocks`]) and its position: the per-body part of Eq. 5 is then
+    /// only the move to the body's COM.
+    world: Vec<([Matrix3<f64>; 4], Vector3<f64>)>,
     /// Columns: the free directions (the three translations, then the rotations off the rigid directions' span),
     /// padded to 6 with zero columns.
     q: Matrix6<f64>,
@@ -541,7 +561,8 @@ impl ContactPencil {
                 }
             }
         }
-        Ok(Self { stiff, q, free })
+        let world = stiff.iter().map(|s| (world_blocks(&s.k_c, &s.frame), s.position)).collect();
+        Ok(Self { world, q, free })
     }
 
     /// [`spectrum`] of these contacts holding `body` (valid: [`MassProperties::validate`], which is not repeated
@@ -553,7 +574,9 @@ impl ContactPencil {
         opts: &ScoreOptions,
     ) -> Result<Spectrum, ScoreError> {
         let (q, free) = (&self.q, self.free);
-        let (k_s, m_com) = pencil_about_com(body, gravity, &self.stiff);
+        let (k_s, m_com) = pencil_about_com_with(body, gravity, |k_com, com| {
+            self.world.iter().for_each(|(w, position)| *k_com += about(w, position, com))
+        });
         let n_rigid = 6 - free;
         let kq = q.transpose() * k_s * q;
         let mut mq = q.transpose() * m_com * q;
