@@ -246,6 +246,23 @@ fn the_annulus_spans_hold_every_pixel_near_the_circle_and_scan_as_the_whole_imag
         }
     }
     assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &pieces), whole);
+    // One wide span a row (more than half of it: the SIMD lanes' path), its ends different in every row, so that the
+    // depth rows a span reads seldom serve the next: the whole image's points within the spans.
+    let wide: Vec<[usize; 3]> = (0..h)
+        .map(|v| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            [v, (s >> 33) as usize % 150, w - (s >> 40) as usize % 150]
+        })
+        .collect();
+    let in_wide: std::collections::HashSet<[u32; 3]> = wide
+        .iter()
+        .flat_map(|&[v, u0, u1]| (u0..u1).map(move |u| v * w + u))
+        .map(|k| key(&cloud.positions[k]))
+        .collect();
+    let expected: Vec<_> =
+        whole.iter().filter(|e| in_wide.contains(&key(&e.p.map(|x| x as f32).into()))).copied().collect();
+    assert!(expected.len() > 1000, "{} edge points in the wide spans", expected.len());
+    assert_eq!(segment::edge_points_in_spans(&cloud, &cloud, &wide), expected);
     let mut near = cloud.clone();
     near.positions.iter_mut().filter(|p| p[2] > 1.6).for_each(|p| *p = [f32::NAN; 3]);
     let judged = segment::edge_points_seen_in(&near, &cloud, None);

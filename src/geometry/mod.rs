@@ -153,7 +153,7 @@ impl Quadric {
 
     /// [`Quadric::at`] for four points, each with its own quadric, a SIMD lane each: the same operations in the
     /// same order as the scalar form (IEEE add, multiply, divide and square root are exact per lane), so the same
-    /// bits, at about a third of the instructions per point.
+    /// bits.
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
         use wide::f32x4;
         let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);

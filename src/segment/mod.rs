@@ -408,7 +408,7 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     // Spans in bands, in parallel, collected in band order (the same list as a serial scan). A band keeps the depth
     // rows it read (NaN where a pixel is not finite): a row serves as a pixel's own, and as the row above and below
     // the pixels two rows away. Four pixels at a time are then tested for the common case, all four neighbours
-    // present and not farther, in SIMD lanes; any other pixel takes the whole test above.
+    // present and not farther, in SIMD lanes; any other pixel takes the whole test, [`EdgeScan::pixel`].
     spans
         .par_chunks(16)
         .flat_map_iter(|band| {
@@ -561,8 +561,7 @@ impl<K: Pixels + ?Sized, I: Pixels + ?Sized> EdgeScan<'_, K, I> {
 /// comparison with it fails where the scalar test's `is_finite` would.
 #[inline(always)]
 fn depth(q: &[f32; 3]) -> f32 {
-    // Without a branch per coordinate (`&`, not `&&`): a select the compiler can make four or eight at a time.
-    if q[0].is_finite() & q[1].is_finite() & q[2].is_finite() { q[2] } else { f32::NAN }
+    if is_finite(q) { q[2] } else { f32::NAN }
 }
 
 /// The pixel spans (`[v, u0, u1]`, as [`edge_points_in_spans`] takes) whose rays can see a point within `reach` (m)
