@@ -452,6 +452,7 @@ fn solve_contour(
     let mut sol = SVector::<f64, 7>::zeros();
     let mut ata = SMatrix::<f64, 7, 7>::zeros();
     let mut rms = 0.0;
+    let mut res: Vec<f64> = Vec::with_capacity(pts.len());
     for pass in 0..3 {
         ata.fill(0.0);
         let mut atb = SVector::<f64, 7>::zeros();
@@ -477,12 +478,27 @@ fn solve_contour(
             }
         }
         sol = ata.cholesky()?.solve(&atb);
-        let res: Vec<f64> = pts.iter().enumerate().map(|(k, (_, rho, _))| rho - row(k).dot(&sol)).collect();
-        let used: Vec<f64> = res.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
-        rms = (used.iter().map(|e| e * e).sum::<f64>() / used.len().max(1) as f64).sqrt();
+        // (With the oval's terms the mask is all ones, and a row times it is the row itself.)
+        res.clear();
+        res.extend(pts.iter().enumerate().map(|(k, (_, rho, _))| {
+            rho - if own_oval { rows[k].dot(&sol) } else { row(k).dot(&sol) }
+        }));
+        let (mut sum, mut used) = (0.0, 0usize);
+        for (e, _) in res.iter().zip(&keep).filter(|(_, k)| **k) {
+            sum += e * e;
+            used += 1;
+        }
+        rms = (sum / used.max(1) as f64).sqrt();
         if pass < 2 {
+            let mut changed = false;
             for (k, e) in keep.iter_mut().zip(&res) {
-                *k = e.abs() <= (2.5 * rms).max(floor);
+                let kept = e.abs() <= (2.5 * rms).max(floor);
+                changed |= kept != *k;
+                *k = kept;
+            }
+            // The same points as this pass: the next passes would repeat it, sums, solution and all.
+            if !changed {
+                break;
             }
         }
     }
