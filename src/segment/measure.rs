@@ -480,9 +480,11 @@ fn solve_contour(
         sol = ata.cholesky()?.solve(&atb);
         // (With the oval's terms the mask is all ones, and a row times it is the row itself.)
         res.clear();
-        res.extend(pts.iter().enumerate().map(|(k, (_, rho, _))| {
-            rho - if own_oval { rows[k].dot(&sol) } else { row(k).dot(&sol) }
-        }));
+        res.extend(
+            pts.iter()
+                .enumerate()
+                .map(|(k, (_, rho, _))| rho - if own_oval { rows[k].dot(&sol) } else { row(k).dot(&sol) }),
+        );
         let (mut sum, mut used) = (0.0, 0usize);
         for (e, _) in res.iter().zip(&keep).filter(|(_, k)| **k) {
             sum += e * e;
