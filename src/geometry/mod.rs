@@ -112,48 +112,14 @@ struct Quadric {
 }
 
 impl Quadric {
-    /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`.
+    /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`: one lane of
+    /// [`Self::at4`].
     fn at(&self, q: &[f32; 3]) -> Estimate {
-        let o = &self.origin;
-        let d = Vector3::new((q[0] as f64 - o.x) as f32, (q[1] as f64 - o.y) as f32, (q[2] as f64 - o.z) as f32);
-        let (x, y) = (d.dot(&self.u), d.dot(&self.v));
-        let [a, b, c, dx0, dy0] = self.coef;
-        let (hx, hy) = (2.0 * a * x + b * y + dx0, b * x + 2.0 * c * y + dy0);
-        // First fundamental form (E, F, G), whose determinant is g², and the second ∇²h / g; the shape operator
-        // W = I⁻¹ II (similar to a symmetric matrix, so its eigenvalues are real) is then adj(I) ∇²h / g³.
-        let ig = 1.0 / (1.0 + hx * hx + hy * hy).sqrt();
-        let ig3 = ig * ig * ig;
-        let (e, f, gg) = (1.0 + hx * hx, hx * hy, 1.0 + hy * hy);
-        let (w00, w01) = ((gg * 2.0 * a - f * b) * ig3, (gg * b - f * 2.0 * c) * ig3);
-        let (w10, w11) = ((e * b - f * 2.0 * a) * ig3, (e * 2.0 * c - f * b) * ig3);
-        let (tr, det) = (w00 + w11, w00 * w11 - w01 * w10);
-        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
-        let (e_hi, e_lo) = (0.5 * tr + disc, 0.5 * tr - disc);
-        // k = −eig: the surface bending away from n (h decreasing) is convex, positive.
-        let (k1, k2) = (-e_lo, -e_hi);
-        // k1's direction in the tangent plane: a column of W − e_lo·I's adjugate (the longer; any length, as
-        // the 3-D direction is normalised below).
-        let (c1, c2) = ((w01, e_lo - w00), (e_lo - w11, w10));
-        let (n1, n2) = (c1.0 * c1.0 + c1.1 * c1.1, c2.0 * c2.0 + c2.1 * c2.1);
-        let dir = if n1.max(n2) > 1e-20 * (tr * tr + 1e-30) { if n1 >= n2 { c1 } else { c2 } } else { (1.0, 0.0) };
-        let d3 = (self.u * dir.0 + self.v * dir.1 + self.n * (hx * dir.0 + hy * dir.1)).normalize();
-        let nf = (self.n - self.u * hx - self.v * hy) * ig;
-        let k_max = k1.abs().max(k2.abs());
-        let truncation = k_max * (k_max * self.extent).powi(2) / 4.0;
-        Estimate {
-            n: nf.into(),
-            k1,
-            k2,
-            d1: d3.into(),
-            quality: self.quality,
-            count: self.count,
-            k_sigma: (self.k_sigma * self.k_sigma + truncation * truncation).sqrt(),
-        }
+        Self::at4([self; 4], [q; 4])[0]
     }
 
-    /// [`Quadric::at`] for four points, each with its own quadric, a SIMD lane each: the same operations in the
-    /// same order as the scalar form (IEEE add, multiply, divide and square root are exact per lane), so the same
-    /// bits.
+    /// Normal, principal curvatures and direction of four fitted surfaces, each at its own point, in SIMD lanes (IEEE
+    /// add, multiply, divide and square root are exact per lane: a lane's bits do not depend on the others).
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
         use wide::f32x4;
         let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);
@@ -773,10 +739,50 @@ mod tests {
         assert!(got.dot(&line).abs() < 1e-9 && (got.norm() - 1.0).abs() < 1e-12);
     }
 
+    /// The scalar form of [`Quadric::at4`], one point at a time, as the planner had it before the lanes.
+    fn scalar_at(this: &Quadric, q: &[f32; 3]) -> Estimate {
+        let o = &this.origin;
+        let d = Vector3::new((q[0] as f64 - o.x) as f32, (q[1] as f64 - o.y) as f32, (q[2] as f64 - o.z) as f32);
+        let (x, y) = (d.dot(&this.u), d.dot(&this.v));
+        let [a, b, c, dx0, dy0] = this.coef;
+        let (hx, hy) = (2.0 * a * x + b * y + dx0, b * x + 2.0 * c * y + dy0);
+        // First fundamental form (E, F, G), whose determinant is g², and the second ∇²h / g; the shape operator
+        // W = I⁻¹ II (similar to a symmetric matrix, so its eigenvalues are real) is then adj(I) ∇²h / g³.
+        let ig = 1.0 / (1.0 + hx * hx + hy * hy).sqrt();
+        let ig3 = ig * ig * ig;
+        let (e, f, gg) = (1.0 + hx * hx, hx * hy, 1.0 + hy * hy);
+        let (w00, w01) = ((gg * 2.0 * a - f * b) * ig3, (gg * b - f * 2.0 * c) * ig3);
+        let (w10, w11) = ((e * b - f * 2.0 * a) * ig3, (e * 2.0 * c - f * b) * ig3);
+        let (tr, det) = (w00 + w11, w00 * w11 - w01 * w10);
+        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+        let (e_hi, e_lo) = (0.5 * tr + disc, 0.5 * tr - disc);
+        // k = −eig: the surface bending away from n (h decreasing) is convex, positive.
+        let (k1, k2) = (-e_lo, -e_hi);
+        // k1's direction in the tangent plane: a column of W − e_lo·I's adjugate (the longer; any length, as
+        // the 3-D direction is normalised below).
+        let (c1, c2) = ((w01, e_lo - w00), (e_lo - w11, w10));
+        let (n1, n2) = (c1.0 * c1.0 + c1.1 * c1.1, c2.0 * c2.0 + c2.1 * c2.1);
+        let dir = if n1.max(n2) > 1e-20 * (tr * tr + 1e-30) { if n1 >= n2 { c1 } else { c2 } } else { (1.0, 0.0) };
+        let d3 = (this.u * dir.0 + this.v * dir.1 + this.n * (hx * dir.0 + hy * dir.1)).normalize();
+        let nf = (this.n - this.u * hx - this.v * hy) * ig;
+        let k_max = k1.abs().max(k2.abs());
+        let truncation = k_max * (k_max * this.extent).powi(2) / 4.0;
+        Estimate {
+            n: nf.into(),
+            k1,
+            k2,
+            d1: d3.into(),
+            quality: this.quality,
+            count: this.count,
+            k_sigma: (this.k_sigma * this.k_sigma + truncation * truncation).sqrt(),
+        }
+    }
+
     #[test]
     fn four_lanes_give_the_scalar_evaluations_bits() {
         // Random quadrics (umbilic and flat ones among them, where k1's direction falls back to u) at random points,
-        // four different quadrics at a time: every field of every estimate bit for bit as `at` gives it.
+        // four different quadrics at a time: every field of every estimate bit for bit as the scalar form gives it,
+        // and as one quadric alone in every lane (`at`) does.
         let mut seed = 11u64;
         let mut rnd = || {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -825,7 +831,8 @@ mod tests {
             let idx = [i, (i + 101) % 400, (i + 202) % 400, (i + 303) % 400];
             let four = Quadric::at4(idx.map(|j| &quadrics[j]), idx.map(|j| &points[j]));
             for (k, &j) in idx.iter().enumerate() {
-                assert_eq!(bits(&four[k]), bits(&quadrics[j].at(&points[j])), "quadric {j}");
+                assert_eq!(bits(&four[k]), bits(&scalar_at(&quadrics[j], &points[j])), "quadric {j}");
+                assert_eq!(bits(&four[k]), bits(&quadrics[j].at(&points[j])), "quadric {j} alone");
             }
         }
     }

@@ -404,7 +404,6 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     let sigma_1m = sensor.sigma(1.0) as f32;
     let five_sigma = 5.0 * sigma_1m;
     let scan = EdgeScan { kept, img, w, h, jump, five_sigma };
-    let pixel = |v: usize, u: usize, out: &mut Vec<EdgePoint>| scan.pixel(v, u, out);
     // Spans in bands, in parallel, collected in band order (the same list as a serial scan). A band keeps the depth
     // rows it read (NaN where a pixel is not finite): a row serves as a pixel's own, and as the row above and below
     // the pixels two rows away. Four pixels at a time are then tested for the common case, all four neighbours
@@ -424,7 +423,7 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                 // row read for one span seldom serves the next) reads its pixels directly: copying three rows of
                 // depths for it would cost more than the lanes save.
                 if 2 * (c1 - c0) < w {
-                    (c0..c1).for_each(|u| pixel(v, u, &mut out));
+                    (c0..c1).for_each(|u| scan.pixel(v, u, &mut out));
                     continue;
                 }
                 // Depth rows of the image over c0 − 2..c1 + 2.
@@ -473,14 +472,14 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                     if mask != 0b1111 {
                         for j in 0..4 {
                             if mask & (1 << j) == 0 {
-                                pixel(v, u + j, &mut out);
+                                scan.pixel(v, u + j, &mut out);
                             }
                         }
                     }
                     u += 4;
                 }
                 for u in u..c1 {
-                    pixel(v, u, &mut out);
+                    scan.pixel(v, u, &mut out);
                 }
             }
             out
