@@ -299,7 +299,7 @@ fn curvature_sigma_predicts_the_scatter_of_the_estimates() {
     let cloud = render(&s, 0.001, 5);
     let support: Vec<[f32; 3]> = cloud.positions.iter().filter(|p| p[0].is_finite()).copied().collect();
     let queries: Vec<[f32; 3]> = support.iter().step_by(support.len() / 200).copied().collect();
-    let geo = geometry::estimate_at(&support, None, &queries, 0.015, [0.0; 3], 20);
+    let geo = geometry::estimate_at(&support, geometry::Search::Build, &queries, 0.015, [0.0; 3], 20);
     let (mut err2, mut sig, mut n) = (0.0, 0.0, 0);
     for (k, p) in queries.iter().enumerate() {
         if geo.k1[k].is_finite() && (p[0] as f64).hypot(p[1] as f64) < 0.05 {
@@ -312,6 +312,29 @@ fn curvature_sigma_predicts_the_scatter_of_the_estimates() {
     let (spread, predicted) = ((err2 / n as f64).sqrt(), sig / n as f64);
     eprintln!("curvature spread {spread:.2} 1/m, predicted σ {predicted:.2} 1/m over {n} patches");
     assert!(spread < 2.0 * predicted && predicted < 2.0 * spread, "spread {spread:.2} vs predicted {predicted:.2} 1/m");
+}
+
+#[test]
+fn a_scan_finds_the_points_a_tree_finds() {
+    // The same sphere, 200 queries (cloud points and points off the surface, some with no support near): the scan
+    // takes the same neighbours as a built or a given tree (the counts), and the same estimates up to the order of
+    // the sums (f64 power sums of f32 points, the results in f32).
+    let cloud = render(&Sphere { z: 0.6, r: 0.1 }, 0.001, 5);
+    let support: Vec<[f32; 3]> = cloud.positions.iter().filter(|p| p[0].is_finite()).copied().collect();
+    let mut queries: Vec<[f32; 3]> = support.iter().step_by(support.len() / 100).copied().collect();
+    queries.extend(queries.clone().iter().map(|p| [p[0] * 1.3, p[1] * 1.3, p[2] - 0.004]));
+    let tree = kiddo::ImmutableKdTree::new_from_slice(&support);
+    let scan = geometry::estimate_at(&support, geometry::Search::Scan, &queries, 0.015, [0.0; 3], 20);
+    for search in [geometry::Search::Build, geometry::Search::Tree(&tree)] {
+        let t = geometry::estimate_at(&support, search, &queries, 0.015, [0.0; 3], 20);
+        assert_eq!(t.neighbours, scan.neighbours);
+        assert!(scan.neighbours.contains(&0) && scan.neighbours.iter().filter(|&&c| c >= 20).count() > 100);
+        for k in 0..queries.len() {
+            for (a, b) in [(t.k1[k], scan.k1[k]), (t.k2[k], scan.k2[k]), (t.normals[k][2], scan.normals[k][2])] {
+                assert!(a.is_nan() && b.is_nan() || (a - b).abs() <= 1e-4 * a.abs().max(1.0), "{k}: {a} vs {b}");
+            }
+        }
+    }
 }
 
 /// Two frontal planes, z = 0.5 m left of the image centre and 0.56 m right of it.

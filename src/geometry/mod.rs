@@ -411,13 +411,26 @@ fn estimate_knn(cloud: &PointCloud, k: usize, min_n: usize) -> LocalGeometry {
     collect(est)
 }
 
+/// How [`estimate_at`] finds the support points within its radius of each query.
+#[derive(Debug, Clone, Copy)]
+pub enum Search<'a> {
+    /// A k-d tree over the support that the caller already has (built by `ImmutableKdTree::new_from_slice(support)`,
+    /// so its items index the support).
+    Tree(&'a ImmutableKdTree<f32, 3>),
+    /// A k-d tree built for the call: for many queries.
+    Build,
+    /// Every support point tested against each query: for a few queries, where building a tree costs more than the
+    /// tests (~600 instructions a point against ~10 a point and query).
+    Scan,
+}
+
 /// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
 /// from the `support` points within `radius` of each, the normal oriented toward `view`. NaN where fewer than
-/// `min_neighbours` support points are near. `tree`: a k-d tree over `support` that the caller already has (built
-/// by `ImmutableKdTree::new_from_slice(support)`, so its items index `support`); `None` builds one.
+/// `min_neighbours` support points are near. `search`: how the points within `radius` are found (the same points
+/// by any of them).
 pub fn estimate_at(
     support: &[[f32; 3]],
-    tree: Option<&ImmutableKdTree<f32, 3>>,
+    search: Search,
     queries: &[[f32; 3]],
     radius: f32,
     view: [f32; 3],
@@ -427,27 +440,39 @@ pub fn estimate_at(
         return collect(vec![NONE; queries.len()]);
     }
     let built;
-    let tree = match tree {
-        Some(t) => t,
-        None => {
+    let tree = match search {
+        Search::Tree(t) => Some(t),
+        Search::Build => {
             built = ImmutableKdTree::new_from_slice(support);
-            &built
+            Some(&built)
         }
+        Search::Scan => None,
     };
+    let r2 = radius * radius;
     let mut buf = Vec::new();
     let est = queries
         .iter()
         .map(|q| {
             buf.clear();
-            buf.extend(
-                tree.within_unsorted::<SquaredEuclidean>(q, radius * radius).iter().map(|n| support[n.item as usize]),
-            );
+            match tree {
+                Some(t) => {
+                    buf.extend(t.within_unsorted::<SquaredEuclidean>(q, r2).iter().map(|n| support[n.item as usize]))
+                }
+                None => buf.extend(support.iter().filter(|p| dist2_kd(p, q) <= r2)),
+            }
             fit_quadric(q, &buf, &view, min_neighbours)
                 .map(|f| f.at(q))
                 .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
         })
         .collect();
     collect(est)
+}
+
+/// The squared distance as kiddo's `SquaredEuclidean` sums it (x, y, then z, from zero), so a scan and a k-d tree
+/// search agree on the points at the bound.
+pub fn dist2_kd(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    0.0 + d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
 
 /// The organized fast path: the image in square cells [`ORGANIZED_SEED_SPACING`] × r wide at the median depth,

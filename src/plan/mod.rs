@@ -1419,9 +1419,11 @@ fn measured_hoop_radius(contacts: &[ContactPoint], wall: f64) -> Option<f64> {
     (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
 }
 
-/// What the cloud sees of the wall near the rim: the support points and a kd-tree over them.
+/// What the cloud sees of the wall near the rim: the support points, and for a full search a kd-tree over them.
 struct Seen {
     support: Vec<[f32; 3]>,
+    /// `None` about held grasps: their few dozen queries scan the ~10k support points in fewer instructions than
+    /// the tree's build (~600 a point) takes.
     tree: Option<kiddo::ImmutableKdTree<f32, 3>>,
     eye: Vector3<f64>,
     sensor: crate::cloud::sensor::Sensor,
@@ -1435,7 +1437,7 @@ impl Seen {
     /// [`Self::sees`] and [`Self::measure`] read there.
     fn new(cloud: &PointCloud, rim: &Rim, target: &Target, focus: Option<&[[f64; 3]]>) -> Self {
         let support = rim_support(cloud, rim, target, focus);
-        let tree = (!support.is_empty()).then(|| kiddo::ImmutableKdTree::new_from_slice(&support));
+        let tree = (focus.is_none() && !support.is_empty()).then(|| kiddo::ImmutableKdTree::new_from_slice(&support));
         let sensor = crate::cloud::sensor::Sensor::of(cloud);
         Self { support, tree, eye: Vector3::from(cloud.viewpoint.map(f64::from)), sensor }
     }
@@ -1443,12 +1445,14 @@ impl Seen {
     /// A contact's face is seen: two support points within the noise band of it (the search stops at two), and the
     /// face turned toward the camera (the other face is only a wall's thickness behind).
     fn sees(&self, c: &ContactPoint) -> bool {
-        let Some(tree) = &self.tree else { return false };
         let p = Vector3::from(c.position);
-        let band = 0.004 + 3.0 * self.sensor.sigma(p.z);
+        let band2 = ((0.004 + 3.0 * self.sensor.sigma(p.z)) as f32).powi(2);
         let q = [p.x as f32, p.y as f32, p.z as f32];
         Vector3::from(c.normal).dot(&(self.eye - p)) > 0.0
-            && tree.nearest_n_within::<kiddo::SquaredEuclidean>(&q, (band as f32).powi(2), TWO, false).len() >= 2
+            && match &self.tree {
+                Some(tree) => tree.nearest_n_within::<kiddo::SquaredEuclidean>(&q, band2, TWO, false).len() >= 2,
+                None => self.support.iter().filter(|s| crate::geometry::dist2_kd(s, &q) <= band2).nth(1).is_some(),
+            }
     }
 
     /// Measures the curvature at the seen contacts of the reported grasps, in one batch.
@@ -1460,10 +1464,13 @@ impl Seen {
             .filter(|c| c.observed)
             .map(|c| c.position.map(|x| x as f32))
             .collect();
-        let Some(tree) = self.tree.as_ref().filter(|_| !queries.is_empty()) else { return };
+        if queries.is_empty() || self.support.is_empty() {
+            return;
+        }
         let radius = patch_radius.clamp(0.015, 0.06) as f32;
         // The support's tree from the ranking serves the fits too.
-        let geo = crate::geometry::estimate_at(&self.support, Some(tree), &queries, radius, view, 20);
+        let search = self.tree.as_ref().map_or(crate::geometry::Search::Scan, crate::geometry::Search::Tree);
+        let geo = crate::geometry::estimate_at(&self.support, search, &queries, radius, view, 20);
         for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
             if geo.k1[k].is_finite() {
                 c.measured_curvatures = Some([geo.k1[k] as f64, geo.k2[k] as f64]);
@@ -1517,6 +1524,31 @@ mod tests {
             assert!(pairs >= 9, "{gripper}: {pairs} pairs");
         }
     }
+    #[test]
+    fn the_support_about_held_grasps_sees_and_measures_what_the_whole_rims_does() {
+        // The lab sample's reported grasps: the support about their contacts alone (scanned, no k-d tree) and the
+        // whole rim's (with its tree) agree on which contacts are seen and on the curvature measured there.
+        let cloud = crate::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+        let cfg = PlanConfig::new(crate::models::target("star24c").unwrap(), Gripper::load("robotiq-2f85").unwrap());
+        let plan = plan(&cloud, &cfg).unwrap();
+        let contacts: Vec<ContactPoint> = plan.grasps.iter().flat_map(|g| g.contacts.iter().cloned()).collect();
+        let focus: Vec<[f64; 3]> = contacts.iter().map(|c| c.position).collect();
+        let whole = Seen::new(&cloud, &plan.rim, &cfg.target, None);
+        let held = Seen::new(&cloud, &plan.rim, &cfg.target, Some(&focus));
+        assert!(whole.tree.is_some() && held.tree.is_none() && held.support.len() < whole.support.len());
+        let seen: Vec<bool> = contacts.iter().map(|c| whole.sees(c)).collect();
+        assert_eq!(seen, contacts.iter().map(|c| held.sees(c)).collect::<Vec<_>>());
+        assert!(seen.iter().any(|s| *s) && seen.iter().any(|s| !s), "{seen:?}");
+        let (mut a, mut b) = (plan.grasps.clone(), plan.grasps.clone());
+        whole.measure(&mut a, 0.3 * cfg.target.nozzle.exit_radius);
+        held.measure(&mut b, 0.3 * cfg.target.nozzle.exit_radius);
+        let measured = |g: &[GraspReport]| -> Vec<_> {
+            g.iter().flat_map(|g| g.contacts.iter().map(|c| c.measured_curvatures)).collect()
+        };
+        assert_eq!(measured(&a), measured(&b));
+        assert!(measured(&a).iter().any(Option::is_some));
+    }
+
     use crate::grasp::candidates::ContactSource;
     use crate::segment::Source;
 
