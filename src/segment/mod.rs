@@ -203,6 +203,9 @@ impl NoRim {
 
 /// Fewest RANSAC hypotheses.
 pub const RANSAC_MIN: usize = 400;
+/// Fewest RANSAC hypotheses of a tracked search ([`RimSearch::along`]): its edges are those of the annulus about the
+/// last frame's rim, most of them on the rim (the adaptive stop asks for ~50 where half the points are inliers).
+pub const RANSAC_MIN_TRACKED: usize = 100;
 /// Most RANSAC hypotheses.
 pub const RANSAC_MAX: usize = 3000;
 
@@ -682,8 +685,13 @@ pub struct CircleFit {
 }
 
 /// Seeded adaptive RANSAC over the edge points: the best few distinct circles in the prior's radius window,
-/// each refined by PCA of its plane and a Kåsa fit, best first.
+/// each refined by PCA of its plane and a Kåsa fit, best first. At least [`RANSAC_MIN`] hypotheses.
 pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<CircleFit> {
+    find_circles_from(edges, prior, seed, RANSAC_MIN)
+}
+
+/// [`find_circles`] with at least `min_hypotheses` (at most [`RANSAC_MAX`]).
+fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypotheses: usize) -> Vec<CircleFit> {
     use rayon::prelude::*;
     let pts: Vec<Vector3<f64>> = edges.iter().map(|e| e.p).collect();
     let r_lo = prior.inner_radius * (1.0 - prior.radius_tolerance);
@@ -730,7 +738,7 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
         (!out).then_some((centre, n, r))
     };
     // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
-    // RANSAC_MIN and at most RANSAC_MAX hypotheses. They are drawn in batches, the same draws in the same order as
+    // `min_hypotheses` and at most RANSAC_MAX hypotheses. They are drawn in batches, the same draws in the same order as
     // one at a time, their probe counts in parallel, and then taken in order; a stop within a batch leaves its end
     // unused (nothing after the search draws again), so the result is the one-at-a-time search's.
     const BATCH: usize = 32;
@@ -762,7 +770,7 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
             if best[0].0 == count {
                 let w = (count as f64 / probe.len() as f64).min(0.999);
                 let n_req = ((1.0 - 0.999f64).ln() / (1.0 - w.powi(3)).ln()).ceil();
-                needed = (n_req as usize).clamp(RANSAC_MIN, RANSAC_MAX);
+                needed = (n_req as usize).clamp(min_hypotheses.min(RANSAC_MAX), RANSAC_MAX);
             }
         }
     }
@@ -938,7 +946,8 @@ fn rim_for(
         tol_pct: prior.radius_tolerance * 100.0,
         candidates: edges.len(),
     };
-    let circles = find_circles(edges, prior, seed);
+    let least = if tracked.is_some() { RANSAC_MIN_TRACKED } else { RANSAC_MIN };
+    let circles = find_circles_from(edges, prior, seed, least);
     if circles.is_empty() {
         return Err(no_edge());
     }
@@ -966,6 +975,30 @@ fn rim_for(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_search_about_the_last_rim_draws_fewer_hypotheses_and_finds_the_same_rim() {
+        // The lab sample and a real bowl: the search about the full search's rim stops before RANSAC_MIN hypotheses
+        // (at RANSAC_MIN_TRACKED on these), where the full one drew RANSAC_MIN or more (3000 on the bowl's clutter), and its rim is the same within a
+        // tenth of a millimetre.
+        for (file, target) in [
+            ("data/star24c-lab-depth.png", "models/targets/star24c.toml"),
+            ("../shared/real/mosd/learn34.pcd", "tests/targets/bowl.toml"),
+        ] {
+            let cloud = crate::cloud::io::read(std::path::Path::new(file), None).unwrap();
+            let t = crate::models::target(target).unwrap();
+            let prior = RimPrior::of(&t.nozzle);
+            let full = find_rim(&cloud, &prior, 1).unwrap();
+            let (c, a) = (Vector3::from(full.center), Vector3::from(full.axis));
+            let valid = cloud.valid_count();
+            let along = RimSearch::along(&cloud, &cloud, (&c, &a, full.radius), 0.15 * full.radius + 0.025, valid);
+            let tracked = along.unwrap().find(&prior, 1).unwrap();
+            assert!(full.evidence.hypotheses >= RANSAC_MIN, "{file}");
+            assert!(tracked.evidence.hypotheses < RANSAC_MIN, "{file}: {}", tracked.evidence.hypotheses);
+            assert!((Vector3::from(tracked.center) - c).norm() < 1e-4, "{file}: {:?} {:?}", tracked.center, c);
+            assert!((tracked.radius - full.radius).abs() < 1e-4, "{file}: {} {}", tracked.radius, full.radius);
+        }
+    }
 
     #[test]
     fn the_angle_bin_is_that_of_atan2_away_from_the_bounds() {
