@@ -774,7 +774,8 @@ fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypot
             }
         }
     }
-    best.into_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
+    // Each circle refined on its own, side by side, in order.
+    best.into_par_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
 }
 
 /// Refines a circle: plane by PCA of the inliers, then the circle in that plane by algebraic least squares; 5 times.
