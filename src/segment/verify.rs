@@ -213,14 +213,15 @@ impl<'a> View<'a> {
     /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
     /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
     /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
-    /// conversion. `f` classifies each such point as (inside, flagged) or neither; the counts
-    /// [inside, inside and flagged, outside, outside and flagged], pieces of the image rows in parallel.
+    /// conversion. `f` classifies four such points at a time (the last four of a piece padded with copies of its
+    /// first, whose answers are dropped) as (inside, flagged) or neither; the counts [inside, inside and flagged,
+    /// outside, outside and flagged], pieces of the image rows in parallel.
     fn rays_through_disk(
         &self,
         centre: &Vector3<f64>,
         axis: &Vector3<f64>,
         radius: f64,
-        f: impl Fn(Vector3<f64>) -> Option<(bool, bool)> + Sync,
+        f: impl Fn(&[Vector3<f64>; 4]) -> [Option<(bool, bool)>; 4] + Sync,
     ) -> [usize; 4] {
         let (u, v) = tangent_basis(axis);
         let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
@@ -247,8 +248,10 @@ impl<'a> View<'a> {
             if z.is_nan() || z <= 0.0 {
                 return !all && is_finite(p);
             }
-            let (x, y) = ((p[0] - e.x) / z, (p[1] - e.y) / z);
-            x >= bb[0] && x <= bb[2] && y >= bb[1] && y <= bb[3]
+            // x/z and y/z within the box, times z (> 0): a prefilter only, the box holding the disk with a margin
+            // of 5e-5 of its radius (far beyond the rounding either way), so `f` sees every ray it would count.
+            let (x, y) = (p[0] - e.x, p[1] - e.y);
+            x >= bb[0] * z && x <= bb[2] * z && y >= bb[1] * z && y <= bb[3] * z
         };
         let count = |mut n: [usize; 4], (inside, flagged): (bool, bool)| {
             let k = if inside { 0 } else { 2 };
@@ -258,7 +261,23 @@ impl<'a> View<'a> {
         };
         crate::cloud::row_pieces(&rows)
             .par_iter()
-            .map(|piece| piece.iter().filter(through).filter_map(|p| f(to_f64(p))).fold([0; 4], count))
+            .map(|piece| {
+                let (mut n, mut four, mut k) = ([0; 4], [Vector3::zeros(); 4], 0);
+                for p in piece.iter().filter(through) {
+                    four[k] = to_f64(p);
+                    k += 1;
+                    if k == 4 {
+                        n = f(&four).into_iter().flatten().fold(n, count);
+                        k = 0;
+                    }
+                }
+                if k > 0 {
+                    let first = four[0];
+                    four[k..].fill(first);
+                    n = f(&four).into_iter().take(k).flatten().fold(n, count);
+                }
+                n
+            })
             .reduce(|| [0; 4], |a, b| std::array::from_fn(|i| a[i] + b[i]))
     }
 }
@@ -470,29 +489,48 @@ pub fn verify_in(
     // Only rays through the disk out to the exterior band can count. Each counted ray: (inside, and blocked or
     // stopped); the radii compared squared.
     let (in2, lo2, hi2) = ((0.7 * r_in).powi(2), ext_lo * ext_lo, ext_hi * ext_hi);
-    let rays = view.rays_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |p| {
-        let dir = p - eye;
-        let den = dir.dot(&n);
-        if den.abs() < 1e-9 {
-            return None;
-        }
-        let s = ce / den;
-        if s <= 0.0 {
-            return None;
-        }
-        let q = eye + dir * s - c;
-        let rho_q2 = (q - n * q.dot(&n)).norm_squared();
-        let dp = p - c;
-        let d = -dp.dot(&n);
-        let rho_p2 = (dp + n * d).norm_squared();
-        if rho_q2 < in2 {
-            let free_r = wall_at(d.max(0.0)) - margin;
-            Some((true, d < d_free && free_r > 0.0 && rho_p2 < free_r * free_r))
-        } else if rho_q2 > lo2 && rho_q2 < hi2 {
-            Some((false, d.abs() <= plane_band && rho_p2 > lo2 && rho_p2 < hi2))
-        } else {
-            None
-        }
+    let ec = eye - c;
+    // Four rays at a time in SIMD lanes (the scalar form's operations in its order: the same bits), then each
+    // lane's tests.
+    let rays = view.rays_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |ps| {
+        use wide::f64x4;
+        let lane = |k: usize| f64x4::new([ps[0][k], ps[1][k], ps[2][k], ps[3][k]]);
+        let s = f64x4::splat;
+        let (x, y, z) = (lane(0), lane(1), lane(2));
+        let (nx, ny, nz) = (s(n.x), s(n.y), s(n.z));
+        // The ray p − eye meets the exit plane at eye + dir·s, s = ce/den > 0, at q = (eye − c) + dir·s from the
+        // centre; its distance from the axis is compared squared and times den², w = q·den, without the division.
+        let (dx, dy, dz) = (x - s(eye.x), y - s(eye.y), z - s(eye.z));
+        let den = dx * nx + dy * ny + dz * nz;
+        let (cev, denv) = (s(ce), den);
+        let (wx, wy, wz) = (s(ec.x) * denv + dx * cev, s(ec.y) * denv + dy * cev, s(ec.z) * denv + dz * cev);
+        let wn = wx * nx + wy * ny + wz * nz;
+        let (qx, qy, qz) = (wx - nx * wn, wy - ny * wn, wz - nz * wn);
+        let rho_q2 = (qx * qx + qy * qy + qz * qz).to_array();
+        // The point itself: its depth below the exit plane and its distance from the axis, squared.
+        let (px, py, pz) = (x - s(c.x), y - s(c.y), z - s(c.z));
+        let d = -(px * nx + py * ny + pz * nz);
+        let (rx, ry, rz) = (px + nx * d, py + ny * d, pz + nz * d);
+        let rho_p2 = (rx * rx + ry * ry + rz * rz).to_array();
+        let (den, d) = (den.to_array(), d.to_array());
+        std::array::from_fn(|k| {
+            let (den, d, rho_q2, rho_p2) = (den[k], d[k], rho_q2[k], rho_p2[k]);
+            if den.abs() < 1e-9 || ce * den <= 0.0 {
+                return None;
+            }
+            let den2 = den * den;
+            let inside = rho_q2 < in2 * den2;
+            let outside = rho_q2 > lo2 * den2 && rho_q2 < hi2 * den2;
+            if !(inside || outside) {
+                return None;
+            }
+            Some(if inside {
+                let free_r = wall_at(d.max(0.0)) - margin;
+                (true, d < d_free && free_r > 0.0 && rho_p2 < free_r * free_r)
+            } else {
+                (false, d.abs() <= plane_band && rho_p2 > lo2 && rho_p2 < hi2)
+            })
+        })
     });
     let [rays_in, blocked, rays_out, stopped] = rays;
     let mut free = TestOutcome::new(T::FreeSpace, blocked as f64 / rays_in.max(1) as f64, 0.2, 0.2, true);
