@@ -778,7 +778,9 @@ fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypot
     best.into_par_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
 }
 
-/// Refines a circle: plane by PCA of the inliers, then the circle in that plane by algebraic least squares; 5 times.
+/// Refines a circle: plane by PCA of the inliers, then the circle in that plane by algebraic least squares; 5 times,
+/// or until a pass takes the inliers of the one before (the same sums give the same circle, and every later pass
+/// would repeat it).
 fn refine(
     pts: &[Vector3<f64>],
     mut centre: Vector3<f64>,
@@ -786,11 +788,16 @@ fn refine(
     mut r: f64,
     it: usize,
 ) -> Option<CircleFit> {
-    let mut inliers: Vec<usize> = Vec::new();
-    for _ in 0..5 {
-        inliers = (0..pts.len()).filter(|&i| circle_distance(&pts[i], &centre, &n, r) < band(&pts[i])).collect();
+    let (mut inliers, mut before): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
+    for pass in 0..5 {
+        std::mem::swap(&mut inliers, &mut before);
+        inliers.clear();
+        inliers.extend((0..pts.len()).filter(|&i| circle_distance(&pts[i], &centre, &n, r) < band(&pts[i])));
         if inliers.len() < 10 {
             return None;
+        }
+        if pass > 0 && inliers == before {
+            break;
         }
         let m = inliers.iter().map(|&i| pts[i]).sum::<Vector3<f64>>() / inliers.len() as f64;
         let cov = inliers.iter().fold(Matrix3::zeros(), |acc, &i| acc + (pts[i] - m) * (pts[i] - m).transpose());
