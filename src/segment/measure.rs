@@ -234,6 +234,17 @@ impl LipFit {
     pub fn oval_at(&self, theta: f64) -> f64 {
         oval_at(self.oval, theta)
     }
+    /// [`Self::oval_at`] the azimuth of (x, y) = (ρ cos θ, ρ sin θ), without the angle: cos 2θ = (x² − y²)/ρ² and
+    /// sin 2θ = 2xy/ρ² (θ = 0 at the origin, as atan2 gives), scaled to the larger of |x| and |y| first so that no
+    /// square underflows.
+    pub fn oval_at_xy(&self, x: f64, y: f64) -> f64 {
+        let m = x.abs().max(y.abs());
+        if m == 0.0 || !m.is_finite() {
+            return self.oval_at(y.atan2(x));
+        }
+        let (x, y) = (x / m, y / m);
+        (self.oval[0] * (x * x - y * y) + self.oval[1] * 2.0 * x * y) / (x * x + y * y)
+    }
 }
 
 /// The lip's two edges as concentric circles with a common oval (m): one circle through both edges, as the RANSAC
@@ -359,7 +370,7 @@ pub fn fit_contour(
             }
         }
         // Less the lip's oval at this azimuth: the contour is fitted as a circle's.
-        let oval = lip.map_or(0.0, |f| f.oval_at(radial.dot(&bv).atan2(radial.dot(&bu))));
+        let oval = lip.map_or(0.0, |f| f.oval_at_xy(radial.dot(&bu), radial.dot(&bv)));
         Some((depth, rho - oval, radial))
     });
     let region_points = pts.len();
@@ -580,5 +591,28 @@ pub fn wall(
         edge_points: [outer.len(), inner.len()],
         contour,
         contour_source,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_oval_from_coordinates_is_the_oval_at_their_angle() {
+        // 100k points over every quadrant and scale, the axes and the origin: within 1e-12 of the oval's size.
+        let fit =
+            LipFit { centre: Vector3::zeros(), radii: [0.1, 0.09], radii_sigma: [0.0; 2], oval: [0.0007, -0.0004] };
+        let mut state = 7u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut pts: Vec<(f64, f64)> = (0..100_000).map(|_| (next() * 10f64.powf(3.0 * next()), next())).collect();
+        pts.extend([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 0.0), (1e-300, 1e-300), (-3e-310, 2e-310)]);
+        for (x, y) in pts {
+            let (a, b) = (fit.oval_at(y.atan2(x)), fit.oval_at_xy(x, y));
+            assert!((a - b).abs() <= 1e-12 * 0.0008, "({x}, {y}): {a} vs {b}");
+        }
     }
 }
