@@ -7,6 +7,7 @@
 //! pixel footprints along the rim plane's radial direction before the radii are taken as medians.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{EdgePoint, Sensor};
@@ -382,7 +383,7 @@ pub fn fit_contour(
     // centre off the axis (the circle through both edges of a thick wall) by the offset.
     // (The radial vectors are about the centre: their bins are those of points about the origin.)
     // Each point's azimuth bin (about the origin: the bins of `arc_bins` about the centre), once.
-    let point_bins: Vec<usize> = pts.iter().map(|p| super::azimuth_bin(&p.2, &bu, &bv)).collect();
+    let point_bins: Vec<usize> = pts.par_iter().map(|p| super::azimuth_bin(&p.2, &bu, &bv)).collect();
     let mut all_bins = [false; 36];
     for &b in &point_bins {
         all_bins[b] = true;
@@ -393,9 +394,10 @@ pub fn fit_contour(
     let plausible = |f: &ContourSolve| {
         f.sol[3].hypot(f.sol[4]) <= 0.03 * edge_radius && f.sol[5].hypot(f.sol[6]) <= 0.03 * edge_radius
     };
-    // Each point's row (1, −d, d², cos 2θ, sin 2θ, cos θ, sin θ), once for both fits.
+    // Each point's row (1, −d, d², cos 2θ, sin 2θ, cos θ, sin θ), once for both fits; the bins and rows of the
+    // points side by side, in order.
     let rows: Vec<SVector<f64, 7>> = pts
-        .iter()
+        .par_iter()
         .map(|(d, _, r)| {
             // cos θ and sin θ of the azimuth θ = atan2(r·v, r·u), without the angle.
             let (x, y) = (r.dot(&bu), r.dot(&bv));
