@@ -1468,7 +1468,7 @@ impl Seen {
             return;
         }
         let radius = patch_radius.clamp(0.015, 0.06) as f32;
-        // The support's tree from the ranking serves the fits too.
+        // The support's tree from the ranking serves the fits too (about held grasps, a scan of the support).
         let search = self.tree.as_ref().map_or(crate::geometry::Search::Scan, crate::geometry::Search::Tree);
         let geo = crate::geometry::estimate_at(&self.support, search, &queries, radius, view, 20);
         for (k, c) in grasps.iter_mut().flat_map(|g| g.contacts.iter_mut()).filter(|c| c.observed).enumerate() {
@@ -1524,6 +1524,7 @@ mod tests {
             assert!(pairs >= 9, "{gripper}: {pairs} pairs");
         }
     }
+
     #[test]
     fn the_support_about_held_grasps_sees_and_measures_what_the_whole_rims_does() {
         // The lab sample's reported grasps: the support about their contacts alone (scanned, no k-d tree) and the

@@ -738,9 +738,9 @@ fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypot
         (!out).then_some((centre, n, r))
     };
     // Adaptive stop (p = 0.999 of having drawn one all-inlier triple at the best inlier ratio so far), at least
-    // `min_hypotheses` and at most RANSAC_MAX hypotheses. They are drawn in batches, the same draws in the same order as
-    // one at a time, their probe counts in parallel, and then taken in order; a stop within a batch leaves its end
-    // unused (nothing after the search draws again), so the result is the one-at-a-time search's.
+    // `min_hypotheses` and at most RANSAC_MAX hypotheses. They are drawn in batches, the same draws in the same
+    // order as one at a time, their probe counts in parallel, and then taken in order; a stop within a batch leaves
+    // its end unused (nothing after the search draws again), so the result is the one-at-a-time search's.
     const BATCH: usize = 32;
     let mut needed = RANSAC_MAX;
     let mut it = 0;
@@ -987,8 +987,8 @@ mod tests {
     #[test]
     fn a_search_about_the_last_rim_draws_fewer_hypotheses_and_finds_the_same_rim() {
         // The lab sample and a real bowl: the search about the full search's rim stops before RANSAC_MIN hypotheses
-        // (at RANSAC_MIN_TRACKED on these), where the full one drew RANSAC_MIN or more (3000 on the bowl's clutter), and its rim is the same within a
-        // tenth of a millimetre.
+        // (at RANSAC_MIN_TRACKED on these), where the full one drew RANSAC_MIN or more (3000 on the bowl's
+        // clutter), and its rim is the same within a tenth of a millimetre.
         for (file, target) in [
             ("data/star24c-lab-depth.png", "models/targets/star24c.toml"),
             ("../shared/real/mosd/learn34.pcd", "tests/targets/bowl.toml"),

@@ -490,8 +490,8 @@ pub fn verify_in(
     // stopped); the radii compared squared.
     let (in2, lo2, hi2) = ((0.7 * r_in).powi(2), ext_lo * ext_lo, ext_hi * ext_hi);
     let ec = eye - c;
-    // Four rays at a time in SIMD lanes (the scalar form's operations in its order: the same bits), then each
-    // lane's tests.
+    // Four rays at a time in f64 SIMD lanes (IEEE per lane, nothing fused: the bits of the same expressions written
+    // for one ray), then each lane's tests.
     let rays = view.rays_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |ps| {
         use wide::f64x4;
         let lane = |k: usize| f64x4::new([ps[0][k], ps[1][k], ps[2][k], ps[3][k]]);
@@ -502,8 +502,8 @@ pub fn verify_in(
         // centre; its distance from the axis is compared squared and times den², w = q·den, without the division.
         let (dx, dy, dz) = (x - s(eye.x), y - s(eye.y), z - s(eye.z));
         let den = dx * nx + dy * ny + dz * nz;
-        let (cev, denv) = (s(ce), den);
-        let (wx, wy, wz) = (s(ec.x) * denv + dx * cev, s(ec.y) * denv + dy * cev, s(ec.z) * denv + dz * cev);
+        let cev = s(ce);
+        let (wx, wy, wz) = (s(ec.x) * den + dx * cev, s(ec.y) * den + dy * cev, s(ec.z) * den + dz * cev);
         let wn = wx * nx + wy * ny + wz * nz;
         let (qx, qy, qz) = (wx - nx * wn, wy - ny * wn, wz - nz * wn);
         let rho_q2 = (qx * qx + qy * qy + qz * qz).to_array();
