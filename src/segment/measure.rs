@@ -235,17 +235,6 @@ impl LipFit {
     pub fn oval_at(&self, theta: f64) -> f64 {
         oval_at(self.oval, theta)
     }
-    /// [`Self::oval_at`] the azimuth of (x, y) = (ρ cos θ, ρ sin θ), without the angle: cos 2θ = (x² − y²)/ρ² and
-    /// sin 2θ = 2xy/ρ² (θ = 0 at the origin, as atan2 gives), scaled to the larger of |x| and |y| first so that no
-    /// square underflows.
-    pub fn oval_at_xy(&self, x: f64, y: f64) -> f64 {
-        let m = x.abs().max(y.abs());
-        if m == 0.0 || !m.is_finite() {
-            return self.oval_at(y.atan2(x));
-        }
-        let (x, y) = (x / m, y / m);
-        (self.oval[0] * (x * x - y * y) + self.oval[1] * 2.0 * x * y) / (x * x + y * y)
-    }
 }
 
 /// The lip's two edges as concentric circles with a common oval (m): one circle through both edges, as the RANSAC
@@ -348,7 +337,7 @@ pub fn fit_contour(
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
     let eye = view.eye();
     let reach = (edge_radius + super::band(centre) + 0.05).hypot(d1);
-    let pts = view.points_near(centre, reach, |p| {
+    let mut pts = view.points_near(centre, reach, |p| {
         let q = p - centre;
         let depth = -q.dot(axis);
         if !(d0..=d1).contains(&depth) {
@@ -370,9 +359,7 @@ pub fn fit_contour(
                 return None;
             }
         }
-        // Less the lip's oval at this azimuth: the contour is fitted as a circle's.
-        let oval = lip.map_or(0.0, |f| f.oval_at_xy(radial.dot(&bu), radial.dot(&bv)));
-        Some((depth, rho - oval, radial))
+        Some((depth, rho, radial))
     });
     let region_points = pts.len();
     if pts.len() < 30 {
@@ -399,14 +386,17 @@ pub fn fit_contour(
     let rows: Vec<SVector<f64, 7>> = pts
         .par_iter()
         .map(|(d, _, r)| {
-            // cos θ and sin θ of the azimuth θ = atan2(r·v, r·u), without the angle.
-            let (x, y) = (r.dot(&bu), r.dot(&bv));
-            let h = (x * x + y * y).sqrt();
-            let (c1, s1) = if h > 0.0 { (x / h, y / h) } else { (1.0, 0.0) };
-            let (s2, c2) = (2.0 * s1 * c1, c1 * c1 - s1 * s1);
+            let [c1, s1, c2, s2] = azimuth_terms(r.dot(&bu), r.dot(&bv));
             SVector::<f64, 7>::from([1.0, -d, d * d, c2, s2, c1, s1])
         })
         .collect();
+    // Less the lip's oval at each point's azimuth (its row's cos 2θ and sin 2θ): the contour is fitted as a
+    // circle's.
+    if let Some(f) = lip {
+        for (p, row) in pts.iter_mut().zip(&rows) {
+            p.1 -= f.oval[0] * row[3] + f.oval[1] * row[4];
+        }
+    }
     let own = (lip.is_none() && covers_half).then(|| solve_contour(&pts, &rows, true, floor)).flatten();
     let (own_oval, ContourSolve { sol, ata, keep, rms }) = match own.filter(plausible) {
         Some(f) => (true, f),
@@ -440,6 +430,14 @@ pub fn fit_contour(
         rms,
         coverage_deg: super::covered_deg(&bins),
     })
+}
+
+/// cos θ, sin θ, cos 2θ and sin 2θ of the azimuth θ = atan2(y, x), without the angle (θ = 0 at the origin, as
+/// atan2 gives). For coordinates of points (m), not subnormal ones: x² + y² would underflow.
+fn azimuth_terms(x: f64, y: f64) -> [f64; 4] {
+    let h = (x * x + y * y).sqrt();
+    let (c1, s1) = if h > 0.0 { (x / h, y / h) } else { (1.0, 0.0) };
+    [c1, s1, c1 * c1 - s1 * s1, 2.0 * s1 * c1]
 }
 
 /// A contour fit's solution (ρ₀, tan α, c, oval cos 2θ, sin 2θ, centre cos θ, sin θ), its normal matrix, the points
@@ -601,8 +599,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_oval_from_coordinates_is_the_oval_at_their_angle() {
-        // 100k points over every quadrant and scale, the axes and the origin: within 1e-12 of the oval's size.
+    fn the_oval_from_the_azimuth_terms_is_the_oval_at_the_angle() {
+        // 100k points over every quadrant, 1 µm to 1 km from the origin, the axes and the origin: the oval from
+        // cos 2θ and sin 2θ without the angle is within 1e-12 of the oval's size of the one at atan2's angle.
         let fit =
             LipFit { centre: Vector3::zeros(), radii: [0.1, 0.09], radii_sigma: [0.0; 2], oval: [0.0007, -0.0004] };
         let mut state = 7u64;
@@ -610,11 +609,16 @@ mod tests {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
-        let mut pts: Vec<(f64, f64)> = (0..100_000).map(|_| (next() * 10f64.powf(3.0 * next()), next())).collect();
-        pts.extend([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 0.0), (1e-300, 1e-300), (-3e-310, 2e-310)]);
+        let mut pts: Vec<(f64, f64)> = (0..100_000)
+            .map(|_| (next() * 10f64.powf(4.5 * next() - 1.5), next() * 10f64.powf(4.5 * next() - 1.5)))
+            .collect();
+        pts.extend([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 0.0)]);
         for (x, y) in pts {
-            let (a, b) = (fit.oval_at(y.atan2(x)), fit.oval_at_xy(x, y));
-            assert!((a - b).abs() <= 1e-12 * 0.0008, "({x}, {y}): {a} vs {b}");
+            let [c1, s1, c2, s2] = azimuth_terms(x, y);
+            let a = y.atan2(x);
+            assert!((c1 - a.cos()).abs() < 1e-12 && (s1 - a.sin()).abs() < 1e-12, "({x}, {y})");
+            let (want, got) = (fit.oval_at(a), fit.oval[0] * c2 + fit.oval[1] * s2);
+            assert!((want - got).abs() <= 1e-12 * 0.0008, "({x}, {y}): {want} vs {got}");
         }
     }
 }
