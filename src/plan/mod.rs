@@ -603,8 +603,22 @@ pub fn plan(cloud: &PointCloud, cfg: &PlanConfig) -> Result<Plan, PlanError> {
 /// searched for in the image region about its circle ([`segment::RimSearch::along`]) and, when it verifies there,
 /// used without a search of the whole frame (`rim_search: tracked`). When it does not, the whole frame is searched
 /// as [`plan`] does (`reacquired`). Everything after the rim is the same.
+///
+/// The plan runs on a thread of rayon's pool (the caller's, when it is one; else the global pool's, the caller
+/// waiting): its parallel steps then split work among the pool's threads without waking the calling thread at
+/// each one (a tracked frame has dozens). `timing_ms.total` includes the hand-over.
 pub fn plan_from(cloud: &PointCloud, cfg: &PlanConfig, hint: Option<&RimHint>) -> Result<Plan, PlanError> {
     let t_all = Instant::now();
+    rayon::scope(|_| plan_in_pool(cloud, cfg, hint, t_all))
+}
+
+/// [`plan_from`] on a thread of the pool, its total time counted from `t_all`.
+fn plan_in_pool(
+    cloud: &PointCloud,
+    cfg: &PlanConfig,
+    hint: Option<&RimHint>,
+    t_all: Instant,
+) -> Result<Plan, PlanError> {
     let mut timing = Timing::default();
     let t = Instant::now();
     let prefiltered = cfg.prefilter.applied(cloud);
