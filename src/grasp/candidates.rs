@@ -178,6 +178,20 @@ pub fn generate(
     params: &CandidateParams,
     observed_bin: impl Fn(f64) -> bool,
 ) -> Vec<Candidate> {
+    generate_where(rim, target, gripper, params, observed_bin, |_, _, _| true)
+}
+
+/// The candidates of [`generate`] for which `wanted(azimuth, insertion_depth, psi)` (rad, m, rad) holds, each the
+/// same as there and in the same order, without building the others (a tracked frame's held grasps need a few
+/// dozen of a frame's ~1,500).
+pub fn generate_where(
+    rim: &Rim,
+    target: &Target,
+    gripper: &Gripper,
+    params: &CandidateParams,
+    observed_bin: impl Fn(f64) -> bool,
+    wanted: impl Fn(f64, f64, f64) -> bool,
+) -> Vec<Candidate> {
     let frame = rim_frame(rim);
     let t = target.nozzle.wall_thickness;
     // The opening must clear the wall plus twice its measured uncertainty.
@@ -195,6 +209,9 @@ pub fn generate(
             continue;
         }
         for &d in &depths {
+            if !psis.iter().any(|&psi| wanted(azimuth, d, psi)) {
+                continue;
+            }
             // The model wall, moved radially so that its exit edge lies on the fitted rim: on a short arc the fitted
             // centre and radius err together along the arc's bisector, but the fitted circle stays on the points.
             // Where the lip departs from the circle (an oval or dented exit), the wall is followed there.
@@ -225,7 +242,7 @@ pub fn generate(
                     source,
                 },
             ];
-            for &psi in &psis {
+            for &psi in psis.iter().filter(|&&psi| wanted(azimuth, d, psi)) {
                 out.push(Candidate {
                     azimuth,
                     insertion_depth: d,

@@ -643,26 +643,28 @@ fn plan_in_pool(
     // Contacts go on the wall as measured: radius, thickness and contour where the frame resolves them.
     let target = measured_target(&model, &rim, &mut run.warnings);
 
-    let t = Instant::now();
-    let cands = run.candidates(&target)?;
-    run.timing.candidates = ms(t);
     // Tracking a rim that verified about the last frame's, the last frame's grasps are checked again on it; should
-    // fewer than half of them pass, every candidate is searched as without a hint.
+    // fewer than half of them pass, every candidate is searched as without a hint. Only the candidates that they
+    // can take are built for them ([`Run::held_candidates`]), the rest when the search needs them.
     let held = hint.and_then(|h| h.held.as_ref()).filter(|_| rim_search == RimSearchKind::Tracked);
-    let picked = held.map(|h| held_candidates(&cands, h, &rim, cfg.candidates.azimuth_step)).filter(|c| !c.is_empty());
-    let (grasps, grasp_search) = match (picked, held) {
-        (Some(mine), Some(h)) => {
+    let picked = held.map(|h| (h, run.held_candidates(&target, h))).filter(|(_, mine)| !mine.is_empty());
+    let (grasps, grasp_search) = match picked {
+        Some((h, mine)) => {
             let before = (run.counts.clone(), run.warnings.clone());
             // Half of them or more must pass: with fewer, the alternatives are searched for again.
             match run.grasps(cloud, &target, &mine, Some(h.lambda_scale)) {
                 Ok(g) if 2 * g.len() >= h.grasps.len() => (g, GraspSearchKind::Held),
                 _ => {
                     (run.counts, run.warnings) = before;
-                    (run.grasps(cloud, &target, &cands, None)?, GraspSearchKind::Full)
+                    let all = run.candidates(&target)?;
+                    (run.grasps(cloud, &target, &all, None)?, GraspSearchKind::Full)
                 }
             }
         }
-        _ => (run.grasps(cloud, &target, &cands, None)?, GraspSearchKind::Full),
+        None => {
+            let all = run.candidates(&target)?;
+            (run.grasps(cloud, &target, &all, None)?, GraspSearchKind::Full)
+        }
     };
     run.counts.grasps = grasps.len();
     run.timing.total = ms(t_all);
@@ -684,29 +686,66 @@ fn plan_in_pool(
 /// The candidates among `cands` that take `rim` where the held grasps did: for each, the candidate of the same ψ
 /// and insertion depth at its azimuth, where its TCP's azimuth about this rim lies within one and a half azimuth
 /// steps (`step`, rad) of that, else the one nearest the TCP's within that (else the grasp is not held); in the
-/// held order, each once.
+/// held order, each once. The same as among any superset of `cands` that adds no candidate [`HeldAim::may_take`].
 fn held_candidates(cands: &[Candidate], held: &HeldGrasps, rim: &Rim, step: f64) -> Vec<Candidate> {
-    use std::f64::consts::{PI, TAU};
-    let to_rim = rim_frame(rim).inverse();
-    let same = |a: f64, b: f64| (a - b).abs() < 1e-9;
-    let apart = |a: f64, b: f64| ((a - b + PI).rem_euclid(TAU) - PI).abs();
     let key = |c: &Candidate| (c.azimuth, c.psi, c.insertion_depth);
     let mut out: Vec<Candidate> = Vec::new();
-    for h in &held.grasps {
-        let q = to_rim * Point3::from(h.tcp);
-        let seen_at = q.y.atan2(q.x);
-        let azimuth = if apart(h.azimuth, seen_at) <= 1.5 * step { h.azimuth } else { seen_at };
+    for aim in HeldAim::all(held, rim, step) {
         let nearest = cands
             .iter()
-            .filter(|c| same(c.psi, h.psi) && same(c.insertion_depth, h.insertion_depth))
-            .min_by(|a, b| apart(a.azimuth, azimuth).total_cmp(&apart(b.azimuth, azimuth)));
-        if let Some(c) = nearest.filter(|c| apart(c.azimuth, seen_at) <= 1.5 * step)
+            .filter(|c| aim.same_pinch(c.psi, c.insertion_depth))
+            .min_by(|a, b| apart(a.azimuth, aim.azimuth).total_cmp(&apart(b.azimuth, aim.azimuth)));
+        if let Some(c) = nearest.filter(|c| apart(c.azimuth, aim.seen_at) <= 1.5 * step)
             && !out.iter().any(|o| key(o) == key(c))
         {
             out.push(c.clone());
         }
     }
     out
+}
+
+/// The angle (rad, 0 to π) between two azimuths.
+fn apart(a: f64, b: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    ((a - b + PI).rem_euclid(TAU) - PI).abs()
+}
+
+/// Where [`held_candidates`] looks for one held grasp's candidate.
+struct HeldAim {
+    psi: f64,
+    insertion_depth: f64,
+    /// The azimuth (rad) whose nearest candidate is taken.
+    azimuth: f64,
+    /// The held TCP's azimuth about this rim (rad): the candidate taken lies within 1.5 steps of it.
+    seen_at: f64,
+    step: f64,
+}
+
+impl HeldAim {
+    fn all(held: &HeldGrasps, rim: &Rim, step: f64) -> Vec<Self> {
+        let to_rim = rim_frame(rim).inverse();
+        held.grasps
+            .iter()
+            .map(|h| {
+                let q = to_rim * Point3::from(h.tcp);
+                let seen_at = q.y.atan2(q.x);
+                let azimuth = if apart(h.azimuth, seen_at) <= 1.5 * step { h.azimuth } else { seen_at };
+                Self { psi: h.psi, insertion_depth: h.insertion_depth, azimuth, seen_at, step }
+            })
+            .collect()
+    }
+
+    fn same_pinch(&self, psi: f64, insertion_depth: f64) -> bool {
+        (psi - self.psi).abs() < 1e-9 && (insertion_depth - self.insertion_depth).abs() < 1e-9
+    }
+
+    /// Whether a candidate at (`azimuth`, `insertion_depth`, `psi`) can decide this aim's choice: one that could be
+    /// taken lies within 1.5 steps of `seen_at`, so within w = |azimuth − seen_at| + 1.5 steps of `azimuth`, and the
+    /// nearest to `azimuth` (taken or not) is no farther; beyond w (with a margin for rounding) none can.
+    fn may_take(&self, azimuth: f64, insertion_depth: f64, psi: f64) -> bool {
+        self.same_pinch(psi, insertion_depth)
+            && apart(azimuth, self.azimuth) <= apart(self.azimuth, self.seen_at) + 1.5 * self.step + 1e-6
+    }
 }
 
 /// A candidate that survived stability (and reachability, once checked), with what the stages found.
@@ -930,8 +969,10 @@ impl Run<'_> {
 
     /// Candidates on the observed arc (and the rest with `include_inferred`).
     fn candidates(&mut self, target: &Target) -> Result<Vec<Candidate>, PlanError> {
+        let t = Instant::now();
         let (g, rim) = (&self.cfg.gripper, self.rim);
         let cands = candidates::generate(rim, target, g, &self.cfg.candidates, |a| rim.observed_at(a));
+        self.timing.candidates += ms(t);
         self.counts.candidates = cands.len();
         if cands.is_empty() {
             return Err(self.no_grasp(NoGraspReason::NoCandidates {
@@ -942,6 +983,25 @@ impl Run<'_> {
             }));
         }
         Ok(cands)
+    }
+
+    /// The candidates that the held grasps can take ([`held_candidates`] among [`HeldAim::may_take`]'s: the same
+    /// choice as among all of [`Self::candidates`]).
+    fn held_candidates(&mut self, target: &Target, held: &HeldGrasps) -> Vec<Candidate> {
+        let t = Instant::now();
+        let (rim, step) = (self.rim, self.cfg.candidates.azimuth_step);
+        let aims = HeldAim::all(held, rim, step);
+        let some = candidates::generate_where(
+            rim,
+            target,
+            &self.cfg.gripper,
+            &self.cfg.candidates,
+            |a| rim.observed_at(a),
+            |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
+        );
+        let mine = held_candidates(&some, held, rim, step);
+        self.timing.candidates += ms(t);
+        mine
     }
 
     /// Stability of every candidate (the closed form for spherical tips, ~1 µs each; the full model for flat
@@ -1537,6 +1597,96 @@ mod tests {
             }
             assert!(pairs >= 9, "{gripper}: {pairs} pairs");
         }
+    }
+
+    #[test]
+    fn the_held_grasps_take_the_same_candidates_from_those_built_for_them_as_from_all() {
+        // The lab sample's grasps held on its rim (with gaps in its arc), their TCPs turned about the axis by 0 to 3 azimuth steps and their
+        // azimuths moved by up to half a step (so that either the kept azimuth or the TCP's decides): the candidates
+        // that `HeldAim::may_take` lets through give the choice that every candidate gives.
+        let cloud = crate::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
+        let cfg = PlanConfig::new(crate::models::target("star24c").unwrap(), Gripper::load("robotiq-2f85").unwrap());
+        let plan = plan(&cloud, &cfg).unwrap();
+        // Its arc with gaps of one and of three 10° bins, so that the nearest candidate can lie a bin away.
+        let mut rim = plan.rim.clone();
+        for b in [4, 12, 13, 14, 20, 27] {
+            rim.arc_bins[b] = false;
+        }
+        let (rim, target, step) = (&rim, &cfg.target, cfg.candidates.azimuth_step);
+        let all = candidates::generate(rim, target, &cfg.gripper, &cfg.candidates, |a| rim.observed_at(a));
+        let held = HeldGrasps::of(&plan).unwrap();
+        let (centre, axis) = (Point3::from(rim.center), nalgebra::Unit::new_normalize(Vector3::from(rim.axis)));
+        let mut taken = 0;
+        for turn in [0.0, 0.4, 0.75, 1.2, 1.5, 1.8, 2.4, 3.1] {
+            for shift in [0.0, 0.3, -0.5] {
+                let r = nalgebra::Rotation3::from_axis_angle(&axis, turn * step);
+                let moved = HeldGrasps {
+                    grasps: held
+                        .grasps
+                        .iter()
+                        .map(|h| HeldGrasp {
+                            tcp: (centre + r * (Point3::from(h.tcp) - centre)).coords.into(),
+                            azimuth: h.azimuth + shift * step,
+                            ..*h
+                        })
+                        .collect(),
+                    ..held.clone()
+                };
+                let aims = HeldAim::all(&moved, rim, step);
+                let some = candidates::generate_where(
+                    rim,
+                    target,
+                    &cfg.gripper,
+                    &cfg.candidates,
+                    |a| rim.observed_at(a),
+                    |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
+                );
+                assert!(some.len() * 10 < all.len(), "{} of {}", some.len(), all.len());
+                let (from_all, from_some) =
+                    (held_candidates(&all, &moved, rim, step), held_candidates(&some, &moved, rim, step));
+                let key = |c: &Candidate| (c.azimuth, c.psi, c.insertion_depth, c.tcp);
+                assert_eq!(
+                    from_all.iter().map(key).collect::<Vec<_>>(),
+                    from_some.iter().map(key).collect::<Vec<_>>(),
+                    "turned {turn} steps, shifted {shift}"
+                );
+                taken += from_all.len();
+            }
+        }
+        // Most turns keep grasps (within 1.5 steps), the largest lose them.
+        assert!(taken > 2 * held.grasps.len(), "{taken}");
+        // One grasp turned all the way round in fractions of a step, past the ends of the observed arc, where the
+        // candidate nearest its azimuth can lie more than half a step away.
+        let h0 = held.grasps[0];
+        let (mut kept, mut lost) = (0, 0);
+        for k in 0..(8.0 * std::f64::consts::TAU / step) as usize {
+            let turn = k as f64 * step / 8.0;
+            let r = nalgebra::Rotation3::from_axis_angle(&axis, turn);
+            for shift in [0.0, 0.7, -1.4] {
+                let one = HeldGrasps {
+                    grasps: vec![HeldGrasp {
+                        tcp: (centre + r * (Point3::from(h0.tcp) - centre)).coords.into(),
+                        azimuth: h0.azimuth + turn + shift * step,
+                        ..h0
+                    }],
+                    ..held.clone()
+                };
+                let aims = HeldAim::all(&one, rim, step);
+                let some = candidates::generate_where(
+                    rim,
+                    target,
+                    &cfg.gripper,
+                    &cfg.candidates,
+                    |a| rim.observed_at(a),
+                    |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
+                );
+                let (a, b) = (held_candidates(&all, &one, rim, step), held_candidates(&some, &one, rim, step));
+                assert_eq!(a.len(), b.len(), "turned {turn} rad, shifted {shift}");
+                assert!(a.iter().zip(&b).all(|(a, b)| a.azimuth == b.azimuth && a.tcp == b.tcp));
+                if a.is_empty() { lost += 1 } else { kept += 1 }
+            }
+        }
+        assert!(kept > 0 && lost > 0, "{kept} kept, {lost} lost");
     }
 
     #[test]
