@@ -128,6 +128,18 @@ pub fn rim_frame(rim: &Rim) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(Vector3::from(rim.center)), UnitQuaternion::from_rotation_matrix(&r))
 }
 
+/// The camera depths (m) that a point of the box |x|, |y| ≤ `half_width`, z within `z` (m, the target frame at
+/// `rim`, [`rim_frame`]) can have, a micrometre outward (for a scan's f32 depth window): a rigid motion's z is
+/// extreme over a box at its corners.
+pub fn box_depth_window(rim: &Rim, half_width: f64, z: [f64; 2]) -> [f32; 2] {
+    let (frame, h) = (rim_frame(rim), half_width);
+    let corners = [-h, h].into_iter().flat_map(|x| [-h, h].into_iter().flat_map(move |y| z.map(|z| [x, y, z])));
+    let (lo, hi) = corners
+        .map(|[x, y, z]| (frame * Point3::new(x, y, z)).z)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), z| (lo.min(z), hi.max(z)));
+    [(lo - 1e-6) as f32, (hi + 1e-6) as f32]
+}
+
 /// Insertion depths (m) the pad allows: from the pad fully on the wall (half its length plus 3 mm) to the palm
 /// keeping `palm_clearance` above the rim; `count` evenly spaced.
 pub fn insertion_depths(gripper: &Gripper, params: &CandidateParams) -> Vec<f64> {
@@ -265,6 +277,32 @@ mod tests {
 
     fn rim() -> Rim {
         Rim::known([0.0, 0.0, 0.6], [0.0, -0.5f64.sin(), -0.5f64.cos()], 0.1885, 0.002)
+    }
+
+    #[test]
+    fn a_box_s_camera_depths_lie_within_its_corners_window() {
+        // Points throughout the box (corners, faces, inside) on a tilted rim: every camera depth inside the window,
+        // and the window no wider than the corners' depths and its margin.
+        let rim = rim();
+        let (h, z) = (0.25, [-0.12, 0.03]);
+        let [lo, hi] = box_depth_window(&rim, h, z);
+        let frame = rim_frame(&rim);
+        let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..=10 {
+            for j in 0..=10 {
+                for k in 0..=10 {
+                    let q = Point3::new(
+                        h * (i as f64 / 5.0 - 1.0),
+                        h * (j as f64 / 5.0 - 1.0),
+                        z[0] + (z[1] - z[0]) * k as f64 / 10.0,
+                    );
+                    let d = (frame * q).z;
+                    assert!(d as f32 >= lo && d as f32 <= hi, "{d} outside {lo}..{hi}");
+                    (min, max) = (min.min(d), max.max(d));
+                }
+            }
+        }
+        assert!((min - lo as f64).abs() < 1e-5 && (max - hi as f64).abs() < 1e-5, "{min} {max} vs {lo} {hi}");
     }
 
     #[test]

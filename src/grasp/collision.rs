@@ -14,7 +14,7 @@ use parry3d::math::{Pose, Vector as PVec};
 use parry3d::shape::{Cuboid, TriMesh};
 use serde::Serialize;
 
-use super::candidates::{Candidate, rim_frame};
+use super::candidates::{Candidate, box_depth_window, rim_frame};
 use crate::cloud::sensor::Sensor;
 use crate::cloud::{PointCloud, filter, is_finite};
 use crate::gripper::Gripper;
@@ -407,7 +407,13 @@ impl Obstacles {
             None => cloud.rows_in_view(bound_radius.and_then(|r| crate::cloud::sphere_view_box(rim.center, r))),
         };
         // The depths that any of that can have, tested first: most pixels in view see the background beyond them.
+        // Those of the sphere and, with candidates, of the box that holds the reach cylinder (target frame: its
+        // camera depth is extreme at a corner; on the lab sample half the sphere's pixels lie outside it).
         let (mut z_min, mut z_max) = (sc[2] - sr2.sqrt(), sc[2] + sr2.sqrt());
+        if !candidates.is_empty() {
+            let [lo, hi] = box_depth_window(rim, rho2.sqrt(), [z_lo, z_hi]);
+            (z_min, z_max) = (z_min.max(lo), z_max.min(hi));
+        }
         if let Some(b) = &bounds {
             z_min = z_min.max(b.iter().map(|(lo, _)| lo[2]).fold(f32::INFINITY, f32::min));
             z_max = z_max.min(b.iter().map(|(_, hi)| hi[2]).fold(f32::NEG_INFINITY, f32::max));
