@@ -573,24 +573,12 @@ impl ContactPencil {
         gravity: &Vector3<f64>,
         opts: &ScoreOptions,
     ) -> Result<Spectrum, ScoreError> {
-        let (q, free) = (&self.q, self.free);
+        let free = self.free;
         let (k_s, m_com) = pencil_about_com_with(body, gravity, |k_com, com| {
             self.world.iter().for_each(|(w, position)| *k_com += about(w, position, com))
         });
         let n_rigid = 6 - free;
-        let kq = q.transpose() * k_s * q;
-        let mut mq = q.transpose() * m_com * q;
-        for i in free..6 {
-            mq[(i, i)] = 1.0;
-        }
-        let l_inv = mq
-            .cholesky()
-            .ok_or_else(|| ScoreError::Mass("mass matrix is not positive definite".into()))?
-            .l()
-            .try_inverse()
-            .ok_or_else(|| ScoreError::Mass("mass matrix is singular".into()))?;
-        let a = l_inv * kq * l_inv.transpose();
-        let mut a = (a + a.transpose()) * 0.5;
+        let mut a = self.reduced(&k_s, &m_com)?;
         let bound = (0..free).map(|i| (0..free).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0f64, f64::max);
         for i in free..6 {
             a[(i, i)] = 2.0 * bound + 1.0;
@@ -600,6 +588,42 @@ impl ContactPencil {
         eigenvalues.extend(std::iter::repeat_n(f64::INFINITY, n_rigid));
         let class = classify(&eigenvalues, opts.marginal_tolerance)?;
         Ok(Spectrum { lambda_min: eigenvalues[0], eigenvalues, class })
+    }
+}
+
+impl ContactPencil {
+    /// L⁻¹ qᵀKq L⁻ᵀ, symmetrised, with L Lᵀ = qᵀMq (its padding rows unit): the pencil on the free directions as
+    /// an ordinary symmetric eigenproblem. q = diag(I₃, Q) (the translations, then the free rotations) and M about
+    /// the COM = diag(m I₃, J), so L = diag(√m I₃, L_J) and each 3×3 block is reduced on its own: the products,
+    /// factors and inverse of the 6×6 form without their zero blocks, in the same order, so the same values
+    /// (`the_pencil_reduced_by_blocks_is_the_full_reduction` holds them to the bit).
+    fn reduced(&self, k_s: &Matrix6<f64>, m_com: &Matrix6<f64>) -> Result<Matrix6<f64>, ScoreError> {
+        let not_pd = || ScoreError::Mass("mass matrix is not positive definite".into());
+        let singular = || ScoreError::Mass("mass matrix is singular".into());
+        let block = |m: &Matrix6<f64>, r: usize, c: usize| -> Matrix3<f64> { m.fixed_view::<3, 3>(r, c).into_owned() };
+        let q = block(&self.q, 3, 3);
+        let qt = q.transpose();
+        let (ktt, ktr, krt, krr) = (block(k_s, 0, 0), block(k_s, 0, 3), block(k_s, 3, 0), block(k_s, 3, 3));
+        // (qᵀ K) q, as the 6×6 product associates.
+        let (kq_tr, kq_rt, kq_rr) = (ktr * q, qt * krt, qt * krr * q);
+        let mut mq_rr = qt * block(m_com, 3, 3) * q;
+        for i in self.free..6 {
+            mq_rr[(i - 3, i - 3)] = 1.0;
+        }
+        let m = m_com[(0, 0)];
+        if m.is_nan() || m <= 0.0 {
+            return Err(not_pd());
+        }
+        let l_rr = mq_rr.cholesky().ok_or_else(not_pd)?.l();
+        // The LU inverse that the 6×6 form takes (a 3×3's `try_inverse` is a closed form, other bits).
+        let li = nalgebra::LU::new(l_rr).try_inverse().ok_or_else(singular)?;
+        let s = 1.0 / m.sqrt();
+        // (L⁻¹ kq) L⁻ᵀ by blocks: L⁻¹ = diag(s I₃, li).
+        let (x_tt, x_tr, x_rt, x_rr) = (ktt * s, kq_tr * s, li * kq_rt, li * kq_rr);
+        let lit = li.transpose();
+        let (a_tt, a_tr, a_rt, a_rr) = (x_tt * s, x_tr * lit, x_rt * s, x_rr * lit);
+        let a = from_blocks(&a_tt, &a_tr, &a_rt, &a_rr);
+        Ok((a + a.transpose()) * 0.5)
     }
 }
 
@@ -717,5 +741,58 @@ impl Metric {
     pub fn is_stable(k: &Matrix6<f64>) -> bool {
         let ks = (k + k.transpose()) * 0.5;
         eig::is_positive_definite6(&ks.data.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_pencil_reduced_by_blocks_is_the_full_reduction() {
+        // Random stiffness, free rotations (0 to 3 of them, as a rotation block's columns) and bodies about their
+        // COM: `ContactPencil::reduced` gives the 6×6 form's matrix, every entry equal.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        for case in 0..3000 {
+            let free = 3 + case % 4;
+            let axis =
+                Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let r = nalgebra::Rotation3::new(axis * 3.0);
+            let mut q = Matrix6::<f64>::zeros();
+            for i in 0..3 {
+                q[(i, i)] = 1.0;
+            }
+            for c in 3..free {
+                for k in 0..3 {
+                    q[(3 + k, c)] = r[(k, c - 3)];
+                }
+            }
+            let scale = 10f64.powf(rng.random_range(-2.0..6.0));
+            let k_s = Matrix6::from_fn(|_, _| rng.random_range(-1.0..1.0) * scale);
+            let k_s = (k_s + k_s.transpose()) * 0.5;
+            let g = nalgebra::Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let body = MassProperties {
+                mass: 10f64.powf(rng.random_range(-1.0..3.0)),
+                com: Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                ),
+                inertia: g * g.transpose() + Matrix3::identity() * 0.01,
+            };
+            let m_com = body.spatial_matrix(&body.com);
+            let pencil = ContactPencil { world: Vec::new(), q, free };
+            let blocks = pencil.reduced(&k_s, &m_com).unwrap();
+            let kq = q.transpose() * k_s * q;
+            let mut mq = q.transpose() * m_com * q;
+            for i in free..6 {
+                mq[(i, i)] = 1.0;
+            }
+            let l_inv = mq.cholesky().unwrap().l().try_inverse().unwrap();
+            let a = l_inv * kq * l_inv.transpose();
+            let full = (a + a.transpose()) * 0.5;
+            assert_eq!(blocks, full, "case {case}, {free} free");
+        }
     }
 }
