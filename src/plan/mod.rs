@@ -704,6 +704,22 @@ fn held_candidates(cands: &[Candidate], held: &HeldGrasps, rim: &Rim, step: f64)
     out
 }
 
+/// The candidates that `held` takes on `rim`: [`held_candidates`] among those that [`HeldAim::may_take`] lets
+/// [`candidates::generate_where`] build, the choice it makes among all of them.
+fn build_held(cfg: &PlanConfig, rim: &Rim, target: &Target, held: &HeldGrasps) -> Vec<Candidate> {
+    let step = cfg.candidates.azimuth_step;
+    let aims = HeldAim::all(held, rim, step);
+    let some = candidates::generate_where(
+        rim,
+        target,
+        &cfg.gripper,
+        &cfg.candidates,
+        |a| rim.observed_at(a),
+        |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
+    );
+    held_candidates(&some, held, rim, step)
+}
+
 /// The angle (rad, 0 to π) between two azimuths.
 fn apart(a: f64, b: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
@@ -989,17 +1005,7 @@ impl Run<'_> {
     /// choice as among all of [`Self::candidates`]).
     fn held_candidates(&mut self, target: &Target, held: &HeldGrasps) -> Vec<Candidate> {
         let t = Instant::now();
-        let (rim, step) = (self.rim, self.cfg.candidates.azimuth_step);
-        let aims = HeldAim::all(held, rim, step);
-        let some = candidates::generate_where(
-            rim,
-            target,
-            &self.cfg.gripper,
-            &self.cfg.candidates,
-            |a| rim.observed_at(a),
-            |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
-        );
-        let mine = held_candidates(&some, held, rim, step);
+        let mine = build_held(self.cfg, self.rim, target, held);
         self.timing.candidates += ms(t);
         mine
     }
@@ -1601,9 +1607,9 @@ mod tests {
 
     #[test]
     fn the_held_grasps_take_the_same_candidates_from_those_built_for_them_as_from_all() {
-        // The lab sample's grasps held on its rim (with gaps in its arc), their TCPs turned about the axis by 0 to 3 azimuth steps and their
-        // azimuths moved by up to half a step (so that either the kept azimuth or the TCP's decides): the candidates
-        // that `HeldAim::may_take` lets through give the choice that every candidate gives.
+        // The lab sample's grasps held on its rim (with gaps in its arc), their TCPs turned about the axis by 0 to 3
+        // azimuth steps and their azimuths moved by up to half a step (so that either the kept azimuth or the TCP's
+        // decides): the candidates built for them (`build_held`) give the choice that every candidate gives.
         let cloud = crate::cloud::io::read(std::path::Path::new("data/star24c-lab-depth.png"), None).unwrap();
         let cfg = PlanConfig::new(crate::models::target("star24c").unwrap(), Gripper::load("robotiq-2f85").unwrap());
         let plan = plan(&cloud, &cfg).unwrap();
@@ -1633,17 +1639,10 @@ mod tests {
                     ..held.clone()
                 };
                 let aims = HeldAim::all(&moved, rim, step);
-                let some = candidates::generate_where(
-                    rim,
-                    target,
-                    &cfg.gripper,
-                    &cfg.candidates,
-                    |a| rim.observed_at(a),
-                    |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
-                );
-                assert!(some.len() * 10 < all.len(), "{} of {}", some.len(), all.len());
+                let built = all.iter().filter(|c| aims.iter().any(|a| a.may_take(c.azimuth, c.insertion_depth, c.psi)));
+                assert!(built.count() * 10 < all.len(), "built for the held grasps");
                 let (from_all, from_some) =
-                    (held_candidates(&all, &moved, rim, step), held_candidates(&some, &moved, rim, step));
+                    (held_candidates(&all, &moved, rim, step), build_held(&cfg, rim, target, &moved));
                 let key = |c: &Candidate| (c.azimuth, c.psi, c.insertion_depth, c.tcp);
                 assert_eq!(
                     from_all.iter().map(key).collect::<Vec<_>>(),
@@ -1671,16 +1670,7 @@ mod tests {
                     }],
                     ..held.clone()
                 };
-                let aims = HeldAim::all(&one, rim, step);
-                let some = candidates::generate_where(
-                    rim,
-                    target,
-                    &cfg.gripper,
-                    &cfg.candidates,
-                    |a| rim.observed_at(a),
-                    |a, d, psi| aims.iter().any(|aim| aim.may_take(a, d, psi)),
-                );
-                let (a, b) = (held_candidates(&all, &one, rim, step), held_candidates(&some, &one, rim, step));
+                let (a, b) = (held_candidates(&all, &one, rim, step), build_held(&cfg, rim, target, &one));
                 assert_eq!(a.len(), b.len(), "turned {turn} rad, shifted {shift}");
                 assert!(a.iter().zip(&b).all(|(a, b)| a.azimuth == b.azimuth && a.tcp == b.tcp));
                 if a.is_empty() { lost += 1 } else { kept += 1 }

@@ -589,9 +589,7 @@ impl ContactPencil {
         let class = classify(&eigenvalues, opts.marginal_tolerance)?;
         Ok(Spectrum { lambda_min: eigenvalues[0], eigenvalues, class })
     }
-}
 
-impl ContactPencil {
     /// L⁻¹ qᵀKq L⁻ᵀ, symmetrised, with L Lᵀ = qᵀMq (its padding rows unit): the pencil on the free directions as
     /// an ordinary symmetric eigenproblem. q = diag(I₃, Q) (the translations, then the free rotations) and M about
     /// the COM = diag(m I₃, J), so L = diag(√m I₃, L_J) and each 3×3 block is reduced on its own: the products,
@@ -610,6 +608,10 @@ impl ContactPencil {
         for i in self.free..6 {
             mq_rr[(i - 3, i - 3)] = 1.0;
         }
+        debug_assert!(
+            block(m_com, 0, 3) == Matrix3::zeros() && block(m_com, 3, 0) == Matrix3::zeros(),
+            "about the COM"
+        );
         let m = m_com[(0, 0)];
         if m.is_nan() || m <= 0.0 {
             return Err(not_pd());
