@@ -83,6 +83,62 @@ const TIMES: [[usize; 3]; 20] = {
     out
 };
 
+/// The runs of a binomial shift along one axis for the monomials with exactly `A` powers of it: each monomial
+/// (`dst`) adds C(A, i)·t^(A−i)·M[src] for i = A − 1 down to 0 (`src[j]`, `binomial[j]` for the power j + 1).
+#[derive(Clone, Copy)]
+struct ShiftRun<const A: usize> {
+    dst: u8,
+    src: [u8; A],
+    binomial: [f64; A],
+}
+
+/// The shift's runs along each axis for the monomials with exactly `A` powers of it (there are `N`: 10, 6, 3, 1
+/// for A = 1…4).
+const fn shift_runs<const A: usize, const N: usize>() -> [[ShiftRun<A>; N]; 3] {
+    let mut out = [[ShiftRun { dst: 0, src: [0; A], binomial: [0.0; A] }; N]; 3];
+    let mut axis = 0;
+    while axis < 3 {
+        let (mut r, mut k) = (0, 0);
+        while k < TERMS {
+            let mut ex = EXPONENTS[k];
+            if ex[axis] as usize == A {
+                out[axis][r].dst = k as u8;
+                let mut j = 0;
+                while j < A {
+                    let i = A - 1 - j;
+                    ex[axis] = i as u8;
+                    out[axis][r].src[j] = INDEX[ex[0] as usize][ex[1] as usize][ex[2] as usize] as u8;
+                    out[axis][r].binomial[j] = BINOMIAL[A][i];
+                    j += 1;
+                }
+                r += 1;
+            }
+            k += 1;
+        }
+        assert!(r == N, "the run count of a power");
+        axis += 1;
+    }
+    out
+}
+
+const SHIFT1: [[ShiftRun<1>; 10]; 3] = shift_runs::<1, 10>();
+const SHIFT2: [[ShiftRun<2>; 6]; 3] = shift_runs::<2, 6>();
+const SHIFT3: [[ShiftRun<3>; 3]; 3] = shift_runs::<3, 3>();
+const SHIFT4: [[ShiftRun<4>; 1]; 3] = shift_runs::<4, 1>();
+
+/// Applies one power's runs: each monomial reads only monomials with fewer powers of the axis, which the runs of
+/// the higher powers, applied first, leave as they were.
+#[inline(always)]
+fn apply_runs<const A: usize, const N: usize>(m: &mut [f64; TERMS], runs: &[ShiftRun<A>; N], pw: &[f64; 5]) {
+    for run in runs {
+        let mut acc = 0.0;
+        for j in 0..A {
+            acc += run.binomial[j] * pw[j + 1] * m[run.src[j] as usize];
+        }
+        m[run.dst as usize] += acc;
+    }
+}
+
 /// Σ over a point set of every monomial of degree ≤ 4 in d = q − origin (f64), the count first.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Moments(pub [f64; TERMS]);
@@ -192,28 +248,20 @@ impl Moments {
     }
 
     /// The same set's sums about `e` (relative to the current origin): Σ (d − e)^α, by a binomial shift along
-    /// each axis in turn.
+    /// each axis in turn; along an axis, each monomial adds its lower powers of it, the highest powers first so
+    /// that each reads sums not yet shifted along it.
     pub fn shifted(&self, e: &Vector3<f64>) -> Moments {
         let mut m = self.0;
         for axis in 0..3 {
             let t = -e[axis];
-            // For each monomial, from the highest power of this axis down: add the lower powers' terms.
-            for k in (0..TERMS).rev() {
-                let mut ex = EXPONENTS[k];
-                let a = ex[axis] as usize;
-                if a == 0 {
-                    continue;
-                }
-                // Σ_{i<a} C(a, i) t^(a−i) M[.., i, ..]
-                let mut acc = 0.0;
-                let mut tp = 1.0;
-                for i in (0..a).rev() {
-                    tp *= t;
-                    ex[axis] = i as u8;
-                    acc += BINOMIAL[a][i] * tp * m[INDEX[ex[0] as usize][ex[1] as usize][ex[2] as usize]];
-                }
-                m[k] += acc;
+            let mut pw = [1.0; 5];
+            for p in 1..5 {
+                pw[p] = pw[p - 1] * t;
             }
+            apply_runs(&mut m, &SHIFT4[axis], &pw);
+            apply_runs(&mut m, &SHIFT3[axis], &pw);
+            apply_runs(&mut m, &SHIFT2[axis], &pw);
+            apply_runs(&mut m, &SHIFT1[axis], &pw);
         }
         Moments(m)
     }
