@@ -105,6 +105,10 @@ struct Quadric {
     v: Vector3<f32>,
     n: Vector3<f32>,
     coef: [f32; 5],
+    /// The height field's constant term f (m).
+    height0: f32,
+    /// The fit's rms residual along n (m): the patch's noise.
+    rms: f32,
     quality: f32,
     count: u32,
     k_sigma: f32,
@@ -112,6 +116,25 @@ struct Quadric {
 }
 
 impl Quadric {
+    /// Whether this quadric serves the point `p` of the cloud: `p` lies within `bound2` (m²) of its origin, or its
+    /// tangential offset does and its height lies within [`SAME_SURFACE_RMS`] of the fit's rms residual of the
+    /// fitted surface. On a noisy frame the depth noise alone carries most points past the first bound (a D435's
+    /// σ at 1.75 m is ~12 mm); a point of another surface across a depth edge fails both.
+    fn serves(&self, p: &Vector3<f64>, bound2: f64) -> bool {
+        let d = p - self.origin;
+        if d.norm_squared() <= bound2 {
+            return true;
+        }
+        let (u, v, n) = (self.u.cast::<f64>(), self.v.cast::<f64>(), self.n.cast::<f64>());
+        let (x, y) = (u.dot(&d), v.dot(&d));
+        if x * x + y * y > bound2 {
+            return false;
+        }
+        let c = self.coef.map(f64::from);
+        let fitted = c[0] * x * x + c[1] * x * y + c[2] * y * y + c[3] * x + c[4] * y + self.height0 as f64;
+        (n.dot(&d) - fitted).abs() <= SAME_SURFACE_RMS * self.rms as f64
+    }
+
     /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`: one lane of
     /// [`Self::at4`].
     fn at(&self, q: &[f32; 3]) -> Estimate {
@@ -257,6 +280,8 @@ fn fit_moments(m: &Moments, origin: &Vector3<f64>, p: &Vector3<f64>, view: &[f32
         v: v.cast(),
         n: n.cast(),
         coef: [coef[0] as f32, coef[1] as f32, coef[2] as f32, coef[3] as f32, coef[4] as f32],
+        height0: coef[5] as f32,
+        rms: rms as f32,
         quality,
         count: count as u32,
         k_sigma: (8.0 * rms / (r * r * count.sqrt())) as f32,
@@ -270,6 +295,10 @@ const ROW: usize = 1 << 12;
 fn collect(est: Vec<Estimate>) -> LocalGeometry {
     fill(est.len(), ROW, |row, i| Eval::Done(est[row * ROW + i]))
 }
+
+/// A point whose height above a cell's fitted surface lies within this many of the fit's rms residuals is on that
+/// surface, however far the depth noise has carried it from the cell's centre (organized path).
+pub const SAME_SURFACE_RMS: f64 = 3.0;
 
 /// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
 /// centroids lie within the radius, and each point takes the quadric fitted at its own cell's centroid, evaluated
@@ -481,8 +510,10 @@ pub fn dist2_kd(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 /// or the block's far corners on a slanted one); a cell that spans more than 2 r beyond its own footprint (a depth
 /// edge runs through it) adds only its pixels within r. The quadric fitted at each cell's centroid serves each of
 /// its pixels at its own position; a pixel farther from it than twice the cell's frontal half-diagonal at its depth
-/// (a 60° slope) takes the nearest neighbouring cell's within that bound, and failing that (at a depth edge) a
-/// patch of its own about itself. Needs intrinsics; otherwise (or in k-NN mode) it is [`estimate`].
+/// (a 60° slope), unless the noise put it there (it lies within that bound along the tangent plane and within
+/// [`SAME_SURFACE_RMS`] rms residuals of the fitted surface), takes the nearest neighbouring cell's that serves it,
+/// and failing that (at a depth edge) a patch of its own about itself. Needs intrinsics; otherwise (or in k-NN mode)
+/// it is [`estimate`].
 pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let mut ws = Workspace::default();
     ws.estimate_organized(cloud, params);
@@ -589,7 +620,7 @@ impl Workspace {
             let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             let (gx, gy) = (u / stride, v / stride);
             let bound2 = reach_px * p64.z * p64.z;
-            let near = |g: usize| fits[g].as_ref().filter(|q| (q.origin - p64).norm_squared() <= bound2);
+            let near = |g: usize| fits[g].as_ref().filter(|q| q.serves(&p64, bound2));
             if let Some(q) = near(gy * gw + gx) {
                 return Eval::At(q, p);
             }
@@ -764,6 +795,27 @@ mod tests {
         assert!(got.dot(&line).abs() < 1e-9 && (got.norm() - 1.0).abs() < 1e-12);
     }
 
+    #[test]
+    fn a_point_the_noise_carried_off_is_served_if_it_lies_near_the_fitted_surface() {
+        // A noisy 20 mm patch of the plane z = 1 (heights within ±6 mm of it, rms ~3.5 mm): a point 5 mm along the
+        // plane from the fit's origin and 8 mm off it is past an 8 mm bound but within 3 rms of the surface; 30 mm
+        // off the plane (another surface), or 9 mm from the origin along it, it is not served.
+        let pts: Vec<[f32; 3]> = (0..400)
+            .map(|i| {
+                let (x, y) = ((i % 20) as f32 * 0.001 - 0.0095, (i / 20) as f32 * 0.001 - 0.0095);
+                [x, y, 1.0 + 0.006 * ((i * 7919 % 21) as f32 / 10.0 - 1.0)]
+            })
+            .collect();
+        let q = fit_quadric(&[0.0, 0.0, 1.0], &pts, &[0.0, 0.0, 0.0], 10).expect("a fit");
+        assert!(q.rms > 0.003 && q.rms < 0.004, "rms {}", q.rms);
+        let bound2 = 0.008f64.powi(2);
+        let at = |x: f64, z: f64| q.serves(&Vector3::new(x, 0.0, 1.0 + z), bound2);
+        assert!(at(0.005, 0.0) && at(0.005, 0.006), "within the bound");
+        assert!(at(0.005, 0.008) && at(0.005, -0.008), "the noise carried it past the bound");
+        assert!(!at(0.005, 0.03) && !at(0.005, -0.03), "another surface");
+        assert!(!at(0.009, 0.0), "too far along the plane");
+    }
+
     /// The scalar form of [`Quadric::at4`], one point at a time, as the planner had it before the lanes.
     fn scalar_at(this: &Quadric, q: &[f32; 3]) -> Estimate {
         let o = &this.origin;
@@ -829,6 +881,8 @@ mod tests {
                     v: v.cast(),
                     n: n.cast(),
                     coef,
+                    height0: 0.0,
+                    rms: 0.0,
                     quality: rnd() as f32,
                     count: i,
                     k_sigma: rnd().abs() as f32,
