@@ -144,9 +144,21 @@ impl Quadric {
     /// Normal, principal curvatures and direction of four fitted surfaces, each at its own point, in SIMD lanes (IEEE
     /// add, multiply, divide and square root are exact per lane: a lane's bits do not depend on the others).
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
+        if qs[1..].iter().all(|q| std::ptr::eq(*q, qs[0])) {
+            Self::at4_of(qs, ps, true)
+        } else {
+            Self::at4_of(qs, ps, false)
+        }
+    }
+
+    /// [`Self::at4`]; `same`: the four quadrics are one, whose fields fill every lane at once.
+    #[inline(always)]
+    fn at4_of(qs: [&Quadric; 4], ps: [&[f32; 3]; 4], same: bool) -> [Estimate; 4] {
         use wide::f32x4;
         let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);
-        let of = |f: fn(&Quadric) -> f32| f32x4::new([f(qs[0]), f(qs[1]), f(qs[2]), f(qs[3])]);
+        let of = |f: fn(&Quadric) -> f32| {
+            if same { f32x4::splat(f(qs[0])) } else { f32x4::new([f(qs[0]), f(qs[1]), f(qs[2]), f(qs[3])]) }
+        };
         let d = |k: usize| lanes(&|i| (ps[i][k] as f64 - qs[i].origin[k]) as f32);
         let (d0, d1, d2) = (d(0), d(1), d(2));
         let (u0, u1, u2) = (of(|q| q.u.x), of(|q| q.u.y), of(|q| q.u.z));
@@ -528,6 +540,7 @@ pub struct Workspace {
     mixed: Vec<bool>,
     centre: Vec<Vector3<f64>>,
     fits: Vec<Option<Quadric>>,
+    column_cell: Vec<u32>,
     out: LocalGeometry,
 }
 
@@ -612,13 +625,17 @@ impl Workspace {
         let fits = &self.fits;
         // A cell's quadric serves points within twice its frontal half-diagonal at their depth (a 60° slope).
         let reach_px = 2.0 * (stride as f64 / intr.fx).powi(2);
+        // Each image column's and row's cell (a division per pixel costs more than the lookup).
+        self.column_cell.clear();
+        self.column_cell.extend((0..w.max(h)).map(|u| (u / stride) as u32));
+        let cell_of = &self.column_cell;
         fill_into(&mut self.out, pos.len(), w, |v, u| {
             let p = &pos[v * w + u];
             if !is_finite(p) {
                 return Eval::Done(NONE);
             }
             let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            let (gx, gy) = (u / stride, v / stride);
+            let (gx, gy) = (cell_of[u] as usize, cell_of[v] as usize);
             let bound2 = reach_px * p64.z * p64.z;
             let near = |g: usize| fits[g].as_ref().filter(|q| q.serves(&p64, bound2));
             if let Some(q) = near(gy * gw + gx) {
@@ -645,6 +662,21 @@ impl Workspace {
         &self.out
     }
 }
+
+/// A placeholder for an empty lane of [`fill_into`]'s queue (never evaluated).
+const NO_QUADRIC: Quadric = Quadric {
+    origin: Vector3::new(0.0, 0.0, 0.0),
+    u: Vector3::new(1.0, 0.0, 0.0),
+    v: Vector3::new(0.0, 1.0, 0.0),
+    n: Vector3::new(0.0, 0.0, 1.0),
+    coef: [0.0; 5],
+    height0: 0.0,
+    rms: 0.0,
+    quality: 0.0,
+    count: 0,
+    k_sigma: 0.0,
+    extent: 0.0,
+};
 
 /// A point's estimate as a fill's closure gives it: done, or its quadric evaluated at the point (which [`fill_into`]
 /// batches four at a time, [`Quadric::at4`]).
@@ -684,29 +716,54 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
         .into_par_iter()
         .enumerate()
         .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
+            // All seven as long as the row, so that one bounds check covers each write.
             let len = n.len();
+            let (k1, k2, d1, q, nb, ks) =
+                (&mut k1[..len], &mut k2[..len], &mut d1[..len], &mut q[..len], &mut nb[..len], &mut ks[..len]);
             let mut put = |i: usize, e: Estimate| {
+                assert!(i < len, "a point of the row");
                 (n[i], k1[i], k2[i], d1[i], q[i], nb[i], ks[i]) = (e.n, e.k1, e.k2, e.d1, e.quality, e.count, e.k_sigma)
             };
-            // Points waiting for their quadric, evaluated four at a time; the last few of a row one by one.
-            let mut lanes: [Option<(usize, &Quadric, &[f32; 3])>; 4] = [None; 4];
-            let mut waiting = 0;
+            // Points waiting for their quadric, evaluated four at a time: a run of points of one quadric (a cell's
+            // pixels along the row) fills the lanes from that quadric alone; what is left of a run when the quadric
+            // changes waits with other runs' leftovers; the last few of a row one by one.
+            let mut run: Option<&Quadric> = None;
+            let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
+            let mut in_run = 0;
+            let mut mixed: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &NO_QUADRIC, &[0.0; 3]); 4];
+            let mut in_mixed = 0;
             for i in 0..len {
                 match f(row, i) {
                     Eval::Done(e) => put(i, e),
                     Eval::At(quadric, p) => {
-                        lanes[waiting] = Some((i, quadric, p));
-                        waiting += 1;
-                        if waiting == 4 {
-                            let l = lanes.map(|l| l.expect("four waiting"));
-                            let es = Quadric::at4(l.map(|l| l.1), l.map(|l| l.2));
-                            l.iter().zip(es).for_each(|(l, e)| put(l.0, e));
-                            waiting = 0;
+                        if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
+                            if let Some(r) = run {
+                                for &(j, pj) in &run_points[..in_run] {
+                                    mixed[in_mixed] = (j, r, pj);
+                                    in_mixed += 1;
+                                    if in_mixed == 4 {
+                                        let es = Quadric::at4(mixed.map(|l| l.1), mixed.map(|l| l.2));
+                                        mixed.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                                        in_mixed = 0;
+                                    }
+                                }
+                            }
+                            (run, in_run) = (Some(quadric), 0);
+                        }
+                        run_points[in_run] = (i, p);
+                        in_run += 1;
+                        if in_run == 4 {
+                            let es = Quadric::at4([quadric; 4], run_points.map(|l| l.1));
+                            run_points.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                            in_run = 0;
                         }
                     }
                 }
             }
-            lanes[..waiting].iter().flatten().for_each(|&(i, quadric, p)| put(i, quadric.at(p)));
+            if let Some(r) = run {
+                run_points[..in_run].iter().for_each(|&(j, pj)| put(j, r.at(pj)));
+            }
+            mixed[..in_mixed].iter().for_each(|&(j, q, pj)| put(j, q.at(pj)));
         });
 }
 
@@ -912,6 +969,11 @@ mod tests {
             for (k, &j) in idx.iter().enumerate() {
                 assert_eq!(bits(&four[k]), bits(&scalar_at(&quadrics[j], &points[j])), "quadric {j}");
                 assert_eq!(bits(&four[k]), bits(&quadrics[j].at(&points[j])), "quadric {j} alone");
+            }
+            // One quadric in every lane (a cell's run of pixels), each at another quadric's point.
+            let one = Quadric::at4([&quadrics[i]; 4], idx.map(|j| &points[j]));
+            for (k, &j) in idx.iter().enumerate() {
+                assert_eq!(bits(&one[k]), bits(&scalar_at(&quadrics[i], &points[j])), "quadric {i} at point {j}");
             }
         }
     }
