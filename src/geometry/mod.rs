@@ -873,6 +873,60 @@ mod tests {
         assert!(!at(0.009, 0.0), "too far along the plane");
     }
 
+    #[test]
+    fn on_a_noisy_plane_each_cell_s_pixels_keep_its_fit() {
+        // A frontal plane at 1.75 m seen at 424 px focal length with σ = 10 mm of noise along the ray (a D435's at
+        // 1.6 m): the noise carries some pixel of most cells past the 3 px cell's distance bound (~17 mm), yet they
+        // lie near the cell's surface, so a cell's pixels take its one fit and report its one neighbour count.
+        // Measured: 93 % of the cells (the rest are cells whose range of depths marks them as a depth edge, or fits
+        // that the noise tilted); without the rule 60 %, the others mixing neighbours' fits and single-pixel patches.
+        let (w, h, f, z) = (120usize, 120usize, 424.0f64, 1.75f64);
+        const SIGMA: f64 = 0.010;
+        let mut seed = 3u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut positions = Vec::with_capacity(w * h);
+        for v in 0..h {
+            for u in 0..w {
+                let g = (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+                let ray = Vector3::new((u as f64 - 59.5) / f, (v as f64 - 59.5) / f, 1.0);
+                let p = ray * z + ray.normalize() * SIGMA * g;
+                positions.push([p.x as f32, p.y as f32, p.z as f32]);
+            }
+        }
+        let cloud = PointCloud {
+            positions,
+            organized: Some((w, h)),
+            intrinsics: Some(crate::cloud::Intrinsics {
+                fx: f,
+                fy: f,
+                cx: 59.5,
+                cy: 59.5,
+                depth_scale: 0.001,
+                width: w,
+                height: h,
+            }),
+            ..Default::default()
+        };
+        let g = estimate_organized(&cloud, &GeometryParams::default());
+        let stride = (ORGANIZED_SEED_SPACING as f64 * 0.02 * f / z).floor() as usize;
+        assert_eq!(stride, 3);
+        let (mut cells, mut one_fit) = (0, 0);
+        for cy in 0..h / stride {
+            for cx in 0..w / stride {
+                let counts: Vec<u32> = (0..stride * stride)
+                    .map(|k| g.neighbours[(cy * stride + k / stride) * w + cx * stride + k % stride])
+                    .collect();
+                cells += 1;
+                one_fit += counts.iter().all(|&c| c == counts[0] && c > 0) as usize;
+            }
+        }
+        let share = one_fit as f64 / cells as f64;
+        assert!(share > 0.9, "{one_fit} of {cells} cells report one fit");
+    }
+
     /// The scalar form of [`Quadric::at4`], one point at a time, as the planner had it before the lanes.
     fn scalar_at(this: &Quadric, q: &[f32; 3]) -> Estimate {
         let o = &this.origin;
