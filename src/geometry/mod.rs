@@ -117,9 +117,9 @@ struct Quadric {
 
 impl Quadric {
     /// Whether this quadric serves the point `p` of the cloud: `p` lies within `bound2` (m²) of its origin, or its
-    /// tangential offset does and its height lies within [`SAME_SURFACE_RMS`] of the fit's rms residual of the
-    /// fitted surface. On a noisy frame the depth noise alone carries most points past the first bound (a D435's
-    /// σ at 1.75 m is ~12 mm); a point of another surface across a depth edge fails both.
+    /// offset along the tangent plane does and its height above the fitted surface is within [`SAME_SURFACE_RMS`]
+    /// times the fit's rms residual. On a noisy frame the depth noise alone carries many points past the first
+    /// bound (a D435's σ at 1.75 m is ~12 mm); a point of another surface across a depth edge fails both.
     fn serves(&self, p: &Vector3<f64>, bound2: f64) -> bool {
         let d = p - self.origin;
         if d.norm_squared() <= bound2 {
@@ -730,8 +730,8 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
             let mut run: Option<&Quadric> = None;
             let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
             let mut in_run = 0;
-            let mut mixed: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &NO_QUADRIC, &[0.0; 3]); 4];
-            let mut in_mixed = 0;
+            let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &NO_QUADRIC, &[0.0; 3]); 4];
+            let mut in_leftovers = 0;
             for i in 0..len {
                 match f(row, i) {
                     Eval::Done(e) => put(i, e),
@@ -739,12 +739,12 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
                         if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
                             if let Some(r) = run {
                                 for &(j, pj) in &run_points[..in_run] {
-                                    mixed[in_mixed] = (j, r, pj);
-                                    in_mixed += 1;
-                                    if in_mixed == 4 {
-                                        let es = Quadric::at4(mixed.map(|l| l.1), mixed.map(|l| l.2));
-                                        mixed.iter().zip(es).for_each(|(l, e)| put(l.0, e));
-                                        in_mixed = 0;
+                                    leftovers[in_leftovers] = (j, r, pj);
+                                    in_leftovers += 1;
+                                    if in_leftovers == 4 {
+                                        let es = Quadric::at4(leftovers.map(|l| l.1), leftovers.map(|l| l.2));
+                                        leftovers.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                                        in_leftovers = 0;
                                     }
                                 }
                             }
@@ -763,7 +763,7 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
             if let Some(r) = run {
                 run_points[..in_run].iter().for_each(|&(j, pj)| put(j, r.at(pj)));
             }
-            mixed[..in_mixed].iter().for_each(|&(j, q, pj)| put(j, q.at(pj)));
+            leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| put(j, q.at(pj)));
         });
 }
 
