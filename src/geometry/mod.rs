@@ -98,7 +98,7 @@ pub fn tangent_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 /// A quadric height field h = a x² + b xy + c y² + d x + e y + f fitted in the tangent frame (u, v, n) at `origin`;
 /// the frame and coefficients in f32, which holds the estimates' precision (they are reported in f32) at half the
 /// cost of evaluating them at every point.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Quadric {
     origin: Vector3<f64>,
     u: Vector3<f32>,
@@ -540,7 +540,7 @@ pub struct Workspace {
     mixed: Vec<bool>,
     centre: Vec<Vector3<f64>>,
     fits: Vec<Option<Quadric>>,
-    column_cell: Vec<u32>,
+    pixel_cell: Vec<u32>,
     out: LocalGeometry,
 }
 
@@ -625,10 +625,10 @@ impl Workspace {
         let fits = &self.fits;
         // A cell's quadric serves points within twice its frontal half-diagonal at their depth (a 60° slope).
         let reach_px = 2.0 * (stride as f64 / intr.fx).powi(2);
-        // Each image column's and row's cell (a division per pixel costs more than the lookup).
-        self.column_cell.clear();
-        self.column_cell.extend((0..w.max(h)).map(|u| (u / stride) as u32));
-        let cell_of = &self.column_cell;
+        // The cell of each image column, and of each row (a division per pixel costs more than the lookup).
+        self.pixel_cell.clear();
+        self.pixel_cell.extend((0..w.max(h)).map(|u| (u / stride) as u32));
+        let cell_of = &self.pixel_cell;
         fill_into(&mut self.out, pos.len(), w, |v, u| {
             let p = &pos[v * w + u];
             if !is_finite(p) {
@@ -662,21 +662,6 @@ impl Workspace {
         &self.out
     }
 }
-
-/// A placeholder for an empty lane of [`fill_into`]'s queue (never evaluated).
-const NO_QUADRIC: Quadric = Quadric {
-    origin: Vector3::new(0.0, 0.0, 0.0),
-    u: Vector3::new(1.0, 0.0, 0.0),
-    v: Vector3::new(0.0, 1.0, 0.0),
-    n: Vector3::new(0.0, 0.0, 1.0),
-    coef: [0.0; 5],
-    height0: 0.0,
-    rms: 0.0,
-    quality: 0.0,
-    count: 0,
-    k_sigma: 0.0,
-    extent: 0.0,
-};
 
 /// A point's estimate as a fill's closure gives it: done, or its quadric evaluated at the point (which [`fill_into`]
 /// batches four at a time, [`Quadric::at4`]).
@@ -730,7 +715,8 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
             let mut run: Option<&Quadric> = None;
             let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
             let mut in_run = 0;
-            let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &NO_QUADRIC, &[0.0; 3]); 4];
+            let blank = Quadric::default(); // fills the lanes no point is waiting in
+            let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &blank, &[0.0; 3]); 4];
             let mut in_leftovers = 0;
             for i in 0..len {
                 match f(row, i) {
@@ -826,15 +812,19 @@ pub fn write_ply(
 mod tests {
     use super::*;
 
+    /// A reproducible uniform sequence in [0, 1) (an LCG's top 53 bits).
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     #[test]
     fn least_axis_is_the_smallest_eigenvector_and_falls_back_when_none_stands_out() {
         // Random rotations of diag(λ₀, λ₁, λ₂) with λ₀/λ₁ from 1e-9 to 0.5 (the fallback's range included), and a
         // rank-one matrix (a line: no plane).
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(7);
         for i in 0..500 {
             let axis = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
             let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 6.0 * rnd());
@@ -875,41 +865,23 @@ mod tests {
 
     #[test]
     fn on_a_noisy_plane_each_cell_s_pixels_keep_its_fit() {
-        // A frontal plane at 1.75 m seen at 424 px focal length with σ = 10 mm of noise along the ray (a D435's at
-        // 1.6 m): the noise carries some pixel of most cells past the 3 px cell's distance bound (~17 mm), yet they
-        // lie near the cell's surface, so a cell's pixels take its one fit and report its one neighbour count.
-        // Measured: 93 % of the cells (the rest are cells whose range of depths marks them as a depth edge, or fits
+        // A frontal plane at 1.75 m seen at 424 px focal length, a depth image in mm with σ = 10 mm of depth noise (a
+        // D435's at 1.6 m): the noise carries some pixel of most cells past the 3 px cell's distance bound (~17 mm),
+        // yet they lie near the cell's surface, so a cell's pixels take its one fit and report its one neighbour
+        // count. Measured: 92 % of the cells (the rest are cells whose range of depths marks them as a depth edge, or fits
         // that the noise tilted); without the rule 60 %, the others mixing neighbours' fits and single-pixel patches.
         let (w, h, f, z) = (120usize, 120usize, 424.0f64, 1.75f64);
         const SIGMA: f64 = 0.010;
-        let mut seed = 3u64;
-        let mut uniform = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let mut positions = Vec::with_capacity(w * h);
-        for v in 0..h {
-            for u in 0..w {
-                let g = (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
-                let ray = Vector3::new((u as f64 - 59.5) / f, (v as f64 - 59.5) / f, 1.0);
-                let p = ray * z + ray.normalize() * SIGMA * g;
-                positions.push([p.x as f32, p.y as f32, p.z as f32]);
-            }
-        }
-        let cloud = PointCloud {
-            positions,
-            organized: Some((w, h)),
-            intrinsics: Some(crate::cloud::Intrinsics {
-                fx: f,
-                fy: f,
-                cx: 59.5,
-                cy: 59.5,
-                depth_scale: 0.001,
-                width: w,
-                height: h,
-            }),
-            ..Default::default()
-        };
+        let mut u = uniform(3);
+        let depth: Vec<u16> = (0..w * h)
+            .map(|_| {
+                let g = (-2.0 * (1.0 - u()).ln()).sqrt() * (std::f64::consts::TAU * u()).cos();
+                ((z + SIGMA * g) * 1000.0).round() as u16
+            })
+            .collect();
+        let intr =
+            crate::cloud::Intrinsics { fx: f, fy: f, cx: 59.5, cy: 59.5, depth_scale: 0.001, width: w, height: h };
+        let cloud = crate::cloud::io::depth_to_cloud(&depth, w, h, &intr);
         let g = estimate_organized(&cloud, &GeometryParams::default());
         let stride = (ORGANIZED_SEED_SPACING as f64 * 0.02 * f / z).floor() as usize;
         assert_eq!(stride, 3);
@@ -971,11 +943,8 @@ mod tests {
         // Random quadrics (umbilic and flat ones among them, where k1's direction falls back to u) at random points,
         // four different quadrics at a time: every field of every estimate bit for bit as the scalar form gives it,
         // and as one quadric alone in every lane (`at`) does.
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = uniform(11);
+        let mut rnd = || u() - 0.5;
         let quadrics: Vec<Quadric> = (0..400)
             .map(|i| {
                 let n = Vector3::new(rnd(), rnd(), rnd() - 1.0).normalize();
