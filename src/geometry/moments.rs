@@ -272,44 +272,44 @@ impl Moments {
         let m = self.shifted(e);
         let m = &m.0;
         let (u, v, n) = ([u.x, u.y, u.z], [v.x, v.y, v.z], [n.x, n.y, n.z]);
-        let dot =
-            |p: &[f64], deg: usize| -> f64 { p.iter().zip(&m[UP_TO[deg - 1]..UP_TO[deg]]).map(|(a, b)| a * b).sum() };
         let (x2, xy, y2) =
-            (times_linear::<3, 6>(&u, &u, 1), times_linear::<3, 6>(&u, &v, 1), times_linear::<3, 6>(&v, &v, 1));
-        let (x3, x2y) = (times_linear::<6, 10>(&x2, &u, 2), times_linear::<6, 10>(&x2, &v, 2));
-        let (xy2, y3) = (times_linear::<6, 10>(&y2, &u, 2), times_linear::<6, 10>(&y2, &v, 2));
+            (times_linear::<1, 3, 6>(&u, &u), times_linear::<1, 3, 6>(&u, &v), times_linear::<1, 3, 6>(&v, &v));
+        let (x3, x2y) = (times_linear::<2, 6, 10>(&x2, &u), times_linear::<2, 6, 10>(&x2, &v));
+        let (xy2, y3) = (times_linear::<2, 6, 10>(&y2, &u), times_linear::<2, 6, 10>(&y2, &v));
         let mut s = [[0.0; 5]; 5];
         s[0][0] = m[0];
-        s[1][0] = dot(&u, 1);
-        s[0][1] = dot(&v, 1);
-        s[2][0] = dot(&x2, 2);
-        s[1][1] = dot(&xy, 2);
-        s[0][2] = dot(&y2, 2);
-        s[3][0] = dot(&x3, 3);
-        s[2][1] = dot(&x2y, 3);
-        s[1][2] = dot(&xy2, 3);
-        s[0][3] = dot(&y3, 3);
-        s[4][0] = dot(&times_linear::<10, 15>(&x3, &u, 3), 4);
-        s[3][1] = dot(&times_linear::<10, 15>(&x3, &v, 3), 4);
-        s[2][2] = dot(&times_linear::<10, 15>(&x2y, &v, 3), 4);
-        s[1][3] = dot(&times_linear::<10, 15>(&y3, &u, 3), 4);
-        s[0][4] = dot(&times_linear::<10, 15>(&y3, &v, 3), 4);
+        s[1][0] = dot_degree::<1, 3>(&u, m);
+        s[0][1] = dot_degree::<1, 3>(&v, m);
+        s[2][0] = dot_degree::<2, 6>(&x2, m);
+        s[1][1] = dot_degree::<2, 6>(&xy, m);
+        s[0][2] = dot_degree::<2, 6>(&y2, m);
+        s[3][0] = dot_degree::<3, 10>(&x3, m);
+        s[2][1] = dot_degree::<3, 10>(&x2y, m);
+        s[1][2] = dot_degree::<3, 10>(&xy2, m);
+        s[0][3] = dot_degree::<3, 10>(&y3, m);
+        s[4][0] = dot_degree::<4, 15>(&times_linear::<3, 10, 15>(&x3, &u), m);
+        s[3][1] = dot_degree::<4, 15>(&times_linear::<3, 10, 15>(&x3, &v), m);
+        s[2][2] = dot_degree::<4, 15>(&times_linear::<3, 10, 15>(&x2y, &v), m);
+        s[1][3] = dot_degree::<4, 15>(&times_linear::<3, 10, 15>(&y3, &u), m);
+        s[0][4] = dot_degree::<4, 15>(&times_linear::<3, 10, 15>(&y3, &v), m);
         let mut sh = [[0.0; 3]; 3];
-        sh[0][0] = dot(&n, 1);
-        sh[1][0] = dot(&times_linear::<3, 6>(&u, &n, 1), 2);
-        sh[0][1] = dot(&times_linear::<3, 6>(&v, &n, 1), 2);
-        sh[2][0] = dot(&times_linear::<6, 10>(&x2, &n, 2), 3);
-        sh[1][1] = dot(&times_linear::<6, 10>(&xy, &n, 2), 3);
-        sh[0][2] = dot(&times_linear::<6, 10>(&y2, &n, 2), 3);
-        let hh = dot(&times_linear::<3, 6>(&n, &n, 1), 2);
+        sh[0][0] = dot_degree::<1, 3>(&n, m);
+        sh[1][0] = dot_degree::<2, 6>(&times_linear::<1, 3, 6>(&u, &n), m);
+        sh[0][1] = dot_degree::<2, 6>(&times_linear::<1, 3, 6>(&v, &n), m);
+        sh[2][0] = dot_degree::<3, 10>(&times_linear::<2, 6, 10>(&x2, &n), m);
+        sh[1][1] = dot_degree::<3, 10>(&times_linear::<2, 6, 10>(&xy, &n), m);
+        sh[0][2] = dot_degree::<3, 10>(&times_linear::<2, 6, 10>(&y2, &n), m);
+        let hh = dot_degree::<2, 6>(&times_linear::<1, 3, 6>(&n, &n), m);
         FrameSums { n: m[0], s, sh, hh }
     }
 }
 
-/// A homogeneous polynomial of degree `deg` (its I coefficients over that degree's monomials) times the linear
-/// form l·d: the O coefficients of degree `deg` + 1.
-fn times_linear<const I: usize, const O: usize>(p: &[f64; I], l: &[f64; 3], deg: usize) -> [f64; O] {
-    let (lo, hi) = (UP_TO[deg - 1], UP_TO[deg]);
+/// A homogeneous polynomial of degree `D` (its I coefficients over that degree's monomials) times the linear form
+/// l·d: the O coefficients of degree `D` + 1. The degree is a constant so that the monomial table's lookups fold
+/// away.
+#[inline(always)]
+fn times_linear<const D: usize, const I: usize, const O: usize>(p: &[f64; I], l: &[f64; 3]) -> [f64; O] {
+    let (lo, hi) = (UP_TO[D - 1], UP_TO[D]);
     let mut out = [0.0; O];
     for (k, &c) in (lo..hi).zip(p) {
         for (j, lj) in l.iter().enumerate() {
@@ -317,6 +317,12 @@ fn times_linear<const I: usize, const O: usize>(p: &[f64; I], l: &[f64; 3], deg:
         }
     }
     out
+}
+
+/// The dot product of a homogeneous polynomial of degree `D` with the sums of that degree's monomials.
+#[inline(always)]
+fn dot_degree<const D: usize, const I: usize>(p: &[f64; I], m: &[f64; TERMS]) -> f64 {
+    p.iter().zip(&m[UP_TO[D - 1]..UP_TO[D]]).map(|(a, b)| a * b).sum()
 }
 
 /// The least-squares height field h = a x² + b xy + c y² + d x + e y + f of a patch from its frame sums: the
