@@ -144,16 +144,22 @@ impl Quadric {
     /// Normal, principal curvatures and direction of four fitted surfaces, each at its own point, in SIMD lanes (IEEE
     /// add, multiply, divide and square root are exact per lane: a lane's bits do not depend on the others).
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
-        if qs[1..].iter().all(|q| std::ptr::eq(*q, qs[0])) {
-            Self::at4_of(qs, ps, true)
+        let lanes = if qs[1..].iter().all(|q| std::ptr::eq(*q, qs[0])) {
+            Self::lanes4(qs, ps, true)
         } else {
-            Self::at4_of(qs, ps, false)
-        }
+            Self::lanes4(qs, ps, false)
+        };
+        std::array::from_fn(|i| lanes.estimate(i, qs[i]))
     }
 
-    /// [`Self::at4`]; `same`: the four quadrics are one, whose fields fill every lane at once.
+    /// [`Self::at4`] of this one quadric at four points, left in lanes.
+    fn run4(&self, ps: [&[f32; 3]; 4]) -> Lanes4 {
+        Self::lanes4([self; 4], ps, true)
+    }
+
+    /// [`Self::at4`] in lanes; `same`: the four quadrics are one, whose fields fill every lane at once.
     #[inline(always)]
-    fn at4_of(qs: [&Quadric; 4], ps: [&[f32; 3]; 4], same: bool) -> [Estimate; 4] {
+    fn lanes4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4], same: bool) -> Lanes4 {
         use wide::f32x4;
         let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);
         let of = |f: fn(&Quadric) -> f32| {
@@ -200,16 +206,32 @@ impl Quadric {
         let truncation = k_max * (t * t) / f32x4::splat(4.0);
         let ks = of(|q| q.k_sigma);
         let k_sigma = (ks * ks + truncation * truncation).sqrt().to_array();
-        let (k1, k2) = (k1.to_array(), k2.to_array());
-        std::array::from_fn(|i| Estimate {
-            n: [f0[i], f1[i], f2[i]],
-            k1: k1[i],
-            k2: k2[i],
-            d1: [t0[i], t1[i], t2[i]],
-            quality: qs[i].quality,
-            count: qs[i].count,
-            k_sigma: k_sigma[i],
-        })
+        Lanes4 { n: [f0, f1, f2], k1: k1.to_array(), k2: k2.to_array(), d1: [t0, t1, t2], k_sigma }
+    }
+}
+
+/// Four points' estimates in SIMD lanes, each field lane by lane ([`Quadric::lanes4`]).
+struct Lanes4 {
+    n: [[f32; 4]; 3],
+    k1: [f32; 4],
+    k2: [f32; 4],
+    d1: [[f32; 4]; 3],
+    k_sigma: [f32; 4],
+}
+
+impl Lanes4 {
+    /// Lane `i`'s estimate, of the quadric `q`.
+    #[inline(always)]
+    fn estimate(&self, i: usize, q: &Quadric) -> Estimate {
+        Estimate {
+            n: [self.n[0][i], self.n[1][i], self.n[2][i]],
+            k1: self.k1[i],
+            k2: self.k2[i],
+            d1: [self.d1[0][i], self.d1[1][i], self.d1[2][i]],
+            quality: q.quality,
+            count: q.count,
+            k_sigma: self.k_sigma[i],
+        }
     }
 }
 
@@ -336,11 +358,16 @@ impl Default for Cell {
 }
 
 impl Cell {
+    /// Adds a finite point (plain comparisons: `f32::min`'s care for NaN costs more than the sums' adds).
     fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
         self.sums.add_point(q, origin);
-        for ((lo, hi), x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
-            *lo = lo.min(*x);
-            *hi = hi.max(*x);
+        for ((lo, hi), &x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
+            if x < *lo {
+                *lo = x;
+            }
+            if x > *hi {
+                *hi = x;
+            }
         }
     }
 
@@ -703,11 +730,14 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
         .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
             // All seven as long as the row, so that one bounds check covers each write.
             let len = n.len();
-            let (k1, k2, d1, q, nb, ks) =
-                (&mut k1[..len], &mut k2[..len], &mut d1[..len], &mut q[..len], &mut nb[..len], &mut ks[..len]);
-            let mut put = |i: usize, e: Estimate| {
-                assert!(i < len, "a point of the row");
-                (n[i], k1[i], k2[i], d1[i], q[i], nb[i], ks[i]) = (e.n, e.k1, e.k2, e.d1, e.quality, e.count, e.k_sigma)
+            let mut out = RowOut {
+                n,
+                k1: &mut k1[..len],
+                k2: &mut k2[..len],
+                d1: &mut d1[..len],
+                quality: &mut q[..len],
+                neighbours: &mut nb[..len],
+                k_sigma: &mut ks[..len],
             };
             // Points waiting for their quadric, evaluated four at a time: a run of points of one quadric (a cell's
             // pixels along the row) fills the lanes from that quadric alone; what is left of a run when the quadric
@@ -720,7 +750,7 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
             let mut in_leftovers = 0;
             for i in 0..len {
                 match f(row, i) {
-                    Eval::Done(e) => put(i, e),
+                    Eval::Done(e) => out.put(i, e),
                     Eval::At(quadric, p) => {
                         if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
                             if let Some(r) = run {
@@ -729,7 +759,7 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
                                     in_leftovers += 1;
                                     if in_leftovers == 4 {
                                         let es = Quadric::at4(leftovers.map(|l| l.1), leftovers.map(|l| l.2));
-                                        leftovers.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                                        leftovers.iter().zip(es).for_each(|(l, e)| out.put(l.0, e));
                                         in_leftovers = 0;
                                     }
                                 }
@@ -739,18 +769,60 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
                         run_points[in_run] = (i, p);
                         in_run += 1;
                         if in_run == 4 {
-                            let es = Quadric::at4([quadric; 4], run_points.map(|l| l.1));
-                            run_points.iter().zip(es).for_each(|(l, e)| put(l.0, e));
+                            let lanes = quadric.run4(run_points.map(|l| l.1));
+                            out.put_run(run_points.map(|l| l.0), &lanes, quadric);
                             in_run = 0;
                         }
                     }
                 }
             }
             if let Some(r) = run {
-                run_points[..in_run].iter().for_each(|&(j, pj)| put(j, r.at(pj)));
+                run_points[..in_run].iter().for_each(|&(j, pj)| out.put(j, r.at(pj)));
             }
-            leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| put(j, q.at(pj)));
+            leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| out.put(j, q.at(pj)));
         });
+}
+
+/// One row of a fill's output arrays, all of one length.
+struct RowOut<'r> {
+    n: &'r mut [[f32; 3]],
+    k1: &'r mut [f32],
+    k2: &'r mut [f32],
+    d1: &'r mut [[f32; 3]],
+    quality: &'r mut [f32],
+    neighbours: &'r mut [u32],
+    k_sigma: &'r mut [f32],
+}
+
+impl RowOut<'_> {
+    /// Writes point `i`'s estimate.
+    #[inline(always)]
+    fn put(&mut self, i: usize, e: Estimate) {
+        assert!(i < self.n.len(), "a point of the row");
+        (self.n[i], self.k1[i], self.k2[i], self.d1[i]) = (e.n, e.k1, e.k2, e.d1);
+        (self.quality[i], self.neighbours[i], self.k_sigma[i]) = (e.quality, e.count, e.k_sigma);
+    }
+
+    /// Writes the four points `at`'s estimates, all of the quadric `q`: four lanes at once when the points are
+    /// consecutive.
+    #[inline(always)]
+    fn put_run(&mut self, at: [usize; 4], lanes: &Lanes4, q: &Quadric) {
+        let i = at[0];
+        if at[3] != i + 3 || i + 4 > self.n.len() {
+            at.iter().enumerate().for_each(|(lane, &j)| self.put(j, lanes.estimate(lane, q)));
+            return;
+        }
+        let block = i..i + 4;
+        for (lane, (n, d1)) in self.n[block.clone()].iter_mut().zip(&mut self.d1[block.clone()]).enumerate() {
+            *n = [lanes.n[0][lane], lanes.n[1][lane], lanes.n[2][lane]];
+            *d1 = [lanes.d1[0][lane], lanes.d1[1][lane], lanes.d1[2][lane]];
+        }
+        self.k1[block.clone()].copy_from_slice(&lanes.k1);
+        self.k2[block.clone()].copy_from_slice(&lanes.k2);
+        self.k_sigma[block.clone()].copy_from_slice(&lanes.k_sigma);
+        self.quality[block.clone()].fill(q.quality);
+        self.neighbours[block].fill(q.count);
+    }
 }
 
 fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
