@@ -16,6 +16,7 @@ pub mod eval;
 pub mod geometry;
 pub mod grasp;
 pub mod gripper;
+pub mod isa;
 pub mod kinematics;
 pub mod live;
 pub mod models;

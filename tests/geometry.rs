@@ -411,3 +411,38 @@ fn the_organized_path_agrees_with_the_kd_tree_on_real_frames() {
         assert!(curved > 1000 && agree > 0.9, "{f}: {curved} curved points, sign agrees {agree:.3}");
     }
 }
+
+#[test]
+fn the_avx2_build_of_the_organized_path_gives_the_portable_build_s_bits() {
+    // The organized path's loops run a second build compiled for AVX2 when the CPU has it (`isa`): the same IEEE
+    // operations in other encodings, so every output must match the portable build bit for bit (NaNs included),
+    // on the shipped lab scene (noise, depth edges, a far wall) and on a real Kinect frame. On a CPU without AVX2
+    // both runs take the portable build and the test holds trivially; it says so.
+    use nozzle_grasp::isa::Isa;
+    if !Isa::Detect.avx2() {
+        eprintln!("this CPU has no AVX2: both runs are the portable build");
+    }
+    for path in ["data/star24c-lab-depth.png", "../shared/real/mosd/learn34.pcd"] {
+        let cloud = nozzle_grasp::cloud::io::read(std::path::Path::new(path), None)
+            .unwrap_or_else(|e| panic!("{path}: {e} (the real scans must be beside the checkout)"));
+        for radius in [0.02, 0.01] {
+            let params = GeometryParams { neighbourhood: Neighbourhood::Radius(radius), ..Default::default() };
+            let mut portable = geometry::Workspace::new(Isa::Portable);
+            let mut detected = geometry::Workspace::default();
+            let (a, b) = (portable.estimate_organized(&cloud, &params), detected.estimate_organized(&cloud, &params));
+            let bits = |g: &geometry::LocalGeometry| -> Vec<u32> {
+                let mut v: Vec<u32> = g.normals.iter().chain(&g.d1).flatten().map(|x| x.to_bits()).collect();
+                for s in [&g.k1, &g.k2, &g.quality, &g.curvature_sigma] {
+                    v.extend(s.iter().map(|x| x.to_bits()));
+                }
+                v.extend(&g.neighbours);
+                v
+            };
+            let (ba, bb) = (bits(a), bits(b));
+            assert_eq!(ba.len(), bb.len());
+            let differ = ba.iter().zip(&bb).filter(|(x, y)| x != y).count();
+            assert_eq!(differ, 0, "{path} at r = {radius} m: {differ} output words differ between the builds");
+            assert!(a.k1.iter().filter(|k| k.is_finite()).count() > 100_000, "{path}: too few estimates to compare");
+        }
+    }
+}

@@ -15,6 +15,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 
 use crate::cloud::{PointCloud, filter, is_finite};
+use crate::isa::Isa;
 
 mod moments;
 use moments::Moments;
@@ -120,19 +121,23 @@ impl Quadric {
     /// offset along the tangent plane does and its height above the fitted surface is within [`SAME_SURFACE_RMS`]
     /// times the fit's rms residual. On a noisy frame the depth noise alone carries many points past the first
     /// bound (a D435's σ at 1.75 m is ~12 mm); a point of another surface across a depth edge fails both.
+    #[inline(always)]
     fn serves(&self, p: &Vector3<f64>, bound2: f64) -> bool {
         let d = p - self.origin;
-        if d.norm_squared() <= bound2 {
-            return true;
-        }
+        d.norm_squared() <= bound2 || self.serves_beyond(&d, bound2)
+    }
+
+    /// [`Self::serves`] for the offset `d` from the origin past `bound2`: the noise may have put it there.
+    #[inline(never)]
+    fn serves_beyond(&self, d: &Vector3<f64>, bound2: f64) -> bool {
         let (u, v, n) = (self.u.cast::<f64>(), self.v.cast::<f64>(), self.n.cast::<f64>());
-        let (x, y) = (u.dot(&d), v.dot(&d));
+        let (x, y) = (u.dot(d), v.dot(d));
         if x * x + y * y > bound2 {
             return false;
         }
         let c = self.coef.map(f64::from);
         let fitted = c[0] * x * x + c[1] * x * y + c[2] * y * y + c[3] * x + c[4] * y + self.height0 as f64;
-        (n.dot(&d) - fitted).abs() <= SAME_SURFACE_RMS * self.rms as f64
+        (n.dot(d) - fitted).abs() <= SAME_SURFACE_RMS * self.rms as f64
     }
 
     /// Normal, principal curvatures and direction of the fitted surface at the point above/below `q`: one lane of
@@ -143,6 +148,7 @@ impl Quadric {
 
     /// Normal, principal curvatures and direction of four fitted surfaces, each at its own point, in SIMD lanes (IEEE
     /// add, multiply, divide and square root are exact per lane: a lane's bits do not depend on the others).
+    #[inline(always)]
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
         let lanes = if qs[1..].iter().all(|q| std::ptr::eq(*q, qs[0])) {
             Self::lanes4(qs, ps, true)
@@ -153,6 +159,7 @@ impl Quadric {
     }
 
     /// [`Self::at4`] of this one quadric at four points, left in lanes.
+    #[inline(always)]
     fn run4(&self, ps: [&[f32; 3]; 4]) -> Lanes4 {
         Self::lanes4([self; 4], ps, true)
     }
@@ -240,6 +247,7 @@ impl Lanes4 {
 /// λ₀ ≪ λ₁ ≤ λ₂): the adjugate's longest column, then products until it settles, each shrinking the error by
 /// λ₀/λ₁ (two or three for a surface). When the two smallest eigenvalues are close (no plane stands out, or it
 /// does not settle in 12) or the matrix is degenerate, the full symmetric eigendecomposition.
+#[inline(always)]
 fn least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
     let (a00, a01, a02, a11, a12, a22) = (a[(0, 0)], a[(0, 1)], a[(0, 2)], a[(1, 1)], a[(1, 2)], a[(2, 2)]);
     let adj = Matrix3::new(
@@ -293,6 +301,7 @@ fn fit_quadric(p: &[f32; 3], nbrs: &[[f32; 3]], view: &[f32; 3], min_n: usize) -
 
 /// Fits a normal (PCA about the centroid, oriented toward `view`) and a quadric height field in the tangent frame
 /// at `p` from a patch's power sums `m`, taken about `origin`. Fewer than `min_n` (at least 6) points: None.
+#[inline(always)]
 fn fit_moments(m: &Moments, origin: &Vector3<f64>, p: &Vector3<f64>, view: &[f32; 3], min_n: usize) -> Option<Quadric> {
     let count = m.count();
     if count < min_n.max(6) as f64 {
@@ -362,12 +371,8 @@ impl Cell {
     fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
         self.sums.add_point(q, origin);
         for ((lo, hi), &x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
-            if x < *lo {
-                *lo = x;
-            }
-            if x > *hi {
-                *hi = x;
-            }
+            *lo = if x < *lo { x } else { *lo };
+            *hi = if x > *hi { x } else { *hi };
         }
     }
 
@@ -569,9 +574,17 @@ pub struct Workspace {
     fits: Vec<Option<Quadric>>,
     pixel_cell: Vec<u32>,
     out: LocalGeometry,
+    /// The build of the hot loops that runs.
+    isa: Isa,
 }
 
 impl Workspace {
+    /// An empty workspace whose estimates run the `isa` build of their loops ([`Workspace::default`]: the CPU's
+    /// best).
+    pub fn new(isa: Isa) -> Self {
+        Self { isa, ..Default::default() }
+    }
+
     /// [`estimate_organized`] into this workspace's buffers; the estimate stays here until the next call.
     pub fn estimate_organized(&mut self, cloud: &PointCloud, params: &GeometryParams) -> &LocalGeometry {
         let (Some((w, h)), Some(intr), Neighbourhood::Radius(r)) =
@@ -585,7 +598,7 @@ impl Workspace {
         // Cell width (px) from the median depth: cells ~ORGANIZED_SEED_SPACING·r wide on the surface.
         let mut zs: Vec<f32> = pos.iter().step_by(97).filter(|p| is_finite(p)).map(|p| p[2]).collect();
         if zs.is_empty() {
-            fill_into(&mut self.out, pos.len(), w, |_, _| Eval::Done(NONE));
+            fill_into(&mut self.out, pos.len(), w, Isa::Portable, &|_, _| Eval::Done(NONE));
             return &self.out;
         }
         zs.sort_by(f32::total_cmp);
@@ -595,13 +608,15 @@ impl Workspace {
         let origin = sums_origin(pos);
         // The cells, a band of image rows at a time.
         self.cells.resize(gw * gh, Cell::default());
+        let isa = self.isa;
+        let image = Image { pos, w, h, stride };
         self.cells.par_chunks_mut(gw).enumerate().for_each(|(gy, band)| {
-            band.fill(Cell::default());
-            for v in gy * stride..((gy + 1) * stride).min(h) {
-                for (cell, row) in band.iter_mut().zip(pos[v * w..(v + 1) * w].chunks(stride)) {
-                    row.iter().filter(|q| is_finite(q)).for_each(|q| cell.add(q, &origin));
-                }
+            #[cfg(target_arch = "x86_64")]
+            if isa.avx2() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { image.sum_band_avx2(band, gy, &origin) };
             }
+            image.sum_band(band, gy, &origin)
         });
         let cells = &self.cells;
         // A cell spans more than its own footprint (its pixels' width at its depth) and 2 r: a depth edge runs
@@ -614,40 +629,29 @@ impl Workspace {
         self.centre.clear();
         self.centre.extend(cells.iter().map(|c| c.centroid(&origin)));
         let (mixed, centre) = (&self.mixed, &self.centre);
-        let reach2 = (1.25 * r as f64).powi(2);
-        let r2 = r * r;
-        // The fit of the patch about `p`, a point of cell (gx, gy).
-        let patch_fit = |p: &Vector3<f64>, gx: usize, gy: usize| -> Option<Quadric> {
-            let m = ((r as f64 * intr.fx / (p.z * stride as f64) - 0.5).round() as usize).clamp(1, 16);
-            let pf = [p.x as f32, p.y as f32, p.z as f32];
-            let mut patch = Moments::default();
-            for ny in gy.saturating_sub(m)..=(gy + m).min(gh - 1) {
-                for nx in gx.saturating_sub(m)..=(gx + m).min(gw - 1) {
-                    let k = ny * gw + nx;
-                    if cells[k].is_empty() {
-                        continue;
-                    }
-                    if !mixed[k] {
-                        if (centre[k] - p).norm_squared() <= reach2 {
-                            patch.merge(&cells[k].sums);
-                        }
-                        continue;
-                    }
-                    for v in ny * stride..((ny + 1) * stride).min(h) {
-                        for q in &pos[v * w + nx * stride..v * w + ((nx + 1) * stride).min(w)] {
-                            if is_finite(q) && dist2(q, &pf) <= r2 {
-                                patch.add_point(q, &origin);
-                            }
-                        }
-                    }
-                }
-            }
-            fit_moments(&patch, &origin, p, &view, params.min_neighbours)
+        let patches = Patches {
+            image,
+            cells,
+            mixed,
+            centre,
+            gw,
+            gh,
+            r,
+            fx: intr.fx,
+            origin,
+            view,
+            min_n: params.min_neighbours,
+            isa,
         };
         self.fits.clear();
         (0..gw * gh)
             .into_par_iter()
-            .map(|g| if cells[g].is_empty() || mixed[g] { None } else { patch_fit(&centre[g], g % gw, g / gw) })
+            .map(|g| {
+                if cells[g].is_empty() || mixed[g] {
+                    return None;
+                }
+                patches.fit_isa(&centre[g], g % gw, g / gw)
+            })
             .collect_into_vec(&mut self.fits);
         let fits = &self.fits;
         // A cell's quadric serves points within twice its frontal half-diagonal at their depth (a 60° slope).
@@ -656,37 +660,181 @@ impl Workspace {
         self.pixel_cell.clear();
         self.pixel_cell.extend((0..w.max(h)).map(|u| (u / stride) as u32));
         let cell_of = &self.pixel_cell;
-        fill_into(&mut self.out, pos.len(), w, |v, u| {
-            let p = &pos[v * w + u];
-            if !is_finite(p) {
-                return Eval::Done(NONE);
+        let serving = Serving { patches: &patches, fits, cell_of, reach_px };
+        fill_into(&mut self.out, pos.len(), w, isa, &serving);
+        &self.out
+    }
+}
+
+/// What a fill asks of each point: its estimate, or the quadric to evaluate at it.
+trait PointEval<'a>: Sync {
+    /// The point at `row` × row length + `column`.
+    fn eval(&self, row: usize, column: usize) -> Eval<'a>;
+}
+
+impl<'a, F: Fn(usize, usize) -> Eval<'a> + Sync> PointEval<'a> for F {
+    fn eval(&self, row: usize, column: usize) -> Eval<'a> {
+        self(row, column)
+    }
+}
+
+/// Which quadric serves each pixel on the organized path: its own cell's, if the pixel lies within `reach_px` ×
+/// its depth² (m²) of the cell's fit or the noise put it there ([`Quadric::serves`]); else see
+/// [`Patches::across_edge`].
+struct Serving<'a> {
+    patches: &'a Patches<'a>,
+    fits: &'a [Option<Quadric>],
+    /// The cell of each image column, and of each row (a division per pixel costs more than the lookup).
+    cell_of: &'a [u32],
+    reach_px: f64,
+}
+
+impl<'a> PointEval<'a> for Serving<'a> {
+    #[inline(always)]
+    fn eval(&self, v: usize, u: usize) -> Eval<'a> {
+        let Image { pos, w, .. } = self.patches.image;
+        let p = &pos[v * w + u];
+        if !is_finite(p) {
+            return Eval::Done(NONE);
+        }
+        let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let (gx, gy) = (self.cell_of[u] as usize, self.cell_of[v] as usize);
+        let bound2 = self.reach_px * p64.z * p64.z;
+        if let Some(q) = self.fits[gy * self.patches.gw + gx].as_ref().filter(|q| q.serves(&p64, bound2)) {
+            return Eval::At(q, p);
+        }
+        // Across a depth edge the cell's seed lies on another surface (or has none).
+        self.patches.across_edge(self.fits, p, gx, gy, bound2)
+    }
+}
+
+/// An organized cloud's pixels (row-major, `w` × `h`) and the cells' width in pixels.
+#[derive(Clone, Copy)]
+struct Image<'a> {
+    pos: &'a [[f32; 3]],
+    w: usize,
+    h: usize,
+    stride: usize,
+}
+
+impl Image<'_> {
+    /// Sums the finite pixels of cell row `gy` into its cells `band`, about `origin`.
+    #[inline(always)]
+    fn sum_band(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
+        let (w, stride) = (self.w, self.stride);
+        band.fill(Cell::default());
+        for v in gy * stride..((gy + 1) * stride).min(self.h) {
+            for (cell, row) in band.iter_mut().zip(self.pos[v * w..(v + 1) * w].chunks(stride)) {
+                row.iter().filter(|q| is_finite(q)).for_each(|q| cell.add(q, origin));
             }
-            let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            let (gx, gy) = (cell_of[u] as usize, cell_of[v] as usize);
-            let bound2 = reach_px * p64.z * p64.z;
-            let near = |g: usize| fits[g].as_ref().filter(|q| q.serves(&p64, bound2));
-            if let Some(q) = near(gy * gw + gx) {
-                return Eval::At(q, p);
-            }
-            // Across a depth edge the cell's seed lies on another surface (or has none): the nearest neighbour
-            // cell's, else a patch about this pixel.
-            let mut best: Option<(f64, &Quadric)> = None;
-            for ny in gy.saturating_sub(1)..=(gy + 1).min(gh - 1) {
-                for nx in gx.saturating_sub(1)..=(gx + 1).min(gw - 1) {
-                    if let Some(q) = near(ny * gw + nx) {
-                        let d = (q.origin - p64).norm_squared();
-                        if best.is_none_or(|(b, _)| d < b) {
-                            best = Some((d, q));
+        }
+    }
+
+    /// [`Self::sum_band`] compiled for AVX2 ([`crate::isa`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn sum_band_avx2(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
+        self.sum_band(band, gy, origin)
+    }
+}
+
+/// What the organized path's patch fits read: the image, its cells (power sums, depth-edge flags, centroids) on
+/// a `gw` × `gh` grid, the patch radius `r` (m) and the focal length `fx` (px).
+struct Patches<'a> {
+    image: Image<'a>,
+    cells: &'a [Cell],
+    mixed: &'a [bool],
+    centre: &'a [Vector3<f64>],
+    gw: usize,
+    gh: usize,
+    r: f32,
+    fx: f64,
+    origin: Vector3<f64>,
+    view: [f32; 3],
+    min_n: usize,
+    isa: Isa,
+}
+
+impl Patches<'_> {
+    /// The fit of the patch about `p`, a point of cell (gx, gy).
+    #[inline(always)]
+    fn fit(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
+        let Image { pos, w, h, stride } = self.image;
+        let (gw, gh, r) = (self.gw, self.gh, self.r);
+        let reach2 = (1.25 * r as f64).powi(2);
+        let m = ((r as f64 * self.fx / (p.z * stride as f64) - 0.5).round() as usize).clamp(1, 16);
+        let pf = [p.x as f32, p.y as f32, p.z as f32];
+        let mut patch = Moments::default();
+        for ny in gy.saturating_sub(m)..=(gy + m).min(gh - 1) {
+            for nx in gx.saturating_sub(m)..=(gx + m).min(gw - 1) {
+                let k = ny * gw + nx;
+                if self.cells[k].is_empty() {
+                    continue;
+                }
+                if !self.mixed[k] {
+                    if (self.centre[k] - p).norm_squared() <= reach2 {
+                        patch.merge(&self.cells[k].sums);
+                    }
+                    continue;
+                }
+                for v in ny * stride..((ny + 1) * stride).min(h) {
+                    for q in &pos[v * w + nx * stride..v * w + ((nx + 1) * stride).min(w)] {
+                        if is_finite(q) && dist2(q, &pf) <= r * r {
+                            patch.add_point(q, &self.origin);
                         }
                     }
                 }
             }
-            match best {
-                Some((_, q)) => Eval::At(q, p),
-                None => Eval::Done(patch_fit(&p64, gx, gy).map_or(NONE, |q| q.at(p))),
+        }
+        fit_moments(&patch, &self.origin, p, &self.view, self.min_n)
+    }
+
+    /// The estimate of the point `p` of cell (gx, gy) that its own cell's quadric (of `fits`) does not serve
+    /// within `bound2` (m²): the nearest neighbouring cell's that serves it, else a patch about the point itself.
+    /// Kept out of the fill's loop (only pixels at depth edges come here).
+    #[inline(never)]
+    fn across_edge<'f>(
+        &self,
+        fits: &'f [Option<Quadric>],
+        p: &'f [f32; 3],
+        gx: usize,
+        gy: usize,
+        bound2: f64,
+    ) -> Eval<'f> {
+        let (gw, gh) = (self.gw, self.gh);
+        let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let mut best: Option<(f64, &Quadric)> = None;
+        for ny in gy.saturating_sub(1)..=(gy + 1).min(gh - 1) {
+            for nx in gx.saturating_sub(1)..=(gx + 1).min(gw - 1) {
+                if let Some(q) = fits[ny * gw + nx].as_ref().filter(|q| q.serves(&p64, bound2)) {
+                    let d = (q.origin - p64).norm_squared();
+                    if best.is_none_or(|(b, _)| d < b) {
+                        best = Some((d, q));
+                    }
+                }
             }
-        });
-        &self.out
+        }
+        match best {
+            Some((_, q)) => Eval::At(q, p),
+            None => Eval::Done(self.fit_isa(&p64, gx, gy).map_or(NONE, |q| q.at(p))),
+        }
+    }
+
+    /// [`Self::fit`] by the build `self.isa` chooses.
+    fn fit_isa(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa.avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { self.fit_avx2(p, gx, gy) };
+        }
+        self.fit(p, gx, gy)
+    }
+
+    /// [`Self::fit`] compiled for AVX2 ([`crate::isa`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn fit_avx2(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
+        self.fit(p, gx, gy)
     }
 }
 
@@ -701,12 +849,12 @@ enum Eval<'a> {
 /// into the output's arrays, a row at a time in parallel.
 fn fill<'a>(n: usize, row_len: usize, f: impl Fn(usize, usize) -> Eval<'a> + Sync) -> LocalGeometry {
     let mut g = LocalGeometry::default();
-    fill_into(&mut g, n, row_len, f);
+    fill_into(&mut g, n, row_len, Isa::Portable, &f);
     g
 }
 
 /// [`fill`] into `g`'s arrays, which keep their memory (a frame's 18 MB of fresh pages cost more than the estimates).
-fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usize, usize) -> Eval<'a> + Sync) {
+fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, isa: Isa, f: &impl PointEval<'a>) {
     let row_len = row_len.max(1);
     let LocalGeometry { normals, k1, k2, d1, quality, neighbours, curvature_sigma } = g;
     normals.resize(n, [0.0; 3]);
@@ -730,7 +878,7 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
         .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
             // All seven as long as the row, so that one bounds check covers each write.
             let len = n.len();
-            let mut out = RowOut {
+            let out = RowOut {
                 n,
                 k1: &mut k1[..len],
                 k2: &mut k2[..len],
@@ -739,48 +887,67 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, f: impl Fn(usi
                 neighbours: &mut nb[..len],
                 k_sigma: &mut ks[..len],
             };
-            // Points waiting for their quadric, evaluated four at a time: a run of points of one quadric (a cell's
-            // pixels along the row) fills the lanes from that quadric alone; what is left of a run when the quadric
-            // changes waits with other runs' leftovers; the last few of a row one by one.
-            let mut run: Option<&Quadric> = None;
-            let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
-            let mut in_run = 0;
-            let blank = Quadric::default(); // fills the lanes no point is waiting in
-            let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &blank, &[0.0; 3]); 4];
-            let mut in_leftovers = 0;
-            for i in 0..len {
-                match f(row, i) {
-                    Eval::Done(e) => out.put(i, e),
-                    Eval::At(quadric, p) => {
-                        if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
-                            if let Some(r) = run {
-                                for &(j, pj) in &run_points[..in_run] {
-                                    leftovers[in_leftovers] = (j, r, pj);
-                                    in_leftovers += 1;
-                                    if in_leftovers == 4 {
-                                        let es = Quadric::at4(leftovers.map(|l| l.1), leftovers.map(|l| l.2));
-                                        leftovers.iter().zip(es).for_each(|(l, e)| out.put(l.0, e));
-                                        in_leftovers = 0;
-                                    }
-                                }
+            #[cfg(target_arch = "x86_64")]
+            if isa.avx2() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { fill_row_avx2(row, out, f) };
+            }
+            fill_row(row, out, f)
+        });
+}
+
+/// Row `row` of [`fill_into`]: each point's estimate from `f(row, column)`.
+#[inline(always)]
+fn fill_row<'a>(row: usize, mut out: RowOut<'_>, f: &impl PointEval<'a>) {
+    let len = out.n.len();
+    // Points waiting for their quadric, evaluated four at a time: a run of points of one quadric (a cell's
+    // pixels along the row) fills the lanes from that quadric alone; what is left of a run when the quadric
+    // changes waits with other runs' leftovers; the last few of a row one by one.
+    let mut run: Option<&Quadric> = None;
+    let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
+    let mut in_run = 0;
+    let blank = Quadric::default(); // fills the lanes no point is waiting in
+    let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &blank, &[0.0; 3]); 4];
+    let mut in_leftovers = 0;
+    for i in 0..len {
+        match f.eval(row, i) {
+            Eval::Done(e) => out.put(i, e),
+            Eval::At(quadric, p) => {
+                if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
+                    if let Some(r) = run {
+                        for &(j, pj) in &run_points[..in_run] {
+                            leftovers[in_leftovers] = (j, r, pj);
+                            in_leftovers += 1;
+                            if in_leftovers == 4 {
+                                let es = Quadric::at4(leftovers.map(|l| l.1), leftovers.map(|l| l.2));
+                                leftovers.iter().zip(es).for_each(|(l, e)| out.put(l.0, e));
+                                in_leftovers = 0;
                             }
-                            (run, in_run) = (Some(quadric), 0);
-                        }
-                        run_points[in_run] = (i, p);
-                        in_run += 1;
-                        if in_run == 4 {
-                            let lanes = quadric.run4(run_points.map(|l| l.1));
-                            out.put_run(run_points.map(|l| l.0), &lanes, quadric);
-                            in_run = 0;
                         }
                     }
+                    (run, in_run) = (Some(quadric), 0);
+                }
+                run_points[in_run] = (i, p);
+                in_run += 1;
+                if in_run == 4 {
+                    let lanes = quadric.run4(run_points.map(|l| l.1));
+                    out.put_run(run_points.map(|l| l.0), &lanes, quadric);
+                    in_run = 0;
                 }
             }
-            if let Some(r) = run {
-                run_points[..in_run].iter().for_each(|&(j, pj)| out.put(j, r.at(pj)));
-            }
-            leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| out.put(j, q.at(pj)));
-        });
+        }
+    }
+    if let Some(r) = run {
+        run_points[..in_run].iter().for_each(|&(j, pj)| out.put(j, r.at(pj)));
+    }
+    leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| out.put(j, q.at(pj)));
+}
+
+/// [`fill_row`] compiled for AVX2 ([`crate::isa`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_row_avx2<'a>(row: usize, out: RowOut<'_>, f: &impl PointEval<'a>) {
+    fill_row(row, out, f)
 }
 
 /// One row of a fill's output arrays, all of one length.

@@ -250,6 +250,7 @@ impl Moments {
     /// The same set's sums about `e` (relative to the current origin): Σ (d − e)^α, by a binomial shift along
     /// each axis in turn; along an axis, each monomial adds its lower powers of it, the highest powers first so
     /// that each reads sums not yet shifted along it.
+    #[inline(always)]
     pub fn shifted(&self, e: &Vector3<f64>) -> Moments {
         let mut m = self.0;
         for axis in 0..3 {
@@ -268,6 +269,7 @@ impl Moments {
 
     /// The sums in the frame x = u·(d − e), y = v·(d − e), h = n·(d − e): the set seen from `e` (relative to the
     /// origin) with axes (u, v, n).
+    #[inline(always)]
     pub fn in_frame(&self, e: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, n: &Vector3<f64>) -> FrameSums {
         let m = self.shifted(e);
         let m = &m.0;
@@ -328,6 +330,7 @@ fn dot_degree<const D: usize, const I: usize>(p: &[f64; I], m: &[f64; TERMS]) ->
 /// The least-squares height field h = a x² + b xy + c y² + d x + e y + f of a patch from its frame sums: the
 /// coefficients, the residual sum of squares, and the patch's radius R = √(2·mean(x² + y²)) (a uniform disk's
 /// radius). None when the normal equations are singular.
+#[inline(always)]
 pub(crate) fn solve_height_field(f: &FrameSums) -> Option<([f64; 6], f64, f64)> {
     const E: [(usize, usize); 6] = [(2, 0), (1, 1), (0, 2), (1, 0), (0, 1), (0, 0)];
     let r = (2.0 * (f.s[2][0] + f.s[0][2]) / f.n).sqrt();
