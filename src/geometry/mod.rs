@@ -704,7 +704,7 @@ impl<'a> PointEval<'a> for Serving<'a> {
             return Eval::At(q, p);
         }
         // Across a depth edge the cell's seed lies on another surface (or has none).
-        self.patches.across_edge(self.fits, p, gx, gy, bound2)
+        self.patches.across_edge(self.fits, p, &p64, gx, gy, bound2)
     }
 }
 
@@ -789,24 +789,24 @@ impl Patches<'_> {
         fit_moments(&patch, &self.origin, p, &self.view, self.min_n)
     }
 
-    /// The estimate of the point `p` of cell (gx, gy) that its own cell's quadric (of `fits`) does not serve
-    /// within `bound2` (m²): the nearest neighbouring cell's that serves it, else a patch about the point itself.
-    /// Kept out of the fill's loop (only pixels at depth edges come here).
+    /// The estimate of the point `p` (`p64` in f64) of cell (gx, gy) that its own cell's quadric (of `fits`) does not
+    /// serve within `bound2` (m²): the nearest neighbouring cell's that serves it, else a patch about the point
+    /// itself. Kept out of the fill's loop (only pixels at depth edges come here).
     #[inline(never)]
     fn across_edge<'f>(
         &self,
         fits: &'f [Option<Quadric>],
         p: &'f [f32; 3],
+        p64: &Vector3<f64>,
         gx: usize,
         gy: usize,
         bound2: f64,
     ) -> Eval<'f> {
         let (gw, gh) = (self.gw, self.gh);
-        let p64 = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let mut best: Option<(f64, &Quadric)> = None;
         for ny in gy.saturating_sub(1)..=(gy + 1).min(gh - 1) {
             for nx in gx.saturating_sub(1)..=(gx + 1).min(gw - 1) {
-                if let Some(q) = fits[ny * gw + nx].as_ref().filter(|q| q.serves(&p64, bound2)) {
+                if let Some(q) = fits[ny * gw + nx].as_ref().filter(|q| q.serves(p64, bound2)) {
                     let d = (q.origin - p64).norm_squared();
                     if best.is_none_or(|(b, _)| d < b) {
                         best = Some((d, q));
@@ -816,7 +816,7 @@ impl Patches<'_> {
         }
         match best {
             Some((_, q)) => Eval::At(q, p),
-            None => Eval::Done(self.fit_isa(&p64, gx, gy).map_or(NONE, |q| q.at(p))),
+            None => Eval::Done(self.fit_isa(p64, gx, gy).map_or(NONE, |q| q.at(p))),
         }
     }
 
