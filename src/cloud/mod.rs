@@ -168,8 +168,13 @@ impl PointCloud {
     /// Number of points with finite coordinates.
     pub fn valid_count(&self) -> usize {
         use rayon::prelude::*;
-        // In chunks on every core: a frame's 400k points are ~5 MB to read.
-        self.positions.par_chunks(1 << 15).map(|c| c.iter().filter(|p| is_finite(p)).count()).sum()
+        // In chunks on every core: a frame's 400k points are ~5 MB to read. A coordinate is finite when its
+        // exponent bits are not all ones ([`f32::is_finite`]); tested without branches, the loop vectorises.
+        const EXP: u32 = 0x7f80_0000;
+        let finite = |x: f32| x.to_bits() & EXP != EXP;
+        let count =
+            |c: &[[f32; 3]]| -> usize { c.iter().map(|p| (finite(p[0]) & finite(p[1]) & finite(p[2])) as usize).sum() };
+        self.positions.par_chunks(1 << 15).map(count).sum()
     }
 
     /// Keeps the points where `keep[i]` is true; the cloud becomes unorganized. Returns how many were removed.
@@ -194,6 +199,27 @@ impl PointCloud {
 /// runs in parallel (an unorganized cloud is one row).
 pub fn row_pieces<'a>(rows: &[&'a [[f32; 3]]]) -> Vec<&'a [[f32; 3]]> {
     rows.iter().flat_map(|r| r.chunks(4096)).collect()
+}
+
+/// `rows` (slices of a cloud's positions) in batches of consecutive slices of about `points` points each (a slice
+/// longer than that is cut into pieces of `points`, as [`row_pieces`] cuts them at 4096): work items for a
+/// parallel scan where rows or spans are short. The points come in storage order, batch after batch.
+pub fn row_batches<'a>(rows: &[&'a [[f32; 3]]], points: usize) -> Vec<Vec<&'a [[f32; 3]]>> {
+    let points = points.max(1);
+    let mut batches = Vec::new();
+    let (mut cur, mut len) = (Vec::new(), 0);
+    for piece in rows.iter().flat_map(|r| r.chunks(points)) {
+        cur.push(piece);
+        len += piece.len();
+        if len >= points {
+            batches.push(std::mem::take(&mut cur));
+            len = 0;
+        }
+    }
+    if !cur.is_empty() {
+        batches.push(cur);
+    }
+    batches
 }
 
 /// `f` of each point of `rows` (slices of a cloud's positions, as [`PointCloud::rows_in_view`] gives them) whose
@@ -312,6 +338,28 @@ pub fn units_warning(cloud: &PointCloud, given: Units) -> Option<UnitsWarning> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn valid_count_agrees_with_is_finite_on_every_kind_of_non_finite_coordinate() {
+        let odd = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+        let fine = [0.0, -0.0, f32::MIN_POSITIVE / 2.0, f32::MAX, -f32::MAX, 1.5];
+        let mut positions = Vec::new();
+        // Each odd value in each coordinate among finite points, and 70k finite points (several parallel chunks).
+        for (k, &x) in odd.iter().chain(&fine).enumerate() {
+            for axis in 0..3 {
+                let mut p = [0.25, -1.0, 2.0];
+                p[axis] = x;
+                positions.push(p);
+                positions.push([fine[k % fine.len()]; 3]);
+            }
+        }
+        positions.extend((0..70_000).map(|i| [i as f32 * 1e-3, -0.5, 1.0 + (i % 7) as f32]));
+        positions.push([f32::NAN; 3]);
+        let cloud = PointCloud::from_positions(positions);
+        let expected = cloud.positions.iter().filter(|p| is_finite(p)).count();
+        assert_eq!(expected, cloud.len() - 4 * 3 - 1);
+        assert_eq!(cloud.valid_count(), expected);
+    }
 
     /// Points spread over a sphere's surface (a Fibonacci lattice), camera frame.
     fn on_sphere(c: [f64; 3], r: f64, n: usize) -> Vec<[f64; 3]> {

@@ -210,37 +210,107 @@ impl<'a> View<'a> {
             (crate::cloud::dist2(p, &c) < r2).then(|| f(to_f64(p))).flatten()
         })
     }
-    /// The valid points whose camera ray passes within `radius` of `centre` in the plane through it normal to
-    /// `axis`: a ray's crossing of that plane lies on the same image ray as the point, so only points seen inside
-    /// the disk's image (a bounding box of its outline, in x/z and y/z from the eye) can. A cheap f32 test before the
-    /// conversion. `f` classifies four such points at a time (the last four of a piece padded with copies of its
-    /// first, whose answers are dropped) as (inside, flagged) or neither; the counts [inside, inside and flagged,
-    /// outside, outside and flagged], pieces of the image rows in parallel.
+    /// The camera rays of the valid points that cross the plane through `centre` normal to `axis` (in front of
+    /// the camera) in one of `bands`, counted as [inside, inside and flagged, outside, outside and flagged]; `flag`
+    /// takes (inside, the point's depth d behind the plane, its squared distance from the axis). A ray's crossing
+    /// lies on the same image ray as the point, so only points seen inside the disk's image (a bounding box of its
+    /// outline, in x/z and y/z from the eye; on an image, the pieces of its rows that [`Self::band_spans`] keeps)
+    /// can count; a cheap f32 test before the conversion. Pieces of the image rows in parallel.
     fn rays_through_disk(
         &self,
         centre: &Vector3<f64>,
         axis: &Vector3<f64>,
-        radius: f64,
-        f: impl Fn(&[Vector3<f64>; 4]) -> [Option<(bool, bool)>; 4] + Sync,
+        bands: &DiskBands,
+        flag: impl Fn(bool, f64, f64) -> bool + Sync,
     ) -> [usize; 4] {
+        self.rays_through_disk_cut(centre, axis, bands, flag, true)
+    }
+
+    /// The x/z and y/z bounds (from the eye) of the disk of `radius` about `centre` normal to `axis`; `None` where
+    /// part of it lies behind the camera.
+    fn disk_box(&self, centre: &Vector3<f64>, axis: &Vector3<f64>, radius: f64) -> Option<[f64; 4]> {
         let (u, v) = tangent_basis(axis);
         let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        let mut all = true;
         for k in 0..72 {
             let a = k as f64 * std::f64::consts::TAU / 72.0;
             // A 72-gon's edges sag inside the circle by 1 − cos(2.5°): pad the radius by it.
             let q = centre + (u * a.cos() + v * a.sin()) * (radius * 1.001) - self.eye;
             if q.z <= 1e-6 {
-                all = false;
-                break;
+                return None;
             }
             bb = [bb[0].min(q.x / q.z), bb[1].min(q.y / q.z), bb[2].max(q.x / q.z), bb[3].max(q.y / q.z)];
         }
+        Some(bb)
+    }
+
+    /// [`Self::rays_through_disk`], its box's rows cut by [`Self::band_spans`] or (`cut` false) whole.
+    fn rays_through_disk_cut(
+        &self,
+        centre: &Vector3<f64>,
+        axis: &Vector3<f64>,
+        bands: &DiskBands,
+        flag: impl Fn(bool, f64, f64) -> bool + Sync,
+        cut: bool,
+    ) -> [usize; 4] {
+        let bb = self.disk_box(centre, axis, bands.inside.max(bands.outside[1]));
+        let all = bb.is_some();
         // Part of the disk behind the camera: no box bounds it.
-        if !all {
-            bb = [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY];
-        }
-        let rows = self.cloud.rows_in_view(all.then_some(bb));
+        let bb = bb.unwrap_or([f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY]);
+        // The rows of the box, cut to the pixels whose rays can cross the plane in one of the bands.
+        let rows = match (all && cut).then(|| self.band_spans(centre, axis, bands, bb)).flatten() {
+            Some(spans) => spans,
+            None => self.cloud.rows_in_view(all.then_some(bb)),
+        };
+        let (c, n, eye) = (*centre, *axis, self.eye);
+        let ce = (c - eye).dot(&n);
+        let (in2, lo2, hi2) =
+            (bands.inside * bands.inside, bands.outside[0] * bands.outside[0], bands.outside[1] * bands.outside[1]);
+        let ec = eye - c;
+        // Four rays at a time in f64 SIMD lanes (IEEE per lane, nothing fused: the bits of the same expressions
+        // written for one ray), then each lane's tests.
+        self.count_rays(&rows, (all, bb), |ps| {
+            use wide::f64x4;
+            let lane = |k: usize| f64x4::new([ps[0][k], ps[1][k], ps[2][k], ps[3][k]]);
+            let s = f64x4::splat;
+            let (x, y, z) = (lane(0), lane(1), lane(2));
+            let (nx, ny, nz) = (s(n.x), s(n.y), s(n.z));
+            // The ray p − eye meets the plane at eye + dir·s, s = ce/den > 0, at q = (eye − c) + dir·s from the
+            // centre; its distance from the axis is compared squared and times den², w = q·den, without the
+            // division.
+            let (dx, dy, dz) = (x - s(eye.x), y - s(eye.y), z - s(eye.z));
+            let den = dx * nx + dy * ny + dz * nz;
+            let cev = s(ce);
+            let (wx, wy, wz) = (s(ec.x) * den + dx * cev, s(ec.y) * den + dy * cev, s(ec.z) * den + dz * cev);
+            let wn = wx * nx + wy * ny + wz * nz;
+            let (qx, qy, qz) = (wx - nx * wn, wy - ny * wn, wz - nz * wn);
+            let rho_q2 = (qx * qx + qy * qy + qz * qz).to_array();
+            // The point itself: its depth below the plane and its distance from the axis, squared.
+            let (px, py, pz) = (x - s(c.x), y - s(c.y), z - s(c.z));
+            let d = -(px * nx + py * ny + pz * nz);
+            let (rx, ry, rz) = (px + nx * d, py + ny * d, pz + nz * d);
+            let rho_p2 = (rx * rx + ry * ry + rz * rz).to_array();
+            let (den, d) = (den.to_array(), d.to_array());
+            std::array::from_fn(|k| {
+                let (den, d, rho_q2, rho_p2) = (den[k], d[k], rho_q2[k], rho_p2[k]);
+                if den.abs() < 1e-9 || ce * den <= 0.0 {
+                    return None;
+                }
+                let den2 = den * den;
+                let inside = rho_q2 < in2 * den2;
+                let outside = rho_q2 > lo2 * den2 && rho_q2 < hi2 * den2;
+                (inside || outside).then(|| (inside, flag(inside, d, rho_p2)))
+            })
+        })
+    }
+
+    /// [`Self::rays_through_disk`]'s count over the points of `rows`, those seen inside the view box (`all`: the
+    /// whole disk lies in front of the camera and `bb` bounds it; else every point behind the camera counts too).
+    fn count_rays(
+        &self,
+        rows: &[&[[f32; 3]]],
+        (all, bb): (bool, [f64; 4]),
+        f: impl Fn(&[Vector3<f64>; 4]) -> [Option<(bool, bool)>; 4] + Sync,
+    ) -> [usize; 4] {
         let bb = bb.map(|x| x as f32);
         let e = self.eye.map(|x| x as f32);
         let through = |p: &&[f32; 3]| {
@@ -259,11 +329,13 @@ impl<'a> View<'a> {
             n[k + 1] += flagged as usize;
             n
         };
-        crate::cloud::row_pieces(&rows)
+        // Batches of consecutive pieces of about 4096 points each in parallel, the points of a batch four at a time
+        // (a row or span is often shorter than that).
+        crate::cloud::row_batches(rows, 4096)
             .par_iter()
-            .map(|piece| {
+            .map(|batch| {
                 let (mut n, mut four, mut k) = ([0; 4], [Vector3::zeros(); 4], 0);
-                for p in piece.iter().filter(through) {
+                for p in batch.iter().flat_map(|r| r.iter()).filter(through) {
                     four[k] = to_f64(p);
                     k += 1;
                     if k == 4 {
@@ -279,6 +351,110 @@ impl<'a> View<'a> {
                 n
             })
             .reduce(|| [0; 4], |a, b| std::array::from_fn(|i| a[i] + b[i]))
+    }
+}
+
+/// The two bands of the exit plane whose camera rays the free-space and exterior tests count: crossings within
+/// `inside` of the axis, and between `outside[0]` and `outside[1]` (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DiskBands {
+    inside: f64,
+    outside: [f64; 2],
+}
+
+impl<'a> View<'a> {
+    /// The pieces of the image rows of the view box `bb` (x/z and y/z bounds of a disk about `centre` normal to
+    /// `axis` that holds both bands) whose pixels can see a ray crossing the plane in one of `bands`; `None` where
+    /// the cloud has no image to cut ([`PointCloud::view_rect`]) or a band's outline is not an ellipse in it.
+    ///
+    /// A pixel's ray d = (x, y, 1) crosses the plane at distance ρ from the axis with ρ²(n·d)² = dᵀ(MᵀM)d, M the
+    /// projection normal to the axis of d ↦ (eye − centre)(n·d) + ((centre − eye)·n) d: a ray crosses within R
+    /// where the quadratic form dᵀ(MᵀM − R² n nᵀ)d is negative, on each row an interval of x between the roots of
+    /// a quadratic. [`PointCloud::view_rect`] lets a point lie up to two pixels off its pixel's ray; that moves the
+    /// crossing by at most δ = α L²/|(centre − eye)·n| (α = 3 px of angle, L the farthest crossing's distance), so
+    /// the bands are widened by δ: every point the exact test counts lies in a kept piece.
+    fn band_spans(
+        &self,
+        centre: &Vector3<f64>,
+        axis: &Vector3<f64>,
+        bands: &DiskBands,
+        bb: [f64; 4],
+    ) -> Option<Vec<&'a [[f32; 3]]>> {
+        let cloud = self.cloud;
+        let [u0, u1, v0, v1] = cloud.view_rect(&bb)?;
+        let i = cloud.intrinsics?;
+        let w = i.width;
+        let n = axis;
+        let ce = (centre - self.eye).dot(n);
+        let far = (centre - self.eye).norm() + bands.inside.max(bands.outside[1]);
+        if ce.abs() < 1e-6 || !far.is_finite() {
+            return None;
+        }
+        let delta = 3.0 / i.fx.min(i.fy) * far * far / ce.abs();
+        let p = nalgebra::Matrix3::identity() - n * n.transpose();
+        let m = p * ((self.eye - centre) * n.transpose() + nalgebra::Matrix3::identity() * ce);
+        let mtm = m.transpose() * m;
+        let nnt = n * n.transpose();
+        // Each band edge's form, and its interval of x on a row (None: the row misses it).
+        let form = |r: f64| mtm - nnt * (r * r);
+        let (g_in, g_hi) = (form(bands.inside + delta), form(bands.outside[1] + delta));
+        // The gap below the outer band, narrowed by δ (none left: no gap).
+        let g_lo = (bands.outside[0] - delta > 0.0).then(|| form(bands.outside[0] - delta));
+        if [Some(&g_in), g_lo.as_ref(), Some(&g_hi)]
+            .into_iter()
+            .flatten()
+            .any(|g| g.iter().any(|x| !x.is_finite()) || g[(0, 0)] <= 0.0)
+        {
+            return None;
+        }
+        let interval = |g: &nalgebra::Matrix3<f64>, y: f64| {
+            let (a, b, c) =
+                (g[(0, 0)], 2.0 * (g[(0, 1)] * y + g[(0, 2)]), g[(1, 1)] * y * y + 2.0 * g[(1, 2)] * y + g[(2, 2)]);
+            let disc = b * b - 4.0 * a * c;
+            (disc >= 0.0).then(|| {
+                let s = disc.sqrt();
+                [(-b - s) / (2.0 * a), (-b + s) / (2.0 * a)]
+            })
+        };
+        // Pixel columns (in u0..u1) whose centres' x lies in [x0, x1].
+        let cols = |[x0, x1]: [f64; 2]| {
+            let a = (i.fx * x0 + i.cx).floor().clamp(u0 as f64, u1 as f64) as usize;
+            let b = ((i.fx * x1 + i.cx).ceil() + 1.0).clamp(u0 as f64, u1 as f64) as usize;
+            [a, b.max(a)]
+        };
+        let mut out = Vec::new();
+        for v in v0..v1 {
+            let y = (v as f64 - i.cy) / i.fy;
+            let Some(hi) = interval(&g_hi, y) else {
+                // Outside the outer band's ellipse; the inner band lies within it, but is tested for rounding.
+                if let Some(x) = interval(&g_in, y) {
+                    let [a, b] = cols(x);
+                    out.push(&cloud.positions[v * w + a..v * w + b]);
+                }
+                continue;
+            };
+            let mut pieces: Vec<[usize; 2]> = Vec::with_capacity(3);
+            match g_lo.as_ref().and_then(|g| interval(g, y)) {
+                Some(lo) => {
+                    pieces.push(cols([hi[0], lo[0]]));
+                    pieces.push(cols([lo[1], hi[1]]));
+                }
+                None => pieces.push(cols(hi)),
+            }
+            if let Some(x) = interval(&g_in, y) {
+                pieces.push(cols(x));
+            }
+            pieces.sort_unstable();
+            let mut cur: Option<[usize; 2]> = None;
+            for [a, b] in pieces.into_iter().filter(|p| p[0] < p[1]) {
+                match &mut cur {
+                    Some(c) if a <= c[1] => c[1] = c[1].max(b),
+                    _ => out.extend(cur.replace([a, b]).map(|c| &cloud.positions[v * w + c[0]..v * w + c[1]])),
+                }
+            }
+            out.extend(cur.map(|c| &cloud.positions[v * w + c[0]..v * w + c[1]]));
+        }
+        Some(out)
     }
 }
 
@@ -485,52 +661,16 @@ pub fn verify_in(
     let m_ext = 0.005f64.max(3.0 * sigma).max(2.0 * pix);
     let (ext_lo, ext_hi) = (wall.outer_radius + m_ext, wall.outer_radius + m_ext + 0.3 * r_in);
     let plane_band = (3.0 * sigma + 0.002).max(0.05 * r_in);
-    let ce = (c - eye).dot(&n);
-    // Only rays through the disk out to the exterior band can count. Each counted ray: (inside, and blocked or
-    // stopped); the radii compared squared.
-    let (in2, lo2, hi2) = ((0.7 * r_in).powi(2), ext_lo * ext_lo, ext_hi * ext_hi);
-    let ec = eye - c;
-    // Four rays at a time in f64 SIMD lanes (IEEE per lane, nothing fused: the bits of the same expressions written
-    // for one ray), then each lane's tests.
-    let rays = view.rays_through_disk(&c, &n, ext_hi.max(0.7 * r_in), |ps| {
-        use wide::f64x4;
-        let lane = |k: usize| f64x4::new([ps[0][k], ps[1][k], ps[2][k], ps[3][k]]);
-        let s = f64x4::splat;
-        let (x, y, z) = (lane(0), lane(1), lane(2));
-        let (nx, ny, nz) = (s(n.x), s(n.y), s(n.z));
-        // The ray p − eye meets the exit plane at eye + dir·s, s = ce/den > 0, at q = (eye − c) + dir·s from the
-        // centre; its distance from the axis is compared squared and times den², w = q·den, without the division.
-        let (dx, dy, dz) = (x - s(eye.x), y - s(eye.y), z - s(eye.z));
-        let den = dx * nx + dy * ny + dz * nz;
-        let cev = s(ce);
-        let (wx, wy, wz) = (s(ec.x) * den + dx * cev, s(ec.y) * den + dy * cev, s(ec.z) * den + dz * cev);
-        let wn = wx * nx + wy * ny + wz * nz;
-        let (qx, qy, qz) = (wx - nx * wn, wy - ny * wn, wz - nz * wn);
-        let rho_q2 = (qx * qx + qy * qy + qz * qz).to_array();
-        // The point itself: its depth below the exit plane and its distance from the axis, squared.
-        let (px, py, pz) = (x - s(c.x), y - s(c.y), z - s(c.z));
-        let d = -(px * nx + py * ny + pz * nz);
-        let (rx, ry, rz) = (px + nx * d, py + ny * d, pz + nz * d);
-        let rho_p2 = (rx * rx + ry * ry + rz * rz).to_array();
-        let (den, d) = (den.to_array(), d.to_array());
-        std::array::from_fn(|k| {
-            let (den, d, rho_q2, rho_p2) = (den[k], d[k], rho_q2[k], rho_p2[k]);
-            if den.abs() < 1e-9 || ce * den <= 0.0 {
-                return None;
-            }
-            let den2 = den * den;
-            let inside = rho_q2 < in2 * den2;
-            let outside = rho_q2 > lo2 * den2 && rho_q2 < hi2 * den2;
-            if !(inside || outside) {
-                return None;
-            }
-            Some(if inside {
-                let free_r = wall_at(d.max(0.0)) - margin;
-                (true, d < d_free && free_r > 0.0 && rho_p2 < free_r * free_r)
-            } else {
-                (false, d.abs() <= plane_band && rho_p2 > lo2 && rho_p2 < hi2)
-            })
-        })
+    // Each counted ray: (inside, and blocked or stopped); the radii compared squared.
+    let (lo2, hi2) = (ext_lo * ext_lo, ext_hi * ext_hi);
+    let bands = DiskBands { inside: 0.7 * r_in, outside: [ext_lo, ext_hi] };
+    let rays = view.rays_through_disk(&c, &n, &bands, |inside, d, rho_p2| {
+        if inside {
+            let free_r = wall_at(d.max(0.0)) - margin;
+            d < d_free && free_r > 0.0 && rho_p2 < free_r * free_r
+        } else {
+            d.abs() <= plane_band && rho_p2 > lo2 && rho_p2 < hi2
+        }
     });
     let [rays_in, blocked, rays_out, stopped] = rays;
     let mut free = TestOutcome::new(T::FreeSpace, blocked as f64 / rays_in.max(1) as f64, 0.2, 0.2, true);
@@ -609,6 +749,53 @@ pub fn verify_in(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rays the free-space and exterior tests count are the same whether the box's rows are cut to the bands'
+    /// pieces or read whole: on the lab scene and a real Kinect-style frame, for disks about the rim and off it,
+    /// tilted up to 60°, with narrow and wide bands. Fails if a piece drops a counted ray.
+    #[test]
+    fn cutting_the_rows_to_the_bands_keeps_every_counted_ray() {
+        let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut cut_some = 0;
+        for file in files {
+            let cloud = crate::cloud::io::read(std::path::Path::new(file), None).expect(file);
+            let view = View::new(&cloud);
+            let mut saw = [0usize; 4];
+            for k in 0..40 {
+                // A centre seen near the image's middle, 0.4–1.2 m away; an axis toward the camera tilted up to 60°.
+                let z = 0.4 + 0.8 * next();
+                let centre = Vector3::new((next() - 0.5) * 0.4 * z, (next() - 0.5) * 0.3 * z, z);
+                let (tilt, turn) = ((60.0 * next()).to_radians(), std::f64::consts::TAU * next());
+                let axis = Vector3::new(tilt.sin() * turn.cos(), tilt.sin() * turn.sin(), -tilt.cos());
+                let r = 0.03 + 0.2 * next();
+                let gap = if k % 4 == 0 { 0.0 } else { 0.3 * r * next() };
+                let bands = DiskBands { inside: 0.7 * r, outside: [r + gap, r + gap + 0.3 * r * (0.2 + next())] };
+                let flag =
+                    |inside: bool, d: f64, rho2: f64| if inside { d < 0.02 } else { d.abs() < 0.01 && rho2 > 0.0 };
+                let whole = view.rays_through_disk_cut(&centre, &axis, &bands, flag, false);
+                let cut = view.rays_through_disk_cut(&centre, &axis, &bands, flag, true);
+                assert_eq!(cut, whole, "{file}: disk {k} about {centre:?}, axis {axis:?}, {bands:?}");
+                saw = std::array::from_fn(|i| saw[i] + whole[i]);
+                // The cut reads fewer pixels than the box's rows (the corners and the gap between the bands).
+                let size = |rows: &[&[[f32; 3]]]| rows.iter().map(|r| r.len()).sum::<usize>();
+                if let Some(bb) = view.disk_box(&centre, &axis, bands.outside[1])
+                    && let Some(cut) = view.band_spans(&centre, &axis, &bands, bb)
+                    && size(&cut) < size(&cloud.rows_in_view(Some(bb))) * 9 / 10
+                {
+                    cut_some += 1;
+                }
+            }
+            assert!(saw.iter().all(|&n| n > 1000), "{file}: counts {saw:?}");
+        }
+        assert!(cut_some >= 60, "the cut applied {cut_some} times of 80");
+    }
 
     #[test]
     fn binomial_tail_matches_small_cases() {
