@@ -390,6 +390,12 @@ pub fn edge_points_in_spans(cloud: &PointCloud, scene: &PointCloud, spans: &[[us
     }
 }
 
+/// The depth rows a band of spans in [`edges_of`] keeps: the three rows of each of its last few spans (an annulus's
+/// rows hold two arcs each).
+const ROWS_KEPT: usize = 16;
+/// The columns (px) a row read for an arc holds beyond it on each side, for the arcs of the rows two up and down.
+const ARC_PAD: usize = 16;
+
 /// [`edge_points_in_spans`] of the `w`×`h` image `kept`, judged against `img`.
 fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     kept: &K,
@@ -415,43 +421,45 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
         .par_chunks(16)
         .flat_map_iter(|band| {
             let mut out = Vec::new();
-            let mut rows: Vec<(usize, usize, usize, Vec<f32>)> = Vec::with_capacity(6);
+            // Depth rows read, as (row, first column, end column, depths); at most ROWS_KEPT.
+            let mut rows: Vec<(usize, usize, usize, Vec<f32>)> = Vec::with_capacity(ROWS_KEPT);
             let mut own: Vec<f32> = Vec::new();
             for &[v, u0, u1] in band {
                 let (c0, c1) = (u0.max(2), u1.min(w.saturating_sub(2)));
                 if v < 2 || v + 2 >= h || c0 >= c1 {
                     continue;
                 }
-                // A span of less than half a row (the annulus's arcs, whose columns differ from row to row, so a
-                // row read for one span seldom serves the next) reads its pixels directly: copying three rows of
-                // depths for it would cost more than the lanes save.
-                if 2 * (c1 - c0) < w {
-                    (c0..c1).for_each(|u| scan.pixel(v, u, &mut out));
-                    continue;
-                }
-                // Depth rows of the image over c0 − 2..c1 + 2.
+                // Depth rows of the image over c0 − 2..c1 + 2. A span of less than half a row (an arc of the
+                // annulus, whose columns shift a little from row to row) reads ARC_PAD more columns on each side, so
+                // that the row serves the spans two rows up and down too.
                 let (a, b) = (c0 - 2, c1 + 2);
-                let need = [(v - 2, a, b), (v, a, b), (v + 2, a, b)];
-                for key in need {
-                    if rows.iter().any(|e| (e.0, e.1, e.2) == key) {
+                let pad = if 2 * (c1 - c0) < w { ARC_PAD } else { 0 };
+                let holds = |e: &(usize, usize, usize, Vec<f32>), r: usize| e.0 == r && e.1 <= a && e.2 >= b;
+                let need = [v - 2, v, v + 2];
+                for r in need {
+                    if rows.iter().any(|e| holds(e, r)) {
                         continue;
                     }
-                    // At most six kept: of those this span does not need, the one nearest the image's top makes way
-                    // (a row may hold several spans, each with its own columns).
-                    let mut z = if rows.len() >= 6 {
+                    // Of the rows this span does not need, the one nearest the image's top makes way (a row may
+                    // hold several spans, each with its own columns).
+                    let mut z = if rows.len() >= ROWS_KEPT {
                         let spare = (0..rows.len())
-                            .filter(|&i| !need.contains(&(rows[i].0, rows[i].1, rows[i].2)))
+                            .filter(|&i| !need.iter().any(|&r| holds(&rows[i], r)))
                             .min_by_key(|&i| rows[i].0)
-                            .expect("six kept, three needed");
+                            .expect("more kept than three needed");
                         rows.swap_remove(spare).3
                     } else {
                         Vec::new()
                     };
+                    let (s, e) = (a.saturating_sub(pad), (b + pad).min(w));
                     z.clear();
-                    z.extend((a..b).map(|u| depth(img.at(key.0 * w + u))));
-                    rows.push((key.0, a, b, z));
+                    z.extend((s..e).map(|u| depth(img.at(r * w + u))));
+                    rows.push((r, s, e, z));
                 }
-                let row = |r: usize| &rows.iter().find(|e| (e.0, e.1, e.2) == (r, a, b)).expect("read above").3;
+                let row = |r: usize| {
+                    let e = rows.iter().find(|e| holds(e, r)).expect("read above");
+                    &e.3[a - e.1..b - e.1]
+                };
                 let (up, mid, down) = (row(v - 2), row(v), row(v + 2));
                 let centre = if same {
                     &mid[2..]

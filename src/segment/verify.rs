@@ -751,8 +751,8 @@ mod tests {
     use super::*;
 
     /// The rays the free-space and exterior tests count are the same whether the box's rows are cut to the bands'
-    /// pieces or read whole: on the lab scene and a real Kinect-style frame, for disks about the rim and off it,
-    /// tilted up to 60°, with narrow and wide bands. Fails if a piece drops a counted ray.
+    /// pieces or read whole: on the lab scene and a real RealSense frame (6-DOF GraspNet's white bowl), for disks
+    /// about the image's middle tilted up to 60°, with narrow and wide bands. Fails if a piece drops a counted ray.
     #[test]
     fn cutting_the_rows_to_the_bands_keeps_every_counted_ray() {
         let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
