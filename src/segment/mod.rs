@@ -441,16 +441,16 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                         continue;
                     }
                     // Of the rows this span does not need, the one nearest the image's top makes way (a row may
-                    // hold several spans, each with its own columns).
-                    let mut z = if rows.len() >= ROWS_KEPT {
-                        let spare = (0..rows.len())
-                            .filter(|&i| !need.iter().any(|&r| holds(&rows[i], r)))
-                            .min_by_key(|&i| rows[i].0)
-                            .expect("more kept than three needed");
-                        rows.swap_remove(spare).3
-                    } else {
-                        Vec::new()
-                    };
+                    // hold several spans, each with its own columns; should every row kept be needed, one more is
+                    // kept).
+                    let spare = (rows.len() >= ROWS_KEPT)
+                        .then(|| {
+                            (0..rows.len())
+                                .filter(|&i| !need.iter().any(|&r| holds(&rows[i], r)))
+                                .min_by_key(|&i| rows[i].0)
+                        })
+                        .flatten();
+                    let mut z = spare.map(|i| rows.swap_remove(i).3).unwrap_or_default();
                     let (s, e) = (a.saturating_sub(pad), (b + pad).min(w));
                     z.clear();
                     z.extend((s..e).map(|u| depth(img.at(r * w + u))));

@@ -371,8 +371,9 @@ impl<'a> View<'a> {
     /// projection normal to the axis of d ↦ (eye − centre)(n·d) + ((centre − eye)·n) d: a ray crosses within R
     /// where the quadratic form dᵀ(MᵀM − R² n nᵀ)d is negative, on each row an interval of x between the roots of
     /// a quadratic. [`PointCloud::view_rect`] lets a point lie up to two pixels off its pixel's ray; that moves the
-    /// crossing by at most δ = α L²/|(centre − eye)·n| (α = 3 px of angle, L the farthest crossing's distance), so
-    /// the bands are widened by δ: every point the exact test counts lies in a kept piece.
+    /// crossing by at most δ = α L²/|(centre − eye)·n| to first order (L the farthest crossing's distance; α = 4 px
+    /// of angle: the two pixels' diagonal, and room for the second order on a plane seen at 80°), so the bands are
+    /// widened by δ: every point the exact test counts lies in a kept piece.
     fn band_spans(
         &self,
         centre: &Vector3<f64>,
@@ -390,7 +391,7 @@ impl<'a> View<'a> {
         if ce.abs() < 1e-6 || !far.is_finite() {
             return None;
         }
-        let delta = 3.0 / i.fx.min(i.fy) * far * far / ce.abs();
+        let delta = 4.0 / i.fx.min(i.fy) * far * far / ce.abs();
         let p = nalgebra::Matrix3::identity() - n * n.transpose();
         let m = p * ((self.eye - centre) * n.transpose() + nalgebra::Matrix3::identity() * ce);
         let mtm = m.transpose() * m;
@@ -756,13 +757,9 @@ mod tests {
     #[test]
     fn cutting_the_rows_to_the_bands_keeps_every_counted_ray() {
         let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
-        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            (rng >> 11) as f64 / (1u64 << 53) as f64
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(24);
+        let mut next = move || rng.random::<f64>();
         let mut cut_some = 0;
         for file in files {
             let cloud = crate::cloud::io::read(std::path::Path::new(file), None).expect(file);
