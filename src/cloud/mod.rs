@@ -116,15 +116,7 @@ impl PointCloud {
         }
         let mut spans = Vec::new();
         for (v, row) in rows.iter_mut().enumerate() {
-            row.sort_unstable();
-            let mut cur: Option<[usize; 2]> = None;
-            for &[a, b] in row.iter().filter(|s| s[0] < s[1]) {
-                match &mut cur {
-                    Some(c) if a <= c[1] => c[1] = c[1].max(b),
-                    _ => spans.extend(cur.replace([a, b]).map(|c| [v, c[0], c[1]])),
-                }
-            }
-            spans.extend(cur.map(|c| [v, c[0], c[1]]));
+            merge_spans(row, |[a, b]| spans.push([v, a, b]));
         }
         Some(spans)
     }
@@ -199,6 +191,20 @@ impl PointCloud {
 /// runs in parallel (an unorganized cloud is one row).
 pub fn row_pieces<'a>(rows: &[&'a [[f32; 3]]]) -> Vec<&'a [[f32; 3]]> {
     rows.iter().flat_map(|r| r.chunks(4096)).collect()
+}
+
+/// The union of the column spans `[u0, u1)` of one image row (sorted in place; empty ones dropped), handed to `emit`
+/// as disjoint spans from left to right.
+pub(crate) fn merge_spans(row: &mut [[usize; 2]], mut emit: impl FnMut([usize; 2])) {
+    row.sort_unstable();
+    let mut cur: Option<[usize; 2]> = None;
+    for &[a, b] in row.iter().filter(|s| s[0] < s[1]) {
+        match &mut cur {
+            Some(c) if a <= c[1] => c[1] = c[1].max(b),
+            _ => cur.replace([a, b]).into_iter().for_each(&mut emit),
+        }
+    }
+    cur.into_iter().for_each(emit);
 }
 
 /// `rows` (slices of a cloud's positions) in batches of consecutive slices of about `points` points each (a slice

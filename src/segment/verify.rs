@@ -424,36 +424,20 @@ impl<'a> View<'a> {
             [a, b.max(a)]
         };
         let mut out = Vec::new();
+        let mut pieces: Vec<[usize; 2]> = Vec::with_capacity(3);
         for v in v0..v1 {
             let y = (v as f64 - i.cy) / i.fy;
-            let Some(hi) = interval(&g_hi, y) else {
-                // Outside the outer band's ellipse; the inner band lies within it, but is tested for rounding.
-                if let Some(x) = interval(&g_in, y) {
-                    let [a, b] = cols(x);
-                    out.push(&cloud.positions[v * w + a..v * w + b]);
-                }
-                continue;
-            };
-            let mut pieces: Vec<[usize; 2]> = Vec::with_capacity(3);
-            match g_lo.as_ref().and_then(|g| interval(g, y)) {
-                Some(lo) => {
-                    pieces.push(cols([hi[0], lo[0]]));
-                    pieces.push(cols([lo[1], hi[1]]));
-                }
-                None => pieces.push(cols(hi)),
-            }
-            if let Some(x) = interval(&g_in, y) {
-                pieces.push(cols(x));
-            }
-            pieces.sort_unstable();
-            let mut cur: Option<[usize; 2]> = None;
-            for [a, b] in pieces.into_iter().filter(|p| p[0] < p[1]) {
-                match &mut cur {
-                    Some(c) if a <= c[1] => c[1] = c[1].max(b),
-                    _ => out.extend(cur.replace([a, b]).map(|c| &cloud.positions[v * w + c[0]..v * w + c[1]])),
+            pieces.clear();
+            // The outer band less the gap below it, and the inner band (which lies within the outer band's
+            // ellipse, but is taken on its own for rounding).
+            if let Some(hi) = interval(&g_hi, y) {
+                match g_lo.as_ref().and_then(|g| interval(g, y)) {
+                    Some(lo) => pieces.extend([cols([hi[0], lo[0]]), cols([lo[1], hi[1]])]),
+                    None => pieces.push(cols(hi)),
                 }
             }
-            out.extend(cur.map(|c| &cloud.positions[v * w + c[0]..v * w + c[1]]));
+            pieces.extend(interval(&g_in, y).map(cols));
+            crate::cloud::merge_spans(&mut pieces, |[a, b]| out.push(&cloud.positions[v * w + a..v * w + b]));
         }
         Some(out)
     }
