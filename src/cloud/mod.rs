@@ -160,12 +160,9 @@ impl PointCloud {
     /// Number of points with finite coordinates.
     pub fn valid_count(&self) -> usize {
         use rayon::prelude::*;
-        // In chunks on every core: a frame's 400k points are ~5 MB to read. A coordinate is finite when its
-        // exponent bits are not all ones ([`f32::is_finite`]); tested without branches, the loop vectorises.
-        const EXP: u32 = 0x7f80_0000;
-        let finite = |x: f32| x.to_bits() & EXP != EXP;
-        let count =
-            |c: &[[f32; 3]]| -> usize { c.iter().map(|p| (finite(p[0]) & finite(p[1]) & finite(p[2])) as usize).sum() };
+        // In chunks on every core: a frame's 400k points are ~5 MB to read ([`is_finite`] has no branches, so the
+        // loop vectorises).
+        let count = |c: &[[f32; 3]]| -> usize { c.iter().map(|p| is_finite(p) as usize).sum() };
         self.positions.par_chunks(1 << 15).map(count).sum()
     }
 
@@ -259,9 +256,13 @@ pub fn filter_map_rows<T: Send>(
     out
 }
 
-/// `true` when all three coordinates are finite.
+/// `true` when all three coordinates are finite: none has its exponent bits all ones ([`f32::is_finite`]), tested
+/// without branches (the hot loops test every pixel, a quarter of a frame's invalid, in no predictable pattern).
+#[inline(always)]
 pub fn is_finite(p: &[f32; 3]) -> bool {
-    p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+    const EXP: u32 = 0x7f80_0000;
+    let finite = |x: f32| x.to_bits() & EXP != EXP;
+    finite(p[0]) & finite(p[1]) & finite(p[2])
 }
 
 /// The length unit of a point file's coordinates (`--units`): the planner works in metres.
@@ -346,7 +347,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn valid_count_agrees_with_is_finite_on_every_kind_of_non_finite_coordinate() {
+    fn valid_count_and_is_finite_agree_with_f32_is_finite_on_every_kind_of_non_finite_coordinate() {
         let odd = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
         let fine = [0.0, -0.0, f32::MIN_POSITIVE / 2.0, f32::MAX, -f32::MAX, 1.5];
         let mut positions = Vec::new();
@@ -362,7 +363,10 @@ mod tests {
         positions.extend((0..70_000).map(|i| [i as f32 * 1e-3, -0.5, 1.0 + (i % 7) as f32]));
         positions.push([f32::NAN; 3]);
         let cloud = PointCloud::from_positions(positions);
-        let expected = cloud.positions.iter().filter(|p| is_finite(p)).count();
+        for p in &cloud.positions {
+            assert_eq!(is_finite(p), p.iter().all(|x| x.is_finite()), "{p:?}");
+        }
+        let expected = cloud.positions.iter().filter(|p| p.iter().all(|x| x.is_finite())).count();
         assert_eq!(expected, cloud.len() - 4 * 3 - 1);
         assert_eq!(cloud.valid_count(), expected);
     }

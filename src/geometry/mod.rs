@@ -17,7 +17,9 @@ use rayon::prelude::*;
 use crate::cloud::{PointCloud, filter, is_finite};
 use crate::isa::Isa;
 
+mod lanes;
 mod moments;
+use lanes::Lanes;
 use moments::Moments;
 
 /// How the neighbourhood of a point is chosen.
@@ -151,28 +153,36 @@ impl Quadric {
     #[inline(always)]
     fn at4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4]) -> [Estimate; 4] {
         let lanes = if qs[1..].iter().all(|q| std::ptr::eq(*q, qs[0])) {
-            Self::lanes4(qs, ps, true)
+            Self::lanes::<4, wide::f32x4>(qs, ps, true)
         } else {
-            Self::lanes4(qs, ps, false)
+            Self::lanes::<4, wide::f32x4>(qs, ps, false)
         };
         std::array::from_fn(|i| lanes.estimate(i, qs[i]))
     }
 
-    /// [`Self::at4`] of this one quadric at four points, left in lanes.
+    /// [`Self::at4`] of this one quadric at `N` points in lanes of `L`, left in lanes.
     #[inline(always)]
-    fn run4(&self, ps: [&[f32; 3]; 4]) -> Lanes4 {
-        Self::lanes4([self; 4], ps, true)
+    fn run<const N: usize, L: Lanes<N>>(&self, ps: [&[f32; 3]; N]) -> LaneEstimates<N> {
+        Self::lanes::<N, L>([self; N], ps, true)
     }
 
-    /// [`Self::at4`] in lanes; `same`: the four quadrics are one, whose fields fill every lane at once.
+    /// [`Self::at4`] in `N` lanes of the vector type `L`, left in lanes; `same`: the quadrics are one, whose fields
+    /// fill every lane at once.
     #[inline(always)]
-    fn lanes4(qs: [&Quadric; 4], ps: [&[f32; 3]; 4], same: bool) -> Lanes4 {
-        use wide::f32x4;
-        let lanes = |f: &dyn Fn(usize) -> f32| f32x4::new([f(0), f(1), f(2), f(3)]);
-        let of = |f: fn(&Quadric) -> f32| {
-            if same { f32x4::splat(f(qs[0])) } else { f32x4::new([f(qs[0]), f(qs[1]), f(qs[2]), f(qs[3])]) }
-        };
-        let d = |k: usize| lanes(&|i| (ps[i][k] as f64 - qs[i].origin[k]) as f32);
+    fn lanes<const N: usize, L: Lanes<N>>(qs: [&Quadric; N], ps: [&[f32; 3]; N], same: bool) -> LaneEstimates<N> {
+        // Functions, not closures, so that they inline into the AVX2 build whatever its size.
+        /// The field `f` of each lane's quadric.
+        #[inline(always)]
+        fn field<const N: usize, L: Lanes<N>>(qs: &[&Quadric; N], same: bool, f: impl Fn(&Quadric) -> f32) -> L {
+            if same { L::splat(f(qs[0])) } else { L::from_array(std::array::from_fn(|i| f(qs[i]))) }
+        }
+        /// Coordinate `k` of each lane's point from its quadric's origin.
+        #[inline(always)]
+        fn offset<const N: usize, L: Lanes<N>>(qs: &[&Quadric; N], ps: &[&[f32; 3]; N], k: usize) -> L {
+            L::from_array(std::array::from_fn(|i| (ps[i][k] as f64 - qs[i].origin[k]) as f32))
+        }
+        let of = |f: fn(&Quadric) -> f32| field::<N, L>(&qs, same, f);
+        let d = |k: usize| offset::<N, L>(&qs, &ps, k);
         let (d0, d1, d2) = (d(0), d(1), d(2));
         let (u0, u1, u2) = (of(|q| q.u.x), of(|q| q.u.y), of(|q| q.u.z));
         let (v0, v1, v2) = (of(|q| q.v.x), of(|q| q.v.y), of(|q| q.v.z));
@@ -180,7 +190,7 @@ impl Quadric {
         let (x, y) = (d0 * u0 + d1 * u1 + d2 * u2, d0 * v0 + d1 * v1 + d2 * v2);
         let (a, b, c) = (of(|q| q.coef[0]), of(|q| q.coef[1]), of(|q| q.coef[2]));
         let (dx0, dy0) = (of(|q| q.coef[3]), of(|q| q.coef[4]));
-        let (one, two) = (f32x4::splat(1.0), f32x4::splat(2.0));
+        let (zero, one, two) = (L::splat(0.0), L::splat(1.0), L::splat(2.0));
         let (hx, hy) = (two * a * x + b * y + dx0, b * x + two * c * y + dy0);
         let ig = one / (one + hx * hx + hy * hy).sqrt();
         let ig3 = ig * ig * ig;
@@ -188,16 +198,16 @@ impl Quadric {
         let (w00, w01) = ((gg * two * a - f * b) * ig3, (gg * b - f * two * c) * ig3);
         let (w10, w11) = ((e * b - f * two * a) * ig3, (e * two * c - f * b) * ig3);
         let (tr, det) = (w00 + w11, w00 * w11 - w01 * w10);
-        let half = f32x4::splat(0.5);
-        let disc = (f32x4::splat(0.25) * tr * tr - det).max(f32x4::ZERO).sqrt();
+        let half = L::splat(0.5);
+        let disc = (L::splat(0.25) * tr * tr - det).max(zero).sqrt();
         let (e_hi, e_lo) = (half * tr + disc, half * tr - disc);
         let (k1, k2) = (-e_lo, -e_hi);
         let (c1, c2) = ((w01, e_lo - w00), (e_lo - w11, w10));
         let (m1, m2) = (c1.0 * c1.0 + c1.1 * c1.1, c2.0 * c2.0 + c2.1 * c2.1);
-        let stands = m1.max(m2).simd_gt(f32x4::splat(1e-20) * (tr * tr + f32x4::splat(1e-30)));
-        let first = m1.simd_ge(m2);
+        let stands = m1.max(m2).gt(L::splat(1e-20) * (tr * tr + L::splat(1e-30)));
+        let first = m1.ge(m2);
         let dir0 = stands.select(first.select(c1.0, c2.0), one);
-        let dir1 = stands.select(first.select(c1.1, c2.1), f32x4::ZERO);
+        let dir1 = stands.select(first.select(c1.1, c2.1), zero);
         let s = hx * dir0 + hy * dir1;
         let (t0, t1, t2) =
             (u0 * dir0 + v0 * dir1 + n0 * s, u1 * dir0 + v1 * dir1 + n1 * s, u2 * dir0 + v2 * dir1 + n2 * s);
@@ -210,23 +220,23 @@ impl Quadric {
         );
         let k_max = k1.abs().max(k2.abs());
         let t = k_max * of(|q| q.extent);
-        let truncation = k_max * (t * t) / f32x4::splat(4.0);
+        let truncation = k_max * (t * t) / L::splat(4.0);
         let ks = of(|q| q.k_sigma);
         let k_sigma = (ks * ks + truncation * truncation).sqrt().to_array();
-        Lanes4 { n: [f0, f1, f2], k1: k1.to_array(), k2: k2.to_array(), d1: [t0, t1, t2], k_sigma }
+        LaneEstimates { n: [f0, f1, f2], k1: k1.to_array(), k2: k2.to_array(), d1: [t0, t1, t2], k_sigma }
     }
 }
 
-/// Four points' estimates in SIMD lanes, each field lane by lane ([`Quadric::lanes4`]).
-struct Lanes4 {
-    n: [[f32; 4]; 3],
-    k1: [f32; 4],
-    k2: [f32; 4],
-    d1: [[f32; 4]; 3],
-    k_sigma: [f32; 4],
+/// `N` points' estimates in lanes, each field lane by lane ([`Quadric::lanes`]).
+struct LaneEstimates<const N: usize> {
+    n: [[f32; N]; 3],
+    k1: [f32; N],
+    k2: [f32; N],
+    d1: [[f32; N]; 3],
+    k_sigma: [f32; N],
 }
 
-impl Lanes4 {
+impl<const N: usize> LaneEstimates<N> {
     /// Lane `i`'s estimate, of the quadric `q`.
     #[inline(always)]
     fn estimate(&self, i: usize, q: &Quadric) -> Estimate {
@@ -576,6 +586,9 @@ pub struct Workspace {
     out: LocalGeometry,
     /// The build of the hot loops that runs.
     isa: Isa,
+    /// Tests: fill a row at a time ([`fill_into`]) instead of by cells ([`fill_cells`]), to compare the two.
+    #[cfg(test)]
+    fill_by_rows: bool,
 }
 
 impl Workspace {
@@ -661,7 +674,12 @@ impl Workspace {
         self.pixel_cell.extend((0..w.max(h)).map(|u| (u / stride) as u32));
         let cell_of = &self.pixel_cell;
         let serving = Serving { patches: &patches, fits, cell_of, reach_px };
-        fill_into(&mut self.out, pos.len(), w, isa, &serving);
+        #[cfg(test)]
+        if self.fill_by_rows {
+            fill_into(&mut self.out, pos.len(), w, isa, &serving);
+            return &self.out;
+        }
+        fill_cells(&mut self.out, isa, &serving);
         &self.out
     }
 }
@@ -855,7 +873,19 @@ fn fill<'a>(n: usize, row_len: usize, f: impl Fn(usize, usize) -> Eval<'a> + Syn
 
 /// [`fill`] into `g`'s arrays, which keep their memory (a frame's 18 MB of fresh pages cost more than the estimates).
 fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, isa: Isa, f: &impl PointEval<'a>) {
-    let row_len = row_len.max(1);
+    fill_chunks(g, n, row_len.max(1), |row, out| {
+        #[cfg(target_arch = "x86_64")]
+        if isa.avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { fill_row_avx2(row, out, f) };
+        }
+        fill_row(row, out, f)
+    });
+}
+
+/// Sizes `g`'s arrays to `n` points and fills them `chunk` points at a time in parallel: `fill(k, out)` writes
+/// chunk k's points (`out`'s rows are as long as the chunk, the last one shorter).
+fn fill_chunks(g: &mut LocalGeometry, n: usize, chunk: usize, fill: impl Fn(usize, RowOut<'_>) + Sync) {
     let LocalGeometry { normals, k1, k2, d1, quality, neighbours, curvature_sigma } = g;
     normals.resize(n, [0.0; 3]);
     k1.resize(n, 0.0);
@@ -865,18 +895,18 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, isa: Isa, f: &
     neighbours.resize(n, 0);
     curvature_sigma.resize(n, 0.0);
     (
-        normals.par_chunks_mut(row_len),
-        k1.par_chunks_mut(row_len),
-        k2.par_chunks_mut(row_len),
-        d1.par_chunks_mut(row_len),
-        quality.par_chunks_mut(row_len),
-        neighbours.par_chunks_mut(row_len),
-        curvature_sigma.par_chunks_mut(row_len),
+        normals.par_chunks_mut(chunk),
+        k1.par_chunks_mut(chunk),
+        k2.par_chunks_mut(chunk),
+        d1.par_chunks_mut(chunk),
+        quality.par_chunks_mut(chunk),
+        neighbours.par_chunks_mut(chunk),
+        curvature_sigma.par_chunks_mut(chunk),
     )
         .into_par_iter()
         .enumerate()
-        .for_each(|(row, (n, k1, k2, d1, q, nb, ks))| {
-            // All seven as long as the row, so that one bounds check covers each write.
+        .for_each(|(k, (n, k1, k2, d1, q, nb, ks))| {
+            // All seven as long as the chunk: `RowOut::put` relies on it.
             let len = n.len();
             let out = RowOut {
                 n,
@@ -887,13 +917,115 @@ fn fill_into<'a>(g: &mut LocalGeometry, n: usize, row_len: usize, isa: Isa, f: &
                 neighbours: &mut nb[..len],
                 k_sigma: &mut ks[..len],
             };
-            #[cfg(target_arch = "x86_64")]
-            if isa.avx2() {
-                // SAFETY: the CPU has AVX2.
-                return unsafe { fill_row_avx2(row, out, f) };
-            }
-            fill_row(row, out, f)
+            fill(k, out)
         });
+}
+
+/// The organized path's fill ([`Workspace::estimate_organized`]): one cell row (`stride` image rows) at a time in
+/// parallel, each cell's pixels together, so that the pixels its own quadric serves (nearly all) fill whole
+/// vectors: eight AVX lanes in the AVX2 build, four SSE lanes in the portable one. Pixels of another cell's quadric
+/// wait together for a vector of mixed quadrics. The same bits as [`fill_into`] with `serving`, a row at a time.
+fn fill_cells(g: &mut LocalGeometry, isa: Isa, serving: &Serving<'_>) {
+    let Image { pos, w, stride, .. } = serving.patches.image;
+    fill_chunks(g, pos.len(), w * stride, |gy, out| {
+        #[cfg(target_arch = "x86_64")]
+        if isa.avx2() {
+            // SAFETY: the CPU has AVX2.
+            return unsafe { fill_band_avx2(gy, out, serving) };
+        }
+        fill_band::<4, wide::f32x4>(gy, out, serving)
+    });
+}
+
+/// A cell's pixels waiting for its quadric in [`fill_band`] (index in the band, point), and how many.
+type Run<'p, const N: usize> = ([(usize, &'p [f32; 3]); N], usize);
+
+/// Cell row `gy` of [`fill_cells`] in `N` lanes of `L`; `out` holds its image rows.
+#[inline(always)]
+fn fill_band<const N: usize, L: Lanes<N>>(gy: usize, mut out: RowOut<'_>, serving: &Serving<'_>) {
+    let Image { w, stride, .. } = serving.patches.image;
+    let gw = serving.patches.gw;
+    let rows = out.n.len() / w;
+    let blank = Quadric::default();
+    // Pixels of other cells' quadrics, waiting for a vector: (index in the band, quadric, point).
+    let mut mixed: [(usize, &Quadric, &[f32; 3]); N] = [(0, &blank, &[0.0; 3]); N];
+    let mut in_mixed = 0;
+    /// The first `count` of `waiting`'s pixels, in one vector (not a closure, which would not inline into the
+    /// AVX2 build).
+    #[inline(always)]
+    fn flush_mixed<const N: usize, L: Lanes<N>>(
+        out: &mut RowOut<'_>,
+        waiting: &[(usize, &Quadric, &[f32; 3]); N],
+        count: usize,
+    ) {
+        let lanes = Quadric::lanes::<N, L>(waiting.map(|l| l.1), waiting.map(|l| l.2), false);
+        for (k, l) in waiting[..count].iter().enumerate() {
+            out.put(l.0, lanes.estimate(k, l.1));
+        }
+    }
+    // Each cell's pixels waiting for its own quadric, a vector's worth at most; the image is read a row at a time
+    // (the cells' pixels across the band's rows together would read and write a stream per row).
+    let no_point: &[f32; 3] = &[0.0; 3];
+    let mut runs: Vec<Run<'_, N>> = vec![([(0, no_point); N], 0); gw];
+    let fits = &serving.fits[gy * gw..(gy + 1) * gw];
+    for dv in 0..rows {
+        for ((gx, own), (run, in_run)) in fits.iter().enumerate().zip(&mut runs) {
+            for u in gx * stride..((gx + 1) * stride).min(w) {
+                let i = dv * w + u;
+                match serving.eval(gy * stride + dv, u) {
+                    Eval::Done(e) => out.put(i, e),
+                    Eval::At(q, p) if own.as_ref().is_some_and(|o| std::ptr::eq(o, q)) => {
+                        run[*in_run] = (i, p);
+                        *in_run += 1;
+                        if *in_run == N {
+                            let lanes = q.run::<N, L>(run.map(|l| l.1));
+                            run.iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, q)));
+                            *in_run = 0;
+                        }
+                    }
+                    Eval::At(q, p) => {
+                        mixed[in_mixed] = (i, q, p);
+                        in_mixed += 1;
+                        if in_mixed == N {
+                            flush_mixed::<N, L>(&mut out, &mixed, N);
+                            in_mixed = 0;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Each cell's last few: a vector of their own (its spare lanes repeating the first point) if they fill half of
+    // one, else they wait with the mixed.
+    for (own, (run, in_run)) in fits.iter().zip(&runs) {
+        let (Some(q), in_run) = (own.as_ref(), *in_run) else { continue };
+        if 2 * in_run >= N {
+            let points = std::array::from_fn(|k| run[if k < in_run { k } else { 0 }].1);
+            let lanes = q.run::<N, L>(points);
+            run[..in_run].iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, q)));
+            continue;
+        }
+        for &(i, p) in &run[..in_run] {
+            mixed[in_mixed] = (i, q, p);
+            in_mixed += 1;
+            if in_mixed == N {
+                flush_mixed::<N, L>(&mut out, &mixed, N);
+                in_mixed = 0;
+            }
+        }
+    }
+    if in_mixed > 0 {
+        let first = mixed[0];
+        let padded = std::array::from_fn(|k| if k < in_mixed { mixed[k] } else { first });
+        flush_mixed::<N, L>(&mut out, &padded, in_mixed);
+    }
+}
+
+/// [`fill_band`] in eight AVX lanes, compiled for AVX2 ([`crate::isa`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_band_avx2(gy: usize, out: RowOut<'_>, serving: &Serving<'_>) {
+    fill_band::<8, lanes::Avx8>(gy, out, serving)
 }
 
 /// Row `row` of [`fill_into`]: each point's estimate from `f(row, column)`.
@@ -930,7 +1062,7 @@ fn fill_row<'a>(row: usize, mut out: RowOut<'_>, f: &impl PointEval<'a>) {
                 run_points[in_run] = (i, p);
                 in_run += 1;
                 if in_run == 4 {
-                    let lanes = quadric.run4(run_points.map(|l| l.1));
+                    let lanes = quadric.run::<4, wide::f32x4>(run_points.map(|l| l.1));
                     out.put_run(run_points.map(|l| l.0), &lanes, quadric);
                     in_run = 0;
                 }
@@ -950,7 +1082,7 @@ fn fill_row_avx2<'a>(row: usize, out: RowOut<'_>, f: &impl PointEval<'a>) {
     fill_row(row, out, f)
 }
 
-/// One row of a fill's output arrays, all of one length.
+/// One row of a fill's output arrays, all of one length (made only in [`fill_chunks`]).
 struct RowOut<'r> {
     n: &'r mut [[f32; 3]],
     k1: &'r mut [f32],
@@ -966,14 +1098,24 @@ impl RowOut<'_> {
     #[inline(always)]
     fn put(&mut self, i: usize, e: Estimate) {
         assert!(i < self.n.len(), "a point of the row");
-        (self.n[i], self.k1[i], self.k2[i], self.d1[i]) = (e.n, e.k1, e.k2, e.d1);
-        (self.quality[i], self.neighbours[i], self.k_sigma[i]) = (e.quality, e.count, e.k_sigma);
+        // SAFETY: i < n's length, which is each of the seven's ([`fill_chunks`], the one place that makes a RowOut,
+        // cuts the other six to it). The compiler cannot see that (it reloads their lengths from memory), and
+        // the six checks it would repeat for each write cost more than the stores.
+        unsafe {
+            *self.n.get_unchecked_mut(i) = e.n;
+            *self.k1.get_unchecked_mut(i) = e.k1;
+            *self.k2.get_unchecked_mut(i) = e.k2;
+            *self.d1.get_unchecked_mut(i) = e.d1;
+            *self.quality.get_unchecked_mut(i) = e.quality;
+            *self.neighbours.get_unchecked_mut(i) = e.count;
+            *self.k_sigma.get_unchecked_mut(i) = e.k_sigma;
+        }
     }
 
     /// Writes the four points `at`'s estimates, all of the quadric `q`: four lanes at once when the points are
     /// consecutive.
     #[inline(always)]
-    fn put_run(&mut self, at: [usize; 4], lanes: &Lanes4, q: &Quadric) {
+    fn put_run(&mut self, at: [usize; 4], lanes: &LaneEstimates<4>, q: &Quadric) {
         let i = at[0];
         if at[3] != i + 3 || i + 4 > self.n.len() {
             at.iter().enumerate().for_each(|(lane, &j)| self.put(j, lanes.estimate(lane, q)));
@@ -1136,6 +1278,39 @@ mod tests {
         }
         let share = one_fit as f64 / cells as f64;
         assert!(share > 0.9, "{one_fit} of {cells} cells report one fit");
+    }
+
+    #[test]
+    fn the_fill_by_cells_gives_the_fill_by_rows_bits_in_either_build() {
+        // The lab scene (stride 3 at its median depth: cells of 9 pixels, depth edges, far noisy walls), a real
+        // RealSense frame, and both at r = 10 mm (stride 1-2): every field of every pixel as the row fill gives it,
+        // in the AVX2 build (eight lanes where the CPU has them) and the portable one (four).
+        let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+        for file in files {
+            let cloud = crate::cloud::io::read(std::path::Path::new(file), None).expect(file);
+            for r in [0.02, 0.01] {
+                let params = GeometryParams { neighbourhood: Neighbourhood::Radius(r), ..Default::default() };
+                let by_rows = Workspace { fill_by_rows: true, ..Workspace::new(Isa::Portable) }
+                    .estimate_organized(&cloud, &params)
+                    .clone();
+                let bits = |g: &LocalGeometry| -> Vec<u32> {
+                    let f = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    let flat = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    [flat(&g.normals), f(&g.k1), f(&g.k2), flat(&g.d1), f(&g.quality), g.neighbours.clone()]
+                        .into_iter()
+                        .chain([f(&g.curvature_sigma)])
+                        .flatten()
+                        .collect()
+                };
+                let want = bits(&by_rows);
+                assert!(by_rows.k1.iter().filter(|k| k.is_finite()).count() > cloud.len() / 4, "{file}: estimates");
+                for isa in [Isa::Portable, Isa::Detect] {
+                    let got = bits(Workspace::new(isa).estimate_organized(&cloud, &params));
+                    let first = got.iter().zip(&want).position(|(a, b)| a != b);
+                    assert!(first.is_none(), "{file}, r {r}, {isa:?}: first difference at word {first:?}");
+                }
+            }
+        }
     }
 
     /// The scalar form of [`Quadric::at4`], one point at a time, as the planner had it before the lanes.
