@@ -380,6 +380,24 @@ impl Cell {
     /// Adds a finite point (plain comparisons: `f32::min`'s care for NaN costs more than the sums' adds).
     fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
         self.sums.add_point(q, origin);
+        self.bound(q);
+    }
+
+    /// [`Self::add`] by [`Moments::add_avx`].
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn add_avx(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
+        // SAFETY: the caller's.
+        unsafe { self.sums.add_avx([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]) };
+        self.bound(q);
+    }
+
+    /// Grows the bounds to `q`.
+    #[inline(always)]
+    fn bound(&mut self, q: &[f32; 3]) {
         for ((lo, hi), &x) in self.lo.iter_mut().zip(&mut self.hi).zip(q) {
             *lo = if x < *lo { x } else { *lo };
             *hi = if x > *hi { x } else { *hi };
@@ -629,7 +647,7 @@ impl Workspace {
                 // SAFETY: the CPU has AVX2.
                 return unsafe { image.sum_band_avx2(band, gy, &origin) };
             }
-            image.sum_band(band, gy, &origin)
+            image.sum_band::<false>(band, gy, &origin)
         });
         let cells = &self.cells;
         // A cell spans more than its own footprint (its pixels' width at its depth) and 2 r: a depth edge runs
@@ -736,23 +754,32 @@ struct Image<'a> {
 }
 
 impl Image<'_> {
-    /// Sums the finite pixels of cell row `gy` into its cells `band`, about `origin`.
+    /// Sums the finite pixels of cell row `gy` into its cells `band`, about `origin`; `AVX`: by
+    /// [`Moments::add_avx`] (only in the AVX2 build).
     #[inline(always)]
-    fn sum_band(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
+    fn sum_band<const AVX: bool>(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
         let (w, stride) = (self.w, self.stride);
         band.fill(Cell::default());
         for v in gy * stride..((gy + 1) * stride).min(self.h) {
             for (cell, row) in band.iter_mut().zip(self.pos[v * w..(v + 1) * w].chunks(stride)) {
-                row.iter().filter(|q| is_finite(q)).for_each(|q| cell.add(q, origin));
+                for q in row.iter().filter(|q| is_finite(q)) {
+                    #[cfg(target_arch = "x86_64")]
+                    if AVX {
+                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
+                        unsafe { cell.add_avx(q, origin) };
+                        continue;
+                    }
+                    cell.add(q, origin);
+                }
             }
         }
     }
 
-    /// [`Self::sum_band`] compiled for AVX2 ([`crate::isa`]).
+    /// [`Self::sum_band`] compiled for AVX2 ([`crate::isa`]), its sums in AVX registers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn sum_band_avx2(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
-        self.sum_band(band, gy, origin)
+        self.sum_band::<true>(band, gy, origin)
     }
 }
 

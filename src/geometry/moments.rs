@@ -203,6 +203,56 @@ impl Moments {
         m[34] += z * d3[9];
     }
 
+    /// [`Self::add`] in AVX registers, four sums at a time: each sum adds the same product, formed from the same
+    /// factors, as there, so the bits are the same.
+    ///
+    /// # Safety
+    /// The CPU must have AVX (the caller runs in an AVX2 build, [`crate::isa`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub unsafe fn add_avx(&mut self, d: [f64; 3]) {
+        use std::arch::x86_64::*;
+        let [x, y, z] = d;
+        let m = self.0.as_mut_ptr();
+        // SAFETY: AVX is there (the caller's contract); every load and store is within the 35 sums (the last at
+        // 32..34 and 34).
+        unsafe {
+            let (xs, ys) = (_mm256_set1_pd(x), _mm256_set1_pd(y));
+            // Degree 2: [xx, xy, xz, yy] and [yz, zz].
+            let d2a = _mm256_mul_pd(_mm256_set_pd(y, x, x, x), _mm256_set_pd(y, z, y, x));
+            let d2b = _mm_mul_pd(_mm_set_pd(z, y), _mm_set1_pd(z));
+            // Degree 3: x·d2[0..4]; [x·d2[4], x·d2[5], y·d2[3], y·d2[4]]; [y·d2[5], z·d2[5]].
+            let d3a = _mm256_mul_pd(xs, d2a);
+            let d2_23 = _mm256_extractf128_pd::<1>(d2a); // [d2[2], d2[3]]
+            let d3b_factors = _mm256_set_m128d(_mm_shuffle_pd::<0b01>(d2_23, d2b), d2b); // [d2[4], d2[5], d2[3], d2[4]]
+            let d3b = _mm256_mul_pd(_mm256_set_pd(y, y, x, x), d3b_factors);
+            let d3c = _mm_mul_pd(_mm_set_pd(z, y), _mm_unpackhi_pd(d2b, d2b));
+            // The sums: [1, x, y, z], d2, [d2[4..6], d3[0..2]], d3[2..6], d3[6..10], then degree 4.
+            // A macro, not a closure: a closure is a function of its own without AVX, and would not inline.
+            macro_rules! acc {
+                ($at:expr, $v:expr) => {
+                    _mm256_storeu_pd(m.add($at), _mm256_add_pd(_mm256_loadu_pd(m.add($at)), $v))
+                };
+            }
+            acc!(0, _mm256_set_pd(z, y, x, 1.0));
+            acc!(4, d2a);
+            acc!(8, _mm256_set_m128d(_mm256_castpd256_pd128(d3a), d2b));
+            let d3_2_5 = _mm256_permute2f128_pd::<0x21>(d3a, d3b); // [d3[2], d3[3], d3[4], d3[5]]
+            acc!(12, d3_2_5);
+            let d3_6_9 = _mm256_set_m128d(d3c, _mm256_extractf128_pd::<1>(d3b)); // [d3[6..8], d3[8..10]]
+            acc!(16, d3_6_9);
+            // Degree 4: x·d3[0..10], y·d3[6..10], z·d3[9].
+            acc!(20, _mm256_mul_pd(xs, d3a));
+            acc!(24, _mm256_mul_pd(xs, d3b));
+            let x_d3c = _mm_mul_pd(_mm_set1_pd(x), d3c);
+            let y_d3_6_9 = _mm256_mul_pd(ys, d3_6_9);
+            acc!(28, _mm256_set_m128d(_mm256_castpd256_pd128(y_d3_6_9), x_d3c));
+            let y_d3_8_9 = _mm256_extractf128_pd::<1>(y_d3_6_9);
+            _mm_storeu_pd(m.add(32), _mm_add_pd(_mm_loadu_pd(m.add(32)), y_d3_8_9));
+            *m.add(34) += z * _mm_cvtsd_f64(_mm_unpackhi_pd(d3c, d3c));
+        }
+    }
+
     /// Adds a cloud point `q`, these sums being about `origin`.
     #[inline]
     pub fn add_point(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
@@ -363,6 +413,28 @@ mod tests {
         for (k, e) in EXPONENTS.iter().enumerate() {
             let want = d[0].powi(e[0] as i32) * d[1].powi(e[1] as i32) * d[2].powi(e[2] as i32);
             assert!((m.0[k] - want).abs() <= 1e-12 * want.abs().max(1.0), "{k} {e:?}: {} vs {want}", m.0[k]);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx_sums_are_the_scalar_sums_bits() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        // Points of every sign and scale, accumulated into sums that already hold some (rounding then matters).
+        let mut seed = 5u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((seed % 7) as i32 - 3)
+        };
+        let (mut scalar, mut avx) = (Moments::default(), Moments::default());
+        for _ in 0..2000 {
+            let d = [next(), next(), next()];
+            scalar.add(d);
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { avx.add_avx(d) };
+            assert_eq!(scalar.0.map(f64::to_bits), avx.0.map(f64::to_bits), "after {d:?}");
         }
     }
 
