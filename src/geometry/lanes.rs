@@ -173,13 +173,9 @@ mod tests {
                 xs.push((a, b));
             }
         }
-        let mut seed = 1u64;
-        for _ in 0..400 {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let a = f32::from_bits((seed >> 32) as u32);
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            xs.push((a, f32::from_bits((seed >> 32) as u32)));
-        }
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        xs.extend((0..400).map(|_| (f32::from_bits(rng.random()), f32::from_bits(rng.random()))));
         type F4 = wide::f32x4;
         let bits = |v: [f32; 4]| v.map(f32::to_bits);
         for pair in xs.chunks_exact(8) {

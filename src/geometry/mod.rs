@@ -391,7 +391,7 @@ impl Cell {
     #[inline(always)]
     unsafe fn add_avx(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
         // SAFETY: the caller's.
-        unsafe { self.sums.add_avx([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]) };
+        unsafe { self.sums.add_avx(moments::offset(q, origin)) };
         self.bound(q);
     }
 
@@ -967,6 +967,51 @@ fn fill_cells(g: &mut LocalGeometry, isa: Isa, serving: &Serving<'_>) {
 /// A cell's pixels waiting for its quadric in [`fill_band`] (index in the band, point), and how many.
 type Run<'p, const N: usize> = ([(usize, &'p [f32; 3]); N], usize);
 
+/// Evaluates the first `count` of `run` (of the one quadric `q`) in `N` lanes of `L` and writes them; lanes past
+/// `count` repeat the first point. A function, not a closure, so that it inlines into the AVX2 build.
+#[inline(always)]
+fn put_run<const N: usize, L: Lanes<N>>(
+    out: &mut RowOut<'_>,
+    q: &Quadric,
+    run: &[(usize, &[f32; 3]); N],
+    count: usize,
+) {
+    let lanes = q.run::<N, L>(std::array::from_fn(|k| run[if k < count { k } else { 0 }].1));
+    run[..count].iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, q)));
+}
+
+/// Pixels of differing quadrics waiting in [`fill_band`] for a vector of `N` lanes: (index in the band, quadric,
+/// point).
+struct Mixed<'q, const N: usize> {
+    waiting: [(usize, &'q Quadric, &'q [f32; 3]); N],
+    count: usize,
+}
+
+impl<'q, const N: usize> Mixed<'q, N> {
+    /// Adds a pixel, evaluating the vector when it is full.
+    #[inline(always)]
+    fn push<L: Lanes<N>>(&mut self, out: &mut RowOut<'_>, pixel: (usize, &'q Quadric, &'q [f32; 3])) {
+        self.waiting[self.count] = pixel;
+        self.count += 1;
+        if self.count == N {
+            self.flush::<L>(out);
+        }
+    }
+
+    /// Evaluates and writes the waiting pixels (lanes past them repeat the first).
+    #[inline(always)]
+    fn flush<L: Lanes<N>>(&mut self, out: &mut RowOut<'_>) {
+        if self.count == 0 {
+            return;
+        }
+        let first = self.waiting[0];
+        let w: [_; N] = std::array::from_fn(|k| if k < self.count { self.waiting[k] } else { first });
+        let lanes = Quadric::lanes::<N, L>(w.map(|l| l.1), w.map(|l| l.2), false);
+        w[..self.count].iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, l.1)));
+        self.count = 0;
+    }
+}
+
 /// Cell row `gy` of [`fill_cells`] in `N` lanes of `L`; `out` holds its image rows.
 #[inline(always)]
 fn fill_band<const N: usize, L: Lanes<N>>(gy: usize, mut out: RowOut<'_>, serving: &Serving<'_>) {
@@ -974,22 +1019,7 @@ fn fill_band<const N: usize, L: Lanes<N>>(gy: usize, mut out: RowOut<'_>, servin
     let gw = serving.patches.gw;
     let rows = out.n.len() / w;
     let blank = Quadric::default();
-    // Pixels of other cells' quadrics, waiting for a vector: (index in the band, quadric, point).
-    let mut mixed: [(usize, &Quadric, &[f32; 3]); N] = [(0, &blank, &[0.0; 3]); N];
-    let mut in_mixed = 0;
-    /// The first `count` of `waiting`'s pixels, in one vector (not a closure, which would not inline into the
-    /// AVX2 build).
-    #[inline(always)]
-    fn flush_mixed<const N: usize, L: Lanes<N>>(
-        out: &mut RowOut<'_>,
-        waiting: &[(usize, &Quadric, &[f32; 3]); N],
-        count: usize,
-    ) {
-        let lanes = Quadric::lanes::<N, L>(waiting.map(|l| l.1), waiting.map(|l| l.2), false);
-        for (k, l) in waiting[..count].iter().enumerate() {
-            out.put(l.0, lanes.estimate(k, l.1));
-        }
-    }
+    let mut mixed = Mixed::<N> { waiting: [(0, &blank, &[0.0; 3]); N], count: 0 };
     // Each cell's pixels waiting for its own quadric, a vector's worth at most; the image is read a row at a time
     // (the cells' pixels across the band's rows together would read and write a stream per row).
     let no_point: &[f32; 3] = &[0.0; 3];
@@ -1005,47 +1035,25 @@ fn fill_band<const N: usize, L: Lanes<N>>(gy: usize, mut out: RowOut<'_>, servin
                         run[*in_run] = (i, p);
                         *in_run += 1;
                         if *in_run == N {
-                            let lanes = q.run::<N, L>(run.map(|l| l.1));
-                            run.iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, q)));
+                            put_run::<N, L>(&mut out, q, run, N);
                             *in_run = 0;
                         }
                     }
-                    Eval::At(q, p) => {
-                        mixed[in_mixed] = (i, q, p);
-                        in_mixed += 1;
-                        if in_mixed == N {
-                            flush_mixed::<N, L>(&mut out, &mixed, N);
-                            in_mixed = 0;
-                        }
-                    }
+                    Eval::At(q, p) => mixed.push::<L>(&mut out, (i, q, p)),
                 }
             }
         }
     }
-    // Each cell's last few: a vector of their own (its spare lanes repeating the first point) if they fill half of
-    // one, else they wait with the mixed.
+    // Each cell's last few: a vector of their own if they fill half of one, else they wait with the mixed.
     for (own, (run, in_run)) in fits.iter().zip(&runs) {
         let (Some(q), in_run) = (own.as_ref(), *in_run) else { continue };
         if 2 * in_run >= N {
-            let points = std::array::from_fn(|k| run[if k < in_run { k } else { 0 }].1);
-            let lanes = q.run::<N, L>(points);
-            run[..in_run].iter().enumerate().for_each(|(k, l)| out.put(l.0, lanes.estimate(k, q)));
-            continue;
-        }
-        for &(i, p) in &run[..in_run] {
-            mixed[in_mixed] = (i, q, p);
-            in_mixed += 1;
-            if in_mixed == N {
-                flush_mixed::<N, L>(&mut out, &mixed, N);
-                in_mixed = 0;
-            }
+            put_run::<N, L>(&mut out, q, run, in_run);
+        } else {
+            run[..in_run].iter().for_each(|&(i, p)| mixed.push::<L>(&mut out, (i, q, p)));
         }
     }
-    if in_mixed > 0 {
-        let first = mixed[0];
-        let padded = std::array::from_fn(|k| if k < in_mixed { mixed[k] } else { first });
-        flush_mixed::<N, L>(&mut out, &padded, in_mixed);
-    }
+    mixed.flush::<L>(&mut out);
 }
 
 /// [`fill_band`] in eight AVX lanes, compiled for AVX2 ([`crate::isa`]).

@@ -139,6 +139,12 @@ fn apply_runs<const A: usize, const N: usize>(m: &mut [f64; TERMS], runs: &[Shif
     }
 }
 
+/// d = q − origin in f64, the offset the sums take of a cloud point.
+#[inline(always)]
+pub(crate) fn offset(q: &[f32; 3], origin: &Vector3<f64>) -> [f64; 3] {
+    [q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]
+}
+
 /// Σ over a point set of every monomial of degree ≤ 4 in d = q − origin (f64), the count first.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Moments(pub [f64; TERMS]);
@@ -256,7 +262,7 @@ impl Moments {
     /// Adds a cloud point `q`, these sums being about `origin`.
     #[inline]
     pub fn add_point(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
-        self.add([q[0] as f64 - origin.x, q[1] as f64 - origin.y, q[2] as f64 - origin.z]);
+        self.add(offset(q, origin));
     }
 
     /// Adds another set's sums (about the same origin).
@@ -423,11 +429,9 @@ mod tests {
             return;
         }
         // Points of every sign and scale, accumulated into sums that already hold some (rounding then matters).
-        let mut seed = 5u64;
-        let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((seed % 7) as i32 - 3)
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut next = || (rng.random::<f64>() - 0.5) * 10f64.powi(rng.random_range(-3..4));
         let (mut scalar, mut avx) = (Moments::default(), Moments::default());
         for _ in 0..2000 {
             let d = [next(), next(), next()];
