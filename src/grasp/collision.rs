@@ -1,7 +1,8 @@
 //! Collision of the gripper (two finger boxes and a palm box, parry3d cuboids) with the scene at the grasp and along
 //! the straight approach from the pre-grasp: against the cloud (what the camera sees: the case, the lab, the far
-//! wall) and against the fitted nozzle model as a parry3d triangle mesh (the side of the wall the camera does not
-//! see).
+//! wall) and against the fitted nozzle model as triangles (the side of the wall the camera does not see): a grid of
+//! rings and azimuths ([`WallGrid`]), each box tested against the triangles of the rings and azimuth sectors it
+//! reaches with parry3d's cuboid–triangle test.
 //!
 //! At the grasp the fingers are closed on the wall, so the boxes stop `contact_setback` short of the pad faces: the
 //! wall under the pads is the contact, not a collision. Along the approach the fingers are open at the pre-grasp
@@ -11,7 +12,7 @@
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d::math::{Pose, Vector as PVec};
-use parry3d::shape::{Cuboid, TriMesh};
+use parry3d::shape::{Cuboid, TriMesh, Triangle};
 use serde::Serialize;
 
 use super::candidates::{Candidate, box_depth_window, rim_frame};
@@ -194,7 +195,7 @@ pub fn gripper_boxes(g: &Gripper, wall: f64, setback: f64, opening: Option<f64>,
 pub struct Obstacles {
     points: Vec<[f32; 3]>,
     tree: ImmutableKdTree<f32, 3>,
-    mesh: TriMesh,
+    wall: WallGrid,
     camera_to_target: Isometry3<f64>,
     params: CollisionParams,
     /// The depth noise at the cloud's own focal length.
@@ -211,57 +212,118 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
 }
 
 /// The nozzle wall (inner face, outer face, rim annulus) as a triangle mesh in the target frame, every radius
-/// moved by `radial_shift` (m; the fitted rim's radius less the model's, as the candidates are).
+/// moved by `radial_shift` (m; the fitted rim's radius less the model's, as the candidates are): the triangles of
+/// a [`WallGrid`] of `azimuths` × `rings`.
 pub fn nozzle_mesh(target: &Target, azimuths: usize, rings: usize, radial_shift: f64) -> TriMesh {
-    nozzle_mesh_within(target, azimuths, rings, radial_shift, [f64::NEG_INFINITY, f64::INFINITY], None)
+    let grid = WallGrid::new(target, azimuths, rings, radial_shift);
+    let mut idx = Vec::new();
+    for band in 0..=2 * rings {
+        for j in 0..azimuths {
+            idx.extend(grid.quad(band, j));
+        }
+    }
+    TriMesh::new(grid.vertices, idx).expect("the nozzle mesh has vertices and valid indices")
 }
 
-/// [`nozzle_mesh`] with only the bands between rings that reach into `depths` (m below the exit, [from, to]),
-/// and with `sectors` only the azimuth sectors it marks (sector j spans azimuths j·2π/`azimuths` to the next; the
-/// wedge holds its triangles): the same triangles there, none elsewhere, where no box of the gripper can be (a BVH
-/// over fewer triangles).
-pub fn nozzle_mesh_within(
-    target: &Target,
+/// The nozzle wall's triangles as a grid (target frame, f32 vertices): `rings` + 1 rings from the exit (depth 0)
+/// to the throat, on the inner face and then on the outer face, each of `azimuths` vertices at azimuths
+/// j·2π/`azimuths`. A band is the quads between two rings: bands 0..`rings` join the inner face's rings, bands
+/// `rings`..2·`rings` the outer face's, and band 2·`rings` the exit rings of the two faces (the rim annulus); each
+/// quad is two triangles. A box reaches only the bands within its depths and the azimuth sectors it spans
+/// ([`box_sectors`]), so [`WallGrid::hits`] tests only those: no bounding-volume tree to build per plan.
+#[derive(Debug, Clone)]
+pub struct WallGrid {
     azimuths: usize,
     rings: usize,
-    radial_shift: f64,
-    depths: [f64; 2],
-    sectors: Option<&[bool]>,
-) -> TriMesh {
-    let n = &target.nozzle;
-    let t = n.wall_thickness;
-    let mut v: Vec<PVec> = Vec::new();
-    let mut idx: Vec<[u32; 3]> = Vec::new();
-    let unit: Vec<(f64, f64)> =
-        (0..azimuths).map(|j| (j as f64 * std::f64::consts::TAU / azimuths as f64).sin_cos()).collect();
-    let ring = |d: f64, off: f64, v: &mut Vec<PVec>| {
-        let r = n.inner_radius(d) + off / n.half_angle(d).cos() + radial_shift;
-        v.extend(unit.iter().map(|&(sin, cos)| PVec::new((r * cos) as f32, (r * sin) as f32, -d as f32)));
-    };
-    // Rings from the exit (d = 0) to the throat, inner face then outer face.
-    for off in [0.0, t] {
-        for i in 0..=rings {
-            ring(n.length * i as f64 / rings as f64, off, &mut v);
+    /// The nozzle's length (m): ring i lies at depth `length`·i/`rings`.
+    length: f64,
+    vertices: Vec<PVec>,
+}
+
+/// A margin (m) on the depth and box tests of [`WallGrid::hits`], far above the f32 rounding of the vertices and
+/// of the box's pose (~1e-7 m at these sizes), so that no triangle parry3d's test could find touching is skipped.
+const GRID_MARGIN: f64 = 1e-4;
+
+impl WallGrid {
+    /// The grid of `target`'s wall, every radius moved by `radial_shift` (m).
+    pub fn new(target: &Target, azimuths: usize, rings: usize, radial_shift: f64) -> Self {
+        let n = &target.nozzle;
+        let t = n.wall_thickness;
+        let unit: Vec<(f64, f64)> =
+            (0..azimuths).map(|j| (j as f64 * std::f64::consts::TAU / azimuths as f64).sin_cos()).collect();
+        let mut vertices = Vec::with_capacity(2 * (rings + 1) * azimuths);
+        for off in [0.0, t] {
+            for i in 0..=rings {
+                let d = n.length * i as f64 / rings as f64;
+                let r = n.inner_radius(d) + off / n.half_angle(d).cos() + radial_shift;
+                vertices
+                    .extend(unit.iter().map(|&(sin, cos)| PVec::new((r * cos) as f32, (r * sin) as f32, -d as f32)));
+            }
         }
+        Self { azimuths, rings, length: n.length, vertices }
     }
-    let a = azimuths as u32;
-    let quad = |r0: u32, r1: u32, idx: &mut Vec<[u32; 3]>| {
-        for j in (0..a).filter(|&j| sectors.is_none_or(|s| s[j as usize])) {
-            let k = (j + 1) % a;
-            idx.push([r0 * a + j, r1 * a + j, r1 * a + k]);
-            idx.push([r0 * a + j, r1 * a + k, r0 * a + k]);
-        }
-    };
-    let per_face = rings as u32 + 1;
-    let depth = |i: u32| n.length * i as f64 / rings as f64;
-    for face in 0..2 {
-        for i in (0..rings as u32).filter(|&i| depth(i + 1) >= depths[0] && depth(i) <= depths[1]) {
-            quad(face * per_face + i, face * per_face + i + 1, &mut idx);
-        }
+
+    /// The two triangles (vertex indices) of `band`'s quad at azimuth step `j` (to step j + 1).
+    fn quad(&self, band: usize, j: usize) -> [[u32; 3]; 2] {
+        let (a, per_face) = (self.azimuths as u32, self.rings + 1);
+        let (r0, r1) = match band {
+            b if b < self.rings => (b, b + 1),
+            b if b < 2 * self.rings => (b + 1, b + 2),
+            _ => (0, per_face),
+        };
+        let (r0, r1, j) = (r0 as u32, r1 as u32, j as u32);
+        let k = (j + 1) % a;
+        [[r0 * a + j, r1 * a + j, r1 * a + k], [r0 * a + j, r1 * a + k, r0 * a + k]]
     }
-    // The rim annulus joins the exit rings of the two faces.
-    quad(0, per_face, &mut idx);
-    TriMesh::new(v, idx).expect("the nozzle mesh has vertices and valid indices")
+
+    /// Whether a box of half extents `half` (m) centred at `pose` (target frame) intersects a triangle of the wall,
+    /// by parry3d's cuboid–triangle test (as a query against the whole mesh, [`nozzle_mesh`], tests it) on the
+    /// triangles of the bands that reach the box's depths and of the sectors it spans; of those, only the ones
+    /// that no face of the box separates (by more than [`GRID_MARGIN`]).
+    pub fn hits(&self, pose: &Isometry3<f64>, half: &Vector3<f64>) -> bool {
+        let corners = GripperBox { part: "", centre: Vector3::zeros(), half: *half }.corners(pose);
+        let (z_lo, z_hi) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| (lo.min(q.z), hi.max(q.z)));
+        let mut sectors = vec![false; self.azimuths];
+        box_sectors(&corners, &mut sectors);
+        // Ring i's depth; a band between depths a and b reaches the box where [−b, −a] meets [z_lo, z_hi].
+        let depth = |i: usize| self.length * i as f64 / self.rings as f64;
+        let reaches = |a: f64, b: f64| -b <= z_hi + GRID_MARGIN && -a >= z_lo - GRID_MARGIN;
+        let bands = (0..self.rings)
+            .filter(|&i| reaches(depth(i), depth(i + 1)))
+            .flat_map(|i| [i, self.rings + i])
+            .chain(reaches(0.0, 0.0).then_some(2 * self.rings));
+        let to_box = pose.inverse();
+        let h = half.map(|x| x + GRID_MARGIN);
+        let local = |k: u32| {
+            let v = self.vertices[k as usize];
+            to_box * Point3::new(v.x as f64, v.y as f64, v.z as f64)
+        };
+        let separated =
+            |t: &[Point3<f64>; 3]| (0..3).any(|k| t.iter().all(|q| q[k] > h[k]) || t.iter().all(|q| q[k] < -h[k]));
+        // The pose parry3d's mesh query hands each triangle test: the box's pose in the mesh's frame, inverted
+        // twice (so the same f32 rounding as a query against the whole mesh).
+        let pose12 = to_pose(pose).inv_mul(&Pose::IDENTITY).inverse();
+        let cuboid = Cuboid::new(PVec::new(half.x as f32, half.y as f32, half.z as f32));
+        for band in bands {
+            for j in (0..self.azimuths).filter(|&j| sectors[j]) {
+                for tri in self.quad(band, j) {
+                    if separated(&tri.map(local)) {
+                        continue;
+                    }
+                    let [a, b, c] = tri.map(|k| self.vertices[k as usize]);
+                    if parry3d::query::details::intersection_test_triangle_cuboid(
+                        &pose12,
+                        &Triangle::new(a, b, c),
+                        &cuboid,
+                    ) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
 }
 
 /// Up to this many candidates, [`Obstacles::new`] reads the cloud about each one's boxes only.
@@ -312,10 +374,7 @@ impl Obstacles {
         let radial_shift = rim.radius - target.nozzle.exit_radius;
         // (lowest and highest axial coordinate, largest distance from the axis) of any box corner, target frame.
         let mut reach = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-        // For a few candidates, the mesh's azimuth sectors that some box reaches into ([`box_sectors`]); for many
-        // (a full search) their union is most of the observed arc, and the whole mesh is built.
         let few = !candidates.is_empty() && candidates.len() <= FEW;
-        let mut sectors = few.then(|| vec![false; MESH_AZIMUTHS]);
         // A few candidates (the last frame's grasps, when tracking): only the points within an axis-aligned box
         // (camera frame; lowest and highest corner) about each one's boxes at the grasp and the pre-grasp (so the
         // straight approach between them) count, grown by a voxel's diagonal plus 5 mm, so that every voxel that
@@ -326,12 +385,8 @@ impl Obstacles {
             let boxes = params.phase_boxes(gripper, target.nozzle.wall_thickness, c.opening_width);
             let pose = camera_to_target * c.tcp;
             for b in boxes.iter().flatten() {
-                let corners = b.corners(&pose);
-                for q in &corners {
+                for q in &b.corners(&pose) {
                     reach = (reach.0.min(q.z), reach.1.max(q.z), reach.2.max(q.xy().norm()));
-                }
-                if let Some(s) = &mut sectors {
-                    box_sectors(&corners, s);
                 }
             }
             if let Some(bounds) = &mut bounds {
@@ -426,13 +481,7 @@ impl Obstacles {
         Self {
             points: c.positions,
             tree,
-            // Target z is minus the depth below the exit; every box lies within the reach's z range.
-            mesh: if candidates.is_empty() {
-                nozzle_mesh(target, MESH_AZIMUTHS, MESH_RINGS, radial_shift)
-            } else {
-                let depths = [-reach.1 - 0.01, -reach.0 + 0.01];
-                nozzle_mesh_within(target, MESH_AZIMUTHS, MESH_RINGS, radial_shift, depths, sectors.as_deref())
-            },
+            wall: WallGrid::new(target, MESH_AZIMUTHS, MESH_RINGS, radial_shift),
             camera_to_target,
             params,
             sensor,
@@ -490,11 +539,7 @@ impl Obstacles {
 
     /// Whether a box at `pose` (camera frame) intersects the nozzle model.
     pub fn hits_model(&self, pose: &Isometry3<f64>, b: &GripperBox) -> bool {
-        let cuboid = Cuboid::new(PVec::new(b.half.x as f32, b.half.y as f32, b.half.z as f32));
-        let box_pose = to_pose(&(self.camera_to_target * pose * Translation3::from(b.centre)));
-        parry3d::query::intersection_test(&box_pose, &cuboid, &Pose::IDENTITY, &self.mesh)
-            .map(|r| r.intersecting)
-            .unwrap_or(true)
+        self.wall.hits(&(self.camera_to_target * pose * Translation3::from(b.centre)), &b.half)
     }
 
     /// The first collision of a candidate's gripper at the grasp or along its approach, if any.
@@ -597,35 +642,54 @@ mod tests {
     }
 
     #[test]
-    fn the_mesh_of_a_few_candidates_sectors_checks_them_as_the_whole_mesh_does() {
-        // Pinches at every ψ and depth, at azimuths around the rim (across 0/2π too), each also pushed into the
-        // wall, pulled off it and turned: checked against the mesh of their own boxes' sectors and the whole mesh.
-        let t = crate::models::target("star24c").unwrap();
-        let g = Gripper::load("robotiq-2f85").unwrap();
-        let (empty, params) = (PointCloud::from_positions(vec![]), CollisionParams::default());
-        let whole = Obstacles::new(&empty, &rim(), &t, &g, &[], params);
-        let cands = generate(&rim(), &t, &g, &CandidateParams::default(), |_| true);
-        let (mut checked, mut hits) = (0, 0);
-        for (i, c) in cands.iter().enumerate().step_by(5) {
-            for k in 0..4 {
-                let mut c = c.clone();
-                let (y, z) = (c.tcp.rotation * Vector3::y(), c.tcp.rotation * Vector3::z());
-                let turn =
-                    nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.3 * (k as f64 - 1.5));
-                match k {
-                    0 => {}
-                    1 => c.tcp.translation.vector += y * 0.008,
-                    2 => c.tcp.translation.vector -= z * 0.02 + y * 0.004,
-                    _ => c.tcp.rotation *= turn,
-                }
-                let mine = Obstacles::new(&empty, &rim(), &t, &g, std::slice::from_ref(&c), params);
-                let r = whole.check(&c, &g, 0.002);
-                assert_eq!(mine.check(&c, &g, 0.002), r, "candidate {i}, change {k}");
-                checked += 1;
-                hits += usize::from(r.is_some());
+    fn the_grid_finds_the_boxes_that_a_query_of_the_whole_mesh_finds() {
+        // Boxes of every size (half extents 1 to 30 mm) and turn about the wall: across the inner and outer faces, the rim
+        // annulus, above the exit, at the throat and across azimuth 0/2π; and large ones holding the axis. Each
+        // tested by the grid and by parry3d's query of the whole mesh (its BVH), on two cones, a bell and a
+        // measured wall (a bell of another radius and thickness) with radial shifts.
+        use rand::{Rng, SeedableRng};
+        use std::f64::consts::{PI, TAU};
+        let star24c = crate::models::target("star24c").unwrap();
+        let walls = [
+            (star24c.clone(), 0.0),
+            (crate::models::target("star13b").unwrap(), 0.003),
+            (crate::models::target("models/targets/custom-example.toml").unwrap(), -0.002),
+            (star24c.with_exit_geometry(0.19, 0.004, 0.25, -0.4), 0.001),
+        ];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        for (t, shift) in &walls {
+            let n = &t.nozzle;
+            let grid = WallGrid::new(t, MESH_AZIMUTHS, MESH_RINGS, *shift);
+            let mesh = nozzle_mesh(t, MESH_AZIMUTHS, MESH_RINGS, *shift);
+            let (mut hits, mut total) = (0, 0);
+            for k in 0..4000 {
+                let d: f64 = rng.random_range(-0.03..n.length + 0.03);
+                let (rho, phi) = if k % 10 == 0 {
+                    (rng.random_range(0.0..0.02), rng.random_range(0.0..TAU))
+                } else {
+                    let r = n.inner_radius(d) + shift + rng.random_range(-0.03..n.wall_thickness + 0.03);
+                    (r, if k % 10 == 1 { rng.random_range(-0.05..0.05) } else { rng.random_range(0.0..TAU) })
+                };
+                let axis = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random::<f64>());
+                let pose = Isometry3::from_parts(
+                    Translation3::new(rho * phi.cos(), rho * phi.sin(), -d),
+                    nalgebra::UnitQuaternion::from_axis_angle(
+                        &nalgebra::Unit::new_normalize(axis),
+                        rng.random_range(0.0..PI),
+                    ),
+                );
+                let scale = if k % 10 == 0 { -1.0..-0.5 } else { -3.0..-1.5 };
+                let half = Vector3::from_fn(|_, _| 10f64.powf(rng.random_range(scale.clone())));
+                let cuboid = Cuboid::new(PVec::new(half.x as f32, half.y as f32, half.z as f32));
+                let want = parry3d::query::intersection_test(&to_pose(&pose), &cuboid, &Pose::IDENTITY, &mesh)
+                    .map(|r| r.intersecting)
+                    .unwrap_or(true);
+                assert_eq!(grid.hits(&pose, &half), want, "{}: box {k} at {pose:?}, half {half:?}", t.name);
+                hits += usize::from(want);
+                total += 1;
             }
+            assert!(hits > total / 4 && hits < total * 3 / 4, "{}: {hits} of {total} hit", t.name);
         }
-        assert!(hits > 0 && hits < checked, "{hits} of {checked} collide");
     }
 
     #[test]
