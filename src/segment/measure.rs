@@ -114,13 +114,19 @@ impl WallMeasure {
     }
 }
 
+/// The median of `v` (the element at `v.len() / 2` in sorted order) and its σ from the MAD; `v` is reordered.
 fn median_sigma(v: &mut [f64]) -> (f64, f64) {
-    v.sort_by(f64::total_cmp);
-    let m = v[v.len() / 2];
+    let m = nth_smallest(v, v.len() / 2);
     let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    dev.sort_by(f64::total_cmp);
+    let mad = nth_smallest(&mut dev, v.len() / 2);
     // 1.4826 MAD / √n, times 1.25 for the median's efficiency.
-    (m, 1.25 * 1.4826 * dev[dev.len() / 2] / (v.len() as f64).sqrt())
+    (m, 1.25 * 1.4826 * mad / (v.len() as f64).sqrt())
+}
+
+/// The element at index `k` of `v` sorted by [`f64::total_cmp`] (the same bits as sorting and indexing), found by
+/// selection; `v` is reordered. Panics when `k` ≥ `v.len()`, as indexing would.
+fn nth_smallest(v: &mut [f64], k: usize) -> f64 {
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// One lip edge point about a centre and axis: its radius moved to the boundary (m), its unit radial direction, and
@@ -172,7 +178,9 @@ pub(crate) fn lip_points(
 /// the x of `tangent_basis(axis)`) where one was measured elsewhere ([`ContourFit::oval`]).
 pub(crate) fn lip_radii(pts: &[LipPoint], axis: &Vector3<f64>, oval: [f64; 2]) -> (Vec<f64>, Vec<f64>) {
     let (u, v) = crate::geometry::tangent_basis(axis);
-    let r = |p: &LipPoint| p.rho - oval_at(oval, p.e_r.dot(&v).atan2(p.e_r.dot(&u)));
+    // Without an oval the departure is zero at every angle (a finite cos and sin times zero): no angles to take.
+    let r =
+        |p: &LipPoint| if oval == [0.0; 2] { p.rho } else { p.rho - oval_at(oval, p.e_r.dot(&v).atan2(p.e_r.dot(&u))) };
     let outer = pts.iter().filter(|p| p.outer).map(r).collect();
     let inner = pts.iter().filter(|p| !p.outer).map(r).collect();
     (outer, inner)
@@ -188,12 +196,12 @@ fn oval_at(oval: [f64; 2], theta: f64) -> f64 {
 /// neighbours of each edge point's radius less its edge's radius and the oval there.
 pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&LipFit>) -> Vec<Option<f64>> {
     let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied()
+        let k = v.len() / 2;
+        (!v.is_empty()).then(|| nth_smallest(&mut v, k))
     };
     let (u, v) = crate::geometry::tangent_basis(axis);
     let theta = |p: &LipPoint| p.e_r.dot(&v).atan2(p.e_r.dot(&u));
-    let oval = |th: f64| fit.map_or(0.0, |f| f.oval_at(th));
+    let oval = |p: &LipPoint| fit.map_or(0.0, |f| f.oval_at(theta(p)));
     let edge_radius = |outer: bool| match fit {
         Some(f) => Some(f.radii[usize::from(!outer)]),
         None => median(pts.iter().filter(|p| p.outer == outer).map(|p| p.rho).collect()),
@@ -202,7 +210,7 @@ pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&Li
     let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 36];
     for p in pts {
         let Some(m) = (if p.outer { m_out } else { m_in }) else { continue };
-        bins[super::azimuth_bin(&p.e_r, &u, &v)].push(p.rho - m - oval(theta(p)));
+        bins[super::azimuth_bin(&p.e_r, &u, &v)].push(p.rho - m - oval(p));
     }
     // Each bin pools its neighbours' points (30° of arc), where it has points of its own.
     (0..36)
@@ -212,7 +220,11 @@ pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&Li
             }
             let pooled: Vec<f64> = [35, 0, 1].iter().flat_map(|k| bins[(i + k) % 36].iter().copied()).collect();
             let centre_th = ((i as f64 + 0.5) * 10.0).to_radians();
-            if pooled.len() >= 12 { median(pooled).map(|r| r + oval(centre_th)) } else { None }
+            if pooled.len() >= 12 {
+                median(pooled).map(|r| r + fit.map_or(0.0, |f| f.oval_at(centre_th)))
+            } else {
+                None
+            }
         })
         .collect()
 }
@@ -597,6 +609,35 @@ pub fn wall(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_selected_element_is_the_sorted_one_bit_for_bit() {
+        // Vectors of 1 to 300 values with repeats, ±0, ±∞ and NaNs: at every index, the selection gives the bits
+        // that sorting by total_cmp and indexing give (the medians of the lip and wall measures rely on it).
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let specials = [0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN, 1e-310];
+        for n in (1..300).step_by(7) {
+            let v: Vec<f64> = (0..n)
+                .map(|_| match rng.random_range(0..10) {
+                    0 => specials[rng.random_range(0..specials.len())],
+                    1..=3 => rng.random_range(0..5) as f64 * 0.001,
+                    _ => rng.random_range(-1.0..1.0),
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            for (k, want) in sorted.iter().enumerate() {
+                assert_eq!(nth_smallest(&mut v.clone(), k).to_bits(), want.to_bits(), "n {n}, k {k}");
+            }
+            let mut w = v.clone();
+            let (m, s) = median_sigma(&mut w);
+            let mut dev: Vec<f64> = sorted.iter().map(|x| (x - sorted[n / 2]).abs()).collect();
+            dev.sort_by(f64::total_cmp);
+            assert_eq!(m.to_bits(), sorted[n / 2].to_bits());
+            assert_eq!(s.to_bits(), (1.25 * 1.4826 * dev[n / 2] / (n as f64).sqrt()).to_bits(), "n {n}");
+        }
+    }
 
     #[test]
     fn the_oval_from_the_azimuth_terms_is_the_oval_at_the_angle() {
