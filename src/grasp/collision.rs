@@ -643,9 +643,9 @@ mod tests {
 
     #[test]
     fn the_grid_finds_the_boxes_that_a_query_of_the_whole_mesh_finds() {
-        // Boxes of every size (half extents 1 to 30 mm) and turn about the wall: across the inner and outer faces, the rim
-        // annulus, above the exit, at the throat and across azimuth 0/2π; and large ones holding the axis. Each
-        // tested by the grid and by parry3d's query of the whole mesh (its BVH), on two cones, a bell and a
+        // Boxes of every size (half extents 1 to 30 mm) and turn about the wall: across the inner and outer faces,
+        // the rim annulus, above the exit, at the throat and across azimuth 0/2π; and large ones holding the axis.
+        // Each tested by the grid and by parry3d's query of the whole mesh (its BVH), on two cones, a bell and a
         // measured wall (a bell of another radius and thickness) with radial shifts.
         use rand::{Rng, SeedableRng};
         use std::f64::consts::{PI, TAU};
