@@ -1069,13 +1069,12 @@ fn fill_row<'a>(row: usize, mut out: RowOut<'_>, f: &impl PointEval<'a>) {
     let len = out.n.len();
     // Points waiting for their quadric, evaluated four at a time: a run of points of one quadric (a cell's
     // pixels along the row) fills the lanes from that quadric alone; what is left of a run when the quadric
-    // changes waits with other runs' leftovers; the last few of a row one by one.
+    // changes waits with other runs' leftovers ([`Mixed`], as in [`fill_band`]).
     let mut run: Option<&Quadric> = None;
     let mut run_points: [(usize, &[f32; 3]); 4] = [(0, &[0.0; 3]); 4];
     let mut in_run = 0;
     let blank = Quadric::default(); // fills the lanes no point is waiting in
-    let mut leftovers: [(usize, &Quadric, &[f32; 3]); 4] = [(0, &blank, &[0.0; 3]); 4];
-    let mut in_leftovers = 0;
+    let mut leftovers = Mixed::<4> { waiting: [(0, &blank, &[0.0; 3]); 4], count: 0 };
     for i in 0..len {
         match f.eval(row, i) {
             Eval::Done(e) => out.put(i, e),
@@ -1083,13 +1082,7 @@ fn fill_row<'a>(row: usize, mut out: RowOut<'_>, f: &impl PointEval<'a>) {
                 if !run.is_some_and(|r| std::ptr::eq(r, quadric)) {
                     if let Some(r) = run {
                         for &(j, pj) in &run_points[..in_run] {
-                            leftovers[in_leftovers] = (j, r, pj);
-                            in_leftovers += 1;
-                            if in_leftovers == 4 {
-                                let es = Quadric::at4(leftovers.map(|l| l.1), leftovers.map(|l| l.2));
-                                leftovers.iter().zip(es).for_each(|(l, e)| out.put(l.0, e));
-                                in_leftovers = 0;
-                            }
+                            leftovers.push::<wide::f32x4>(&mut out, (j, r, pj));
                         }
                     }
                     (run, in_run) = (Some(quadric), 0);
@@ -1104,10 +1097,10 @@ fn fill_row<'a>(row: usize, mut out: RowOut<'_>, f: &impl PointEval<'a>) {
             }
         }
     }
-    if let Some(r) = run {
-        run_points[..in_run].iter().for_each(|&(j, pj)| out.put(j, r.at(pj)));
+    if let Some(r) = run.filter(|_| in_run > 0) {
+        put_run::<4, wide::f32x4>(&mut out, r, &run_points, in_run);
     }
-    leftovers[..in_leftovers].iter().for_each(|&(j, q, pj)| out.put(j, q.at(pj)));
+    leftovers.flush::<wide::f32x4>(&mut out);
 }
 
 /// [`fill_row`] compiled for AVX2 ([`crate::isa`]).

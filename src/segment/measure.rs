@@ -201,7 +201,8 @@ pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&Li
     };
     let (u, v) = crate::geometry::tangent_basis(axis);
     let theta = |p: &LipPoint| p.e_r.dot(&v).atan2(p.e_r.dot(&u));
-    let oval = |p: &LipPoint| fit.map_or(0.0, |f| f.oval_at(theta(p)));
+    // The fit's oval at an angle; a point's angle is taken only where there is a fit.
+    let oval = |th: f64| fit.map_or(0.0, |f| f.oval_at(th));
     let edge_radius = |outer: bool| match fit {
         Some(f) => Some(f.radii[usize::from(!outer)]),
         None => median(pts.iter().filter(|p| p.outer == outer).map(|p| p.rho).collect()),
@@ -210,7 +211,8 @@ pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&Li
     let mut bins: Vec<Vec<f64>> = vec![Vec::new(); 36];
     for p in pts {
         let Some(m) = (if p.outer { m_out } else { m_in }) else { continue };
-        bins[super::azimuth_bin(&p.e_r, &u, &v)].push(p.rho - m - oval(p));
+        let off = if fit.is_some() { oval(theta(p)) } else { 0.0 };
+        bins[super::azimuth_bin(&p.e_r, &u, &v)].push(p.rho - m - off);
     }
     // Each bin pools its neighbours' points (30° of arc), where it has points of its own.
     (0..36)
@@ -220,11 +222,7 @@ pub(crate) fn lip_offsets(pts: &[LipPoint], axis: &Vector3<f64>, fit: Option<&Li
             }
             let pooled: Vec<f64> = [35, 0, 1].iter().flat_map(|k| bins[(i + k) % 36].iter().copied()).collect();
             let centre_th = ((i as f64 + 0.5) * 10.0).to_radians();
-            if pooled.len() >= 12 {
-                median(pooled).map(|r| r + fit.map_or(0.0, |f| f.oval_at(centre_th)))
-            } else {
-                None
-            }
+            if pooled.len() >= 12 { median(pooled).map(|r| r + oval(centre_th)) } else { None }
         })
         .collect()
 }
