@@ -347,7 +347,7 @@ pub fn fit_contour(
     let d1 = (0.3 * edge_radius).max(0.02).max(d0 + 0.01);
     let eye = view.eye();
     let reach = (edge_radius + super::band(centre) + 0.05).hypot(d1);
-    let mut pts = view.points_near(centre, reach, |p| {
+    let mut pts = view.points_near_through_disk((centre, axis, edge_radius), reach, |p| {
         let q = p - centre;
         let depth = -q.dot(axis);
         if !(d0..=d1).contains(&depth) {

@@ -202,11 +202,44 @@ impl<'a> View<'a> {
         radius: f64,
         f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
     ) -> Vec<T> {
+        let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
+        self.filter_points_near(&rows, centre, radius, f)
+    }
+    /// [`Self::points_near`] for an `f` that keeps only points behind the plane through `centre` normal to `axis`
+    /// (−axis side) whose camera rays cross that plane within `disk` of the axis: what is seen through an opening.
+    /// With the eye in front of the plane, only the pieces of the image rows that [`Self::band_spans`] keeps for
+    /// that disk are read (every such point lies in one, a superset of its image's ellipse); else, as
+    /// [`Self::points_near`], the sphere's box (and so where the disk is wider than the sphere). The same `Some`s in
+    /// the same order either way.
+    pub(crate) fn points_near_through_disk<T: Send>(
+        &self,
+        (centre, axis, disk): (&Vector3<f64>, &Vector3<f64>, f64),
+        radius: f64,
+        f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
+    ) -> Vec<T> {
+        let in_front = (self.eye - centre).dot(axis) > 0.0 && disk > 0.0 && disk <= radius;
+        let bands = DiskBands { inside: disk, outside: [0.0, 0.0] };
+        let spans = in_front
+            .then(|| self.disk_box(centre, axis, disk))
+            .flatten()
+            .and_then(|bb| self.band_spans(centre, axis, &bands, bb));
+        match spans {
+            Some(rows) => self.filter_points_near(&rows, centre, radius, f),
+            None => self.points_near(centre, radius, f),
+        }
+    }
+    /// `f` of each valid point of `rows` within `radius` of `centre` (a cheap f32 test first), in order.
+    fn filter_points_near<T: Send>(
+        &self,
+        rows: &[&[[f32; 3]]],
+        centre: &Vector3<f64>,
+        radius: f64,
+        f: impl Fn(Vector3<f64>) -> Option<T> + Sync,
+    ) -> Vec<T> {
         let c = [centre.x as f32, centre.y as f32, centre.z as f32];
         let r2 = (radius * radius) as f32;
-        let rows = self.cloud.rows_in_view(crate::cloud::sphere_view_box((*centre).into(), radius));
         let z_range = [c[2] - radius as f32, c[2] + radius as f32];
-        crate::cloud::filter_map_rows(&rows, z_range, |p| {
+        crate::cloud::filter_map_rows(rows, z_range, |p| {
             (crate::cloud::dist2(p, &c) < r2).then(|| f(to_f64(p))).flatten()
         })
     }
@@ -355,7 +388,7 @@ impl<'a> View<'a> {
 }
 
 /// The two bands of the exit plane whose camera rays the free-space and exterior tests count: crossings within
-/// `inside` of the axis, and between `outside[0]` and `outside[1]` (m).
+/// `inside` of the axis, and between `outside[0]` and `outside[1]` (m; none where `outside[1]` ≤ `outside[0]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct DiskBands {
     inside: f64,
@@ -398,10 +431,12 @@ impl<'a> View<'a> {
         let nnt = n * n.transpose();
         // Each band edge's form, and its interval of x on a row (None: the row misses it).
         let form = |r: f64| mtm - nnt * (r * r);
-        let (g_in, g_hi) = (form(bands.inside + delta), form(bands.outside[1] + delta));
-        // The gap below the outer band, narrowed by δ (none left: no gap).
-        let g_lo = (bands.outside[0] - delta > 0.0).then(|| form(bands.outside[0] - delta));
-        if [Some(&g_in), g_lo.as_ref(), Some(&g_hi)]
+        let g_in = form(bands.inside + delta);
+        // The outer band, if any, and the gap below it, narrowed by δ (none left: no gap).
+        let outer = bands.outside[1] > bands.outside[0];
+        let g_hi = outer.then(|| form(bands.outside[1] + delta));
+        let g_lo = (outer && bands.outside[0] - delta > 0.0).then(|| form(bands.outside[0] - delta));
+        if [Some(&g_in), g_lo.as_ref(), g_hi.as_ref()]
             .into_iter()
             .flatten()
             .any(|g| g.iter().any(|x| !x.is_finite()) || g[(0, 0)] <= 0.0)
@@ -430,7 +465,7 @@ impl<'a> View<'a> {
             pieces.clear();
             // The outer band less the gap below it, and the inner band (which lies within the outer band's
             // ellipse, but is taken on its own for rounding).
-            if let Some(hi) = interval(&g_hi, y) {
+            if let Some(hi) = g_hi.as_ref().and_then(|g| interval(g, y)) {
                 match g_lo.as_ref().and_then(|g| interval(g, y)) {
                     Some(lo) => pieces.extend([cols([hi[0], lo[0]]), cols([lo[1], hi[1]])]),
                     None => pieces.push(cols(hi)),
@@ -776,6 +811,55 @@ mod tests {
             assert!(saw.iter().all(|&n| n > 1000), "{file}: counts {saw:?}");
         }
         assert!(cut_some >= 60, "the cut applied {cut_some} times of 80");
+    }
+
+    /// The points seen through a disk are the same whether the pixels are read from the disk's pieces of the rows
+    /// or from the whole box of the sphere about it: on the lab scene and a real RealSense frame, for disks about
+    /// the image's middle tilted up to 60°, with an `f` of the contour fit's form (behind the plane, the ray
+    /// through the disk). Fails if a piece drops a point `f` keeps.
+    #[test]
+    fn points_through_a_disk_are_those_of_the_whole_box() {
+        let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(25);
+        let mut next = move || rng.random::<f64>();
+        let mut fewer = 0;
+        for file in files {
+            let cloud = crate::cloud::io::read(std::path::Path::new(file), None).expect(file);
+            let view = View::new(&cloud);
+            let mut kept = 0;
+            for k in 0..40 {
+                let z = 0.4 + 0.8 * next();
+                let centre = Vector3::new((next() - 0.5) * 0.4 * z, (next() - 0.5) * 0.3 * z, z);
+                let (tilt, turn) = ((60.0 * next()).to_radians(), std::f64::consts::TAU * next());
+                let axis = Vector3::new(tilt.sin() * turn.cos(), tilt.sin() * turn.sin(), -tilt.cos());
+                let disk = 0.03 + 0.2 * next();
+                let (reach, deep) = (disk * (1.1 + next()), 0.5 * disk * next() + 0.01);
+                let eye = view.eye();
+                let f = |p: Vector3<f64>| {
+                    let q = p - centre;
+                    let depth = -q.dot(&axis);
+                    let (ray, ce) = (p - eye, (centre - eye).dot(&axis));
+                    let x = eye + ray * (ce / ray.dot(&axis)) - centre;
+                    ((0.001..=deep).contains(&depth) && (x - axis * x.dot(&axis)).norm() <= disk).then_some(p)
+                };
+                let whole = view.points_near(&centre, reach, f);
+                let cut = view.points_near_through_disk((&centre, &axis, disk), reach, f);
+                assert_eq!(cut, whole, "{file}: disk {k} about {centre:?}, axis {axis:?}, radius {disk}");
+                kept += whole.len();
+                let size = |rows: &[&[[f32; 3]]]| rows.iter().map(|r| r.len()).sum::<usize>();
+                let bands = DiskBands { inside: disk, outside: [0.0, 0.0] };
+                if let Some(bb) = view.disk_box(&centre, &axis, disk)
+                    && let Some(cut) = view.band_spans(&centre, &axis, &bands, bb)
+                    && let sphere = crate::cloud::sphere_view_box(centre.into(), reach)
+                    && size(&cut) < size(&cloud.rows_in_view(sphere)) * 2 / 3
+                {
+                    fewer += 1;
+                }
+            }
+            assert!(kept > 10_000, "{file}: {kept} points kept in all");
+        }
+        assert!(fewer >= 60, "the disk's pieces read a third fewer pixels {fewer} times of 80");
     }
 
     #[test]
