@@ -425,6 +425,8 @@ impl Obstacles {
         // A cone's contour is a line: its angle's cosine and its radius's slope once per frame.
         let cone = matches!(n.profile, NozzleProfile::Cone)
             .then(|| (n.exit_half_angle.cos(), (n.exit_radius - n.throat_radius) / n.length));
+        // A bell's: its tangents once per frame.
+        let contour = n.contour_at();
         let explained_or_out = |p: &[f32; 3]| {
             if crate::cloud::dist2(p, &sc) > sr2 || !in_bounds(p) {
                 return true;
@@ -442,7 +444,7 @@ impl Obstacles {
             let d = depth.clamp(0.0, n.length);
             let (cos, inner) = match cone {
                 Some((cos, slope)) => (cos, n.exit_radius - slope * d),
-                None => (n.half_angle(d).cos(), n.inner_radius(d)),
+                None => (contour.half_angle(d).cos(), contour.inner_radius(d)),
             };
             let mid = inner + 0.5 * n.wall_thickness / cos + radial_shift;
             let radial = (q.x * q.x + q.y * q.y).sqrt() - mid;

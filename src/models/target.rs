@@ -119,24 +119,32 @@ struct TargetFile {
 /// Default exit contour angle of a bell (rad): 8°.
 pub const DEFAULT_BELL_EXIT_ANGLE: f64 = 8.0 * std::f64::consts::PI / 180.0;
 
-impl Nozzle {
-    /// Inner radius at depth `d` ≥ 0 below the exit plane (z = −d) (m).
+/// A nozzle's inner contour with its constants taken once ([`Nozzle::contour_at`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ContourAt {
+    profile: NozzleProfile,
+    exit_radius: f64,
+    throat_radius: f64,
+    length: f64,
+    exit_half_angle: f64,
+    /// tan of the exit half-angle.
+    tan: f64,
+    /// A bell's parabola coefficient (1/m): r(z) = r_e + tan α_e·z + c·z², z = −d.
+    bell_c: f64,
+}
+
+impl ContourAt {
+    /// Inner radius at depth `d` ≥ 0 below the exit plane (z = −d) (m), clamped to the nozzle's length.
     pub fn inner_radius(&self, depth: f64) -> f64 {
         let (re, rt, l) = (self.exit_radius, self.throat_radius, self.length);
         let d = depth.clamp(0.0, l);
         match self.profile {
             NozzleProfile::Cone => re - (re - rt) * d / l,
             NozzleProfile::Bell => {
-                let c = self.bell_c();
                 let z = -d;
-                re + self.exit_half_angle.tan() * z + c * z * z
+                re + self.tan * z + self.bell_c * z * z
             }
         }
-    }
-
-    fn bell_c(&self) -> f64 {
-        let (re, rt, l) = (self.exit_radius, self.throat_radius, self.length);
-        (rt - re + self.exit_half_angle.tan() * l) / (l * l)
     }
 
     /// Contour angle to the axis at depth `d` (rad).
@@ -145,8 +153,40 @@ impl Nozzle {
             NozzleProfile::Cone => self.exit_half_angle,
             NozzleProfile::Bell => {
                 let z = -depth.clamp(0.0, self.length);
-                (self.exit_half_angle.tan() + 2.0 * self.bell_c() * z).atan()
+                (self.tan + 2.0 * self.bell_c * z).atan()
             }
+        }
+    }
+}
+
+impl Nozzle {
+    /// Inner radius at depth `d` ≥ 0 below the exit plane (z = −d) (m).
+    pub fn inner_radius(&self, depth: f64) -> f64 {
+        self.contour_at().inner_radius(depth)
+    }
+
+    /// Contour angle to the axis at depth `d` (rad).
+    pub fn half_angle(&self, depth: f64) -> f64 {
+        self.contour_at().half_angle(depth)
+    }
+
+    /// [`Self::inner_radius`] and [`Self::half_angle`] with the contour's constants (a bell's tangents) taken
+    /// once, for loops over many depths: the same values, bit for bit.
+    pub fn contour_at(&self) -> ContourAt {
+        let (re, rt, l) = (self.exit_radius, self.throat_radius, self.length);
+        let tan = self.exit_half_angle.tan();
+        let bell_c = match self.profile {
+            NozzleProfile::Cone => 0.0,
+            NozzleProfile::Bell => (rt - re + tan * l) / (l * l),
+        };
+        ContourAt {
+            profile: self.profile,
+            exit_radius: re,
+            throat_radius: rt,
+            length: l,
+            exit_half_angle: self.exit_half_angle,
+            tan,
+            bell_c,
         }
     }
 
