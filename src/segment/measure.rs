@@ -294,8 +294,8 @@ pub fn fit_lip(
             median_sigma(&mut r).0
         };
         let (m_out, m_in) = (median(true), median(false));
-        let predicted = |p: &LipPoint| {
-            let r = row(p);
+        // Each point's row once a pass (its azimuth's trigonometry), for the trim and the sums.
+        let predicted = |p: &LipPoint, r: &SVector<f64, 6>| {
             if pass == 0 {
                 if p.outer { m_out } else { m_in }
             } else {
@@ -306,8 +306,7 @@ pub fn fit_lip(
         let mut ata = SMatrix::<f64, 6, 6>::zeros();
         let mut atb = SVector::<f64, 6>::zeros();
         let mut used = Vec::new();
-        for p in pts.iter().filter(|p| (p.rho - predicted(p)).abs() <= lim) {
-            let r = row(p);
+        for (p, r) in pts.iter().map(|p| (p, row(p))).filter(|(p, r)| (p.rho - predicted(p, r)).abs() <= lim) {
             ata += r * r.transpose();
             atb += r * p.rho;
             used.push((r, p.rho));
