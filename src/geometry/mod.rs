@@ -528,7 +528,7 @@ pub enum Search<'a> {
 /// Local geometry at arbitrary `queries` (for example a model's contact points, which need not be cloud points)
 /// from the `support` points within `radius` of each, the normal oriented toward `view`. NaN where fewer than
 /// `min_neighbours` support points are near. `search`: how the points within `radius` are found (the same points
-/// by any of them).
+/// by any of them). The queries run in parallel.
 pub fn estimate_at(
     support: &[[f32; 3]],
     search: Search,
@@ -550,10 +550,11 @@ pub fn estimate_at(
         Search::Scan => None,
     };
     let r2 = radius * radius;
-    let mut buf = Vec::new();
+    // The queries side by side (a plan's report measures a few dozen contacts, each a fit over hundreds to
+    // thousands of points), each its own search and fit, in order.
     let est = queries
-        .iter()
-        .map(|q| {
+        .par_iter()
+        .map_init(Vec::new, |buf, q| {
             buf.clear();
             match tree {
                 Some(t) => {
@@ -561,7 +562,7 @@ pub fn estimate_at(
                 }
                 None => buf.extend(support.iter().filter(|p| dist2_kd(p, q) <= r2)),
             }
-            fit_quadric(q, &buf, &view, min_neighbours)
+            fit_quadric(q, buf, &view, min_neighbours)
                 .map(|f| f.at(q))
                 .unwrap_or(Estimate { count: buf.len() as u32, ..NONE })
         })
