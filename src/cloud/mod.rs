@@ -162,8 +162,7 @@ impl PointCloud {
         use rayon::prelude::*;
         // In chunks on every core: a frame's 400k points are ~5 MB to read ([`is_finite`] has no branches, so the
         // loop vectorises).
-        let count = |c: &[[f32; 3]]| -> usize { c.iter().map(|p| is_finite(p) as usize).sum() };
-        self.positions.par_chunks(1 << 15).map(count).sum()
+        self.positions.par_chunks(1 << 15).map(count_finite).sum()
     }
 
     /// Keeps the points where `keep[i]` is true; the cloud becomes unorganized. Returns how many were removed.
@@ -256,6 +255,22 @@ pub fn filter_map_rows<T: Send>(
     out
 }
 
+/// How many of `points` have all three coordinates finite ([`is_finite`]): eight points (24 coordinates) at a
+/// time, a flag for each coordinate whose exponent bits are all ones, OR-ed per point (a loop the compiler turns
+/// into SIMD lanes, where a test per point takes its three coordinates apart).
+pub fn count_finite(points: &[[f32; 3]]) -> usize {
+    const EXP: u32 = 0x7f80_0000;
+    let mut blocks = points.as_flattened().chunks_exact(24);
+    let mut bad = 0usize;
+    for b in &mut blocks {
+        let f: [u32; 24] = std::array::from_fn(|i| (b[i].to_bits() & EXP == EXP) as u32);
+        bad += (0..8).map(|j| (f[3 * j] | f[3 * j + 1] | f[3 * j + 2]) as usize).sum::<usize>();
+    }
+    let rest = blocks.remainder().len() / 3;
+    let tail = &points[points.len() - rest..];
+    points.len() - rest - bad + tail.iter().filter(|p| is_finite(p)).count()
+}
+
 /// `true` when all three coordinates are finite: none has its exponent bits all ones ([`f32::is_finite`]), tested
 /// without branches (the hot loops test every pixel, a quarter of a frame's invalid, in no predictable pattern).
 #[inline(always)]
@@ -345,6 +360,28 @@ pub fn units_warning(cloud: &PointCloud, given: Units) -> Option<UnitsWarning> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The eight-at-a-time count is the per-point test's: points with one, two or three coordinates NaN, ±∞ or
+    /// the largest finite values, at random places, in clouds of every length from 0 to 70 (every remainder).
+    #[test]
+    fn counting_finite_points_eight_at_a_time_counts_each_point() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let odd = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN, -0.0, f32::MIN_POSITIVE];
+        for len in 0..=70 {
+            for _ in 0..20 {
+                let points: Vec<[f32; 3]> = (0..len)
+                    .map(|_| {
+                        std::array::from_fn(|_| {
+                            if rng.random_bool(0.2) { odd[rng.random_range(0..odd.len())] } else { rng.random() }
+                        })
+                    })
+                    .collect();
+                let each = points.iter().filter(|p| p.iter().all(|x| x.is_finite())).count();
+                assert_eq!(count_finite(&points), each, "{points:?}");
+            }
+        }
+    }
 
     #[test]
     fn valid_count_and_is_finite_agree_with_f32_is_finite_on_every_kind_of_non_finite_coordinate() {
