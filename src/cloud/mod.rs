@@ -160,8 +160,8 @@ impl PointCloud {
     /// Number of points with finite coordinates.
     pub fn valid_count(&self) -> usize {
         use rayon::prelude::*;
-        // In chunks on every core: a frame's 400k points are ~5 MB to read ([`is_finite`] has no branches, so the
-        // loop vectorises).
+        // In chunks on every core, eight points at a time ([`count_finite`]): a frame's 400k points are ~5 MB to
+        // read.
         self.positions.par_chunks(1 << 15).map(count_finite).sum()
     }
 
