@@ -255,11 +255,13 @@ pub fn filter_map_rows<T: Send>(
     out
 }
 
+/// An f32's exponent bits: all ones for NaN and ±∞.
+const EXP: u32 = 0x7f80_0000;
+
 /// How many of `points` have all three coordinates finite ([`is_finite`]): eight points (24 coordinates) at a
 /// time, a flag for each coordinate whose exponent bits are all ones, OR-ed per point (a loop the compiler turns
 /// into SIMD lanes, where a test per point takes its three coordinates apart).
 pub fn count_finite(points: &[[f32; 3]]) -> usize {
-    const EXP: u32 = 0x7f80_0000;
     let mut blocks = points.as_flattened().chunks_exact(24);
     let mut bad = 0usize;
     for b in &mut blocks {
@@ -275,7 +277,6 @@ pub fn count_finite(points: &[[f32; 3]]) -> usize {
 /// without branches (the hot loops test every pixel, a quarter of a frame's invalid, in no predictable pattern).
 #[inline(always)]
 pub fn is_finite(p: &[f32; 3]) -> bool {
-    const EXP: u32 = 0x7f80_0000;
     let finite = |x: f32| x.to_bits() & EXP != EXP;
     finite(p[0]) & finite(p[1]) & finite(p[2])
 }

@@ -770,12 +770,23 @@ pub fn verify_in(
 mod tests {
     use super::*;
 
+    /// The frames the disk tests read: the lab scene and a real RealSense frame (6-DOF GraspNet's white bowl).
+    const DISK_FRAMES: [&str; 2] = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+
+    /// A disk's centre seen near the image's middle, 0.4–1.2 m away, and its axis toward the camera tilted up to 60°.
+    fn random_disk(next: &mut impl FnMut() -> f64) -> (Vector3<f64>, Vector3<f64>) {
+        let z = 0.4 + 0.8 * next();
+        let centre = Vector3::new((next() - 0.5) * 0.4 * z, (next() - 0.5) * 0.3 * z, z);
+        let (tilt, turn) = ((60.0 * next()).to_radians(), std::f64::consts::TAU * next());
+        (centre, Vector3::new(tilt.sin() * turn.cos(), tilt.sin() * turn.sin(), -tilt.cos()))
+    }
+
     /// The rays the free-space and exterior tests count are the same whether the box's rows are cut to the bands'
     /// pieces or read whole: on the lab scene and a real RealSense frame (6-DOF GraspNet's white bowl), for disks
     /// about the image's middle tilted up to 60°, with narrow and wide bands. Fails if a piece drops a counted ray.
     #[test]
     fn cutting_the_rows_to_the_bands_keeps_every_counted_ray() {
-        let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+        let files = DISK_FRAMES;
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(24);
         let mut next = move || rng.random::<f64>();
@@ -785,11 +796,7 @@ mod tests {
             let view = View::new(&cloud);
             let mut saw = [0usize; 4];
             for k in 0..40 {
-                // A centre seen near the image's middle, 0.4–1.2 m away; an axis toward the camera tilted up to 60°.
-                let z = 0.4 + 0.8 * next();
-                let centre = Vector3::new((next() - 0.5) * 0.4 * z, (next() - 0.5) * 0.3 * z, z);
-                let (tilt, turn) = ((60.0 * next()).to_radians(), std::f64::consts::TAU * next());
-                let axis = Vector3::new(tilt.sin() * turn.cos(), tilt.sin() * turn.sin(), -tilt.cos());
+                let (centre, axis) = random_disk(&mut next);
                 let r = 0.03 + 0.2 * next();
                 let gap = if k % 4 == 0 { 0.0 } else { 0.3 * r * next() };
                 let bands = DiskBands { inside: 0.7 * r, outside: [r + gap, r + gap + 0.3 * r * (0.2 + next())] };
@@ -819,7 +826,7 @@ mod tests {
     /// through the disk). Fails if a piece drops a point `f` keeps.
     #[test]
     fn points_through_a_disk_are_those_of_the_whole_box() {
-        let files = ["data/star24c-lab-depth.png", "../shared/real/6dof_graspnet/white_bowl-depth.png"];
+        let files = DISK_FRAMES;
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(25);
         let mut next = move || rng.random::<f64>();
@@ -829,10 +836,7 @@ mod tests {
             let view = View::new(&cloud);
             let mut kept = 0;
             for k in 0..40 {
-                let z = 0.4 + 0.8 * next();
-                let centre = Vector3::new((next() - 0.5) * 0.4 * z, (next() - 0.5) * 0.3 * z, z);
-                let (tilt, turn) = ((60.0 * next()).to_radians(), std::f64::consts::TAU * next());
-                let axis = Vector3::new(tilt.sin() * turn.cos(), tilt.sin() * turn.sin(), -tilt.cos());
+                let (centre, axis) = random_disk(&mut next);
                 let disk = 0.03 + 0.2 * next();
                 let (reach, deep) = (disk * (1.1 + next()), 0.5 * disk * next() + 0.01);
                 let eye = view.eye();
