@@ -11,6 +11,7 @@
 pub mod batch;
 pub mod cloud;
 pub mod contacts_file;
+pub mod eig;
 pub mod error;
 pub mod eval;
 pub mod geometry;

@@ -15,6 +15,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 
 use crate::cloud::{PointCloud, filter, is_finite};
+use crate::eig;
 use crate::isa::Isa;
 
 mod lanes;
@@ -256,10 +257,25 @@ impl<const N: usize> LaneEstimates<N> {
 /// powers of its adjugate, whose dominant eigenvector it is (eigenvalues λ₁λ₂ ≫ λ₀λ₂ ≥ λ₀λ₁ for a surface patch,
 /// λ₀ ≪ λ₁ ≤ λ₂): the adjugate's longest column, then products until it settles, each shrinking the error by
 /// λ₀/λ₁ (two or three for a surface). When the two smallest eigenvalues are close (no plane stands out, or it
-/// does not settle in 12) or the matrix is degenerate, the full symmetric eigendecomposition.
+/// does not settle in 12) or the matrix is degenerate, the full symmetric eigendecomposition. When every eigenvalue
+/// exceeds the plane test's bound (noise that no plane stands out of, most of a far wall's patches), at once
+/// [`spread_least_axis`].
 #[inline(always)]
 fn least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
     let (a00, a01, a02, a11, a12, a22) = (a[(0, 0)], a[(0, 1)], a[(0, 2)], a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+    let tr = a00 + a11 + a22;
+    // Every eigenvalue above the bound the Rayleigh quotient is held to below (A − sI positive definite: its
+    // leading minors): any unit vector's quotient is at least λ₀, so the iteration's answer would be refused.
+    // Straight to the closed form (a patch that noise dominates: no plane stands out).
+    let s = PLANE_RAYLEIGH * tr * (1.0 + 1e-9);
+    let (b00, b11, b22) = (a00 - s, a11 - s, a22 - s);
+    let minor2 = b00 * b11 - a01 * a01;
+    if b00 > 0.0
+        && minor2 > 0.0
+        && b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02) > 0.0
+    {
+        return spread_least_axis(a);
+    }
     let adj = Matrix3::new(
         a11 * a22 - a12 * a12,
         a02 * a12 - a01 * a22,
@@ -271,7 +287,6 @@ fn least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
         a01 * a02 - a00 * a12,
         a00 * a11 - a01 * a01,
     );
-    let tr = a00 + a11 + a22;
     let col =
         (0..3).max_by(|&i, &j| adj.column(i).norm_squared().total_cmp(&adj.column(j).norm_squared())).unwrap_or(0);
     let mut x = adj.column(col).into_owned();
@@ -287,13 +302,40 @@ fn least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
             if step < 1e-24 {
                 // Settled; the Rayleigh quotient against the trace tells the smallest axis from a plane's two
                 // larger ones (λ₀ ≤ tr/20).
-                if x.dot(&(a * x)) <= 0.05 * tr {
+                if x.dot(&(a * x)) <= PLANE_RAYLEIGH * tr {
                     return x;
                 }
                 break;
             }
         }
     }
+    full_least_axis(a)
+}
+
+/// [`least_axis`]'s plane test: the smallest axis's eigenvalue is at most this fraction of the trace.
+const PLANE_RAYLEIGH: f64 = 0.05;
+
+/// Two eigenvalues this fraction of the largest apart are distinct enough for [`spread_least_axis`]'s eigenvector
+/// (its error ~ε‖A‖ over their distance: ~1e-13 at this bound).
+const DISTINCT_EIGENVALUES: f64 = 1e-3;
+
+/// [`least_axis`] of a matrix whose eigenvalues are all well above zero (a patch that noise dominates): the
+/// smallest from the closed form ([`eig::sym3_eigenvalues`]), its eigenvector the longest cross product of two rows
+/// of A − λ₀I ([`eig::sym3_eigenvector`]) where λ₀ stands apart from λ₁; else the full decomposition.
+fn spread_least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
+    let m: eig::Mat<3> = std::array::from_fn(|i| std::array::from_fn(|j| a[(i, j)]));
+    if let Ok(w) = eig::sym3_eigenvalues(&m)
+        && w[1] - w[0] > DISTINCT_EIGENVALUES * w[2]
+        && let Some(x) = eig::sym3_eigenvector(&m, w[0])
+    {
+        return Vector3::from(x);
+    }
+    full_least_axis(a)
+}
+
+/// [`least_axis`] by the full symmetric eigendecomposition.
+#[inline(never)]
+fn full_least_axis(a: &Matrix3<f64>) -> Vector3<f64> {
     let se = SymmetricEigen::new(*a);
     let i_min = (0..3).min_by(|&i, &j| se.eigenvalues[i].total_cmp(&se.eigenvalues[j])).unwrap_or(0);
     se.eigenvectors.column(i_min).into_owned()
@@ -1230,19 +1272,27 @@ mod tests {
         }
     }
 
+    /// A rotation about a random axis by a random angle (four draws of `rnd`).
+    fn random_rotation(rnd: &mut impl FnMut() -> f64) -> nalgebra::Rotation3<f64> {
+        let axis = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
+        nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 6.0 * rnd())
+    }
+
+    /// The symmetric matrix with eigenvalues `l` along `rot`'s columns.
+    fn with_spectrum(rot: &nalgebra::Rotation3<f64>, l: [f64; 3]) -> Matrix3<f64> {
+        rot.matrix() * Matrix3::from_diagonal(&Vector3::from(l)) * rot.matrix().transpose()
+    }
+
     #[test]
     fn least_axis_is_the_smallest_eigenvector_and_falls_back_when_none_stands_out() {
         // Random rotations of diag(λ₀, λ₁, λ₂) with λ₀/λ₁ from 1e-9 to 0.5 (the fallback's range included), and a
         // rank-one matrix (a line: no plane).
         let mut rnd = uniform(7);
         for i in 0..500 {
-            let axis = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
-            let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), 6.0 * rnd());
+            let rot = random_rotation(&mut rnd);
             let l1 = 1e-4 * (1.0 + rnd());
             let l0 = l1 * 10f64.powf(-9.0 + 8.7 * (i as f64 / 500.0));
-            let a = rot.matrix()
-                * Matrix3::from_diagonal(&Vector3::new(l0, l1, l1 * (1.0 + 3.0 * rnd())))
-                * rot.matrix().transpose();
+            let a = with_spectrum(&rot, [l0, l1, l1 * (1.0 + 3.0 * rnd())]);
             let want = rot.matrix().column(0).into_owned();
             let got = least_axis(&a);
             assert!(1.0 - got.dot(&want).abs() < 5e-13, "{i}: λ₀/λ₁ {:.1e}, {got:?} vs {want:?}", l0 / l1);
@@ -1250,6 +1300,32 @@ mod tests {
         let line = Vector3::new(0.0, 0.6, 0.8);
         let got = least_axis(&(line * line.transpose()));
         assert!(got.dot(&line).abs() < 1e-9 && (got.norm() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_scatter_that_noise_dominates_takes_its_least_axis_from_the_closed_form() {
+        // Every eigenvalue above the plane test's bound (a far wall's patch): λ₀'s axis to ~ε over the gap, as the
+        // full decomposition gives it; a pair closer than the closed form's bound (no single least axis) goes to
+        // the full decomposition, which answers within the pair's plane.
+        let mut rnd = uniform(11);
+        for i in 0..2000 {
+            let rot = random_rotation(&mut rnd);
+            let l1 = 1e-4 * (1.0 + rnd());
+            let l0 = if i % 4 == 0 { l1 * (1.0 - 1e-5 * rnd()) } else { l1 * (0.2 + 0.79 * rnd()) };
+            let l2 = l1 * (1.01 + rnd());
+            let a = with_spectrum(&rot, [l0, l1, l2]);
+            let tr = l0 + l1 + l2;
+            assert!(l0 > 1.01 * PLANE_RAYLEIGH * tr);
+            let got = least_axis(&a);
+            assert!((got.norm() - 1.0).abs() < 1e-12);
+            if i % 4 == 0 {
+                assert!(got.dot(&rot.matrix().column(2)).abs() < 1e-9, "{i}: not in the pair's plane");
+            } else {
+                let off = got.cross(&rot.matrix().column(0)).norm();
+                assert!(off < 50.0 * f64::EPSILON * l2 / (l1 - l0), "{i}: λ₀/λ₁ {:.3}, off by {off:e}", l0 / l1);
+                assert!(got.cross(&full_least_axis(&a)).norm() < 1e-12);
+            }
+        }
     }
 
     #[test]

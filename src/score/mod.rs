@@ -6,7 +6,8 @@
 
 pub mod compliance;
 pub mod contact;
-pub mod eig;
+/// The eigenvalue solvers, a module of their own below every layer ([`crate::eig`]; `geometry` uses them too).
+pub use crate::eig;
 pub mod error;
 pub mod ism;
 pub mod pinch;

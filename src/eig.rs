@@ -4,7 +4,8 @@
 //! Householder reduction to tridiagonal form followed by the QL algorithm (root-free, with the implicit one as its
 //! fallback), eigenvalues only; λ_min alone by Laguerre's method on the Sturm pivots. A 6×6 is a few hundred flops,
 //! several times faster than a general dynamic solver. A 3×3 also has a solver without iteration
-//! ([`sym3_eigenvalues`]). [`crate::score::ism`] checks them against nalgebra's `SymmetricEigen` in tests.
+//! ([`sym3_eigenvalues`]) and the eigenvector of a simple eigenvalue ([`sym3_eigenvector`]). [`crate::score::ism`]
+//! and [`crate::geometry`] use them; the tests check them against nalgebra's `SymmetricEigen`.
 
 // Index loops mirror the textbook algorithms (and their triangular bounds) far more readably than iterators.
 #![allow(clippy::needless_range_loop)]
@@ -337,19 +338,44 @@ fn sym3_invariants(a: &Mat<3>) -> (f64, f64, f64) {
     (m, p, (det / (2.0 * p2 * p)).clamp(-1.0, 1.0))
 }
 
+/// The cross product of two of three vectors (a symmetric 3×3 minus an eigenvalue's multiple of I: its rows) that
+/// is longest: with the rows spanning a plane (rank 2), the eigenvector's direction, the longest being the best
+/// conditioned.
+fn largest_cross(c0: [f64; 3], c1: [f64; 3], c2: [f64; 3]) -> [f64; 3] {
+    best(best(cross(c0, c1), cross(c0, c2)), cross(c1, c2))
+}
+
+fn cross(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
+    [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+}
+
+fn dot(u: [f64; 3], v: [f64; 3]) -> f64 {
+    u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+}
+
+/// The longer of two vectors (the first when they tie).
+fn best(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
+    if dot(u, u) >= dot(v, v) { u } else { v }
+}
+
+/// The unit eigenvector of the symmetric 3×3 `a` (lower triangle read) for its eigenvalue `lambda`, which must be
+/// simple: the longest cross product of two rows of A − λI, accurate to about ε‖A‖ over the distance to the nearest
+/// other eigenvalue. `None` where A − λI has no plane of rows (λ not simple, or not finite); its sign is arbitrary.
+pub fn sym3_eigenvector(a: &Mat<3>, lambda: f64) -> Option<[f64; 3]> {
+    let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
+    let row = |i: usize| [0, 1, 2].map(|j| sym(i, j) - if i == j { lambda } else { 0.0 });
+    let n = largest_cross(row(0), row(1), row(2));
+    let nn = dot(n, n);
+    (nn > 0.0 && nn.is_finite()).then(|| n.map(|x| x / nn.sqrt()))
+}
+
 /// The other two eigenvalues of the symmetric 3×3 `a` (lower triangle read), ascending, given an isolated one: those
 /// of `a` on the plane normal to its eigenvector.
 fn deflated_pair(a: &Mat<3>, iso: f64) -> (f64, f64) {
     let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
     let row = |i: usize| [0, 1, 2].map(|j| sym(i, j) - if i == j { iso } else { 0.0 });
-    let cross =
-        |u: [f64; 3], v: [f64; 3]| [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-    let dot = |u: [f64; 3], v: [f64; 3]| u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
     let (c0, c1, c2) = (row(0), row(1), row(2));
-    // A − λI has rank 2: its rows span the plane, their cross products the eigenvector; the longest are the best
-    // conditioned.
-    let best = |u: [f64; 3], v: [f64; 3]| if dot(u, u) >= dot(v, v) { u } else { v };
-    let n = best(best(cross(c0, c1), cross(c0, c2)), cross(c1, c2));
+    let n = largest_cross(c0, c1, c2);
     let u = best(best(c0, c1), c2);
     let (nn, uu) = (dot(n, n), dot(u, u));
     if !(nn > 0.0 && uu > 0.0 && nn.is_finite()) {
@@ -752,6 +778,40 @@ mod tests {
         assert_eq!(sym3_eigenvalues(&nan), Ok([1.0, 2.0, 3.0]));
         nan[2][1] = f64::NAN;
         assert_eq!(sym3_eigenvalues(&nan), Err(EigenError::NonFinite));
+    }
+
+    #[test]
+    fn the_3x3_eigenvector_of_a_simple_eigenvalue_is_the_rotation_s_axis() {
+        // Random rotations of spectra whose three eigenvalues are simple (the spread of a noisy patch's scatter, a
+        // pair 1e-3 apart, a widely spread one): each closed-form eigenvalue's vector is the rotation's column to
+        // ~ε‖A‖ over the distance to the nearest other eigenvalue. A double eigenvalue has no single vector.
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        for k in 0..30_000 {
+            let q = nalgebra::Matrix3::<f64>::from_fn(|_, _| rng.random_range(-1.0..1.0)).qr().q();
+            let mut u = || rng.random_range(0.0..1.0f64);
+            let w: [f64; 3] = match k % 3 {
+                0 => [1e-4 * (0.3 + u()), 1e-4 * (1.4 + u()), 1e-4 * (2.5 + u())],
+                1 => {
+                    let x = 1.0 + u();
+                    [x, x * (1.0 + 1e-3), 5.0 * x]
+                }
+                _ => [u() + 1e-6, 10.0 + 10f64.powf(3.0 * u()), 1e6],
+            };
+            let m = q * nalgebra::Matrix3::from_diagonal(&w.into()) * q.transpose();
+            let a: Mat<3> = std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]));
+            let l = sym3_eigenvalues(&a).unwrap();
+            for i in 0..3 {
+                let x = sym3_eigenvector(&a, l[i]).unwrap();
+                let gap = (0..3).filter(|&j| j != i).map(|j| (w[j] - w[i]).abs()).fold(f64::INFINITY, f64::min);
+                // The sine of the angle between them.
+                let off = nalgebra::Vector3::from(x).cross(&q.column(i)).norm();
+                assert!(off <= 20.0 * f64::EPSILON * w[2] / gap + 1e-15, "case {k}, λ{i}: {off:e} (gap {gap:e})");
+            }
+        }
+        let double = [[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 1.0]];
+        assert_eq!(sym3_eigenvector(&double, 2.0), None);
+        assert_eq!(sym3_eigenvector(&double, f64::NAN), None);
+        assert_eq!(sym3_eigenvector(&double, 1.0).map(|x| x[2].abs()), Some(1.0));
     }
 
     #[test]
