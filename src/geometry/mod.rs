@@ -511,15 +511,13 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
         .unwrap_or_default();
     let centre: Vec<Vector3<f64>> = cells.iter().map(|c| Vector3::from(c.centroid()) + origin).collect();
     let centroids: Vec<[f32; 3]> = centre.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&centroids);
+    let grid = CentroidGrid::new(&centroids, r);
     // Each voxel's quadric, or the points its patch held when none could be fitted.
     let fits: Vec<Result<Quadric, u32>> = (0..voxels)
         .into_par_iter()
         .map(|i| {
             let mut patch = Moments::default();
-            for nb in tree.within_unsorted::<SquaredEuclidean>(&centroids[i], r * r) {
-                patch.merge(&cells[nb.item as usize]);
-            }
+            grid.within(&centroids[i], r * r, |j| patch.merge(&cells[j]));
             fit_moments(&patch, &origin, &centre[i], &view, params.min_neighbours).ok_or(patch.count() as u32)
         })
         .collect();
@@ -528,6 +526,79 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
         Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
         None => Eval::Done(NONE),
     })
+}
+
+/// Points (voxel centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
+/// index order: a point within the radius of another lies in one of the 27 cubes about the other's, so a radius
+/// query reads those (a hash lookup each) where a k-d tree descends and scans buckets of 32 (three quarters of the
+/// kd-tree path's time on a frame of far walls, each query returning ~30 voxels). The same points as kiddo's
+/// `within_unsorted` ([`dist2_kd`], bound included), in cube and then index order.
+struct CentroidGrid {
+    /// Cube width (m).
+    cube: f64,
+    /// Each occupied cube's run in `order`, by [`Self::key`].
+    runs: std::collections::HashMap<u64, (u32, u32), foldhash::fast::FixedState>,
+    /// Point indices by cube, then index.
+    order: Vec<u32>,
+    /// The points in that order.
+    sorted: Vec<[f32; 3]>,
+}
+
+/// Bits of each cube coordinate in [`CentroidGrid::key`].
+const CUBE_BITS: u32 = 21;
+
+impl CentroidGrid {
+    /// The grid of `points` (finite) for queries of radius `r` (m).
+    fn new(points: &[[f32; 3]], r: f32) -> Self {
+        // Wider than r by more than rounding: two points within r of each other fall in neighbouring cubes however
+        // their quotients round.
+        let cube = r as f64 * (1.0 + 1e-6);
+        let keys: Vec<u64> = points.par_iter().map(|p| Self::key(Self::cube_of(cube, p))).collect();
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        order.par_sort_unstable_by_key(|&i| (keys[i as usize], i));
+        let mut runs = std::collections::HashMap::with_hasher(foldhash::fast::FixedState::default());
+        let mut start = 0;
+        for k in 1..=order.len() {
+            if k == order.len() || keys[order[k] as usize] != keys[order[start] as usize] {
+                runs.insert(keys[order[start] as usize], (start as u32, k as u32));
+                start = k;
+            }
+        }
+        let sorted = order.iter().map(|&i| points[i as usize]).collect();
+        Self { cube, runs, order, sorted }
+    }
+
+    /// The cube of `p`: each coordinate over the width, floored (saturating far beyond any frame).
+    fn cube_of(cube: f64, p: &[f32; 3]) -> [i64; 3] {
+        p.map(|x| (x as f64 / cube).floor() as i64)
+    }
+
+    /// A cube's key: its coordinates' low [`CUBE_BITS`] bits each. Cubes 2²¹ apart share a key, so a query may meet
+    /// points 42 km away (at r = 20 mm), which the distance test drops; the 27 about one cube never share one.
+    fn key(c: [i64; 3]) -> u64 {
+        let low = |x: i64| x as u64 & ((1 << CUBE_BITS) - 1);
+        low(c[0]) | low(c[1]) << CUBE_BITS | low(c[2]) << (2 * CUBE_BITS)
+    }
+
+    /// `f(index)` of every point within √`r2` of `q`.
+    #[inline(always)]
+    fn within(&self, q: &[f32; 3], r2: f32, mut f: impl FnMut(usize)) {
+        let c = Self::cube_of(self.cube, q);
+        for dz in -1..=1i64 {
+            for dy in -1..=1i64 {
+                for dx in -1..=1i64 {
+                    let at = [c[0].wrapping_add(dx), c[1].wrapping_add(dy), c[2].wrapping_add(dz)];
+                    let Some(&(s, e)) = self.runs.get(&Self::key(at)) else { continue };
+                    let (s, e) = (s as usize, e as usize);
+                    for (p, &i) in self.sorted[s..e].iter().zip(&self.order[s..e]) {
+                        if dist2_kd(p, q) <= r2 {
+                            f(i as usize);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// k-NN mode of [`estimate`]: a fit at every point from its k nearest valid points.
@@ -1270,6 +1341,44 @@ mod tests {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64
         }
+    }
+
+    #[test]
+    fn the_centroid_grid_finds_what_the_kd_tree_finds() {
+        // Clouds of surfaces, noise slabs and scattered points; points exactly r apart along an axis and on cube
+        // boundaries; repeats; points 2²¹ cubes apart (their cubes share a key) and at coordinates whose cubes
+        // saturate i64: each radius query gives the same set as kiddo's, each point once.
+        let mut rnd = uniform(13);
+        let r = 0.02f32;
+        let mut pts: Vec<[f32; 3]> = Vec::new();
+        for _ in 0..3000 {
+            let (x, y) = (rnd() as f32 * 0.3, rnd() as f32 * 0.3);
+            pts.push([x, y, 1.0 + 0.01 * (20.0 * x).sin()]);
+            pts.push([x, y + 0.5, 2.0 + 0.06 * (rnd() as f32 - 0.5)]);
+            pts.push([rnd() as f32 - 0.5, rnd() as f32 - 0.5, 3.0 * rnd() as f32]);
+        }
+        let cube = r as f64 * (1.0 + 1e-6);
+        for k in 0..20 {
+            let x = (k as f64 * cube) as f32;
+            pts.extend([[x, 0.0, 0.5], [x + r, 0.0, 0.5], [x, r, 0.5], [x, 0.0, 0.5 + r], [x, 0.0, 0.5]]);
+        }
+        let far = (cube * (1u64 << CUBE_BITS) as f64) as f32;
+        pts.extend([[0.01, 0.01, 1.0], [0.01 + far, 0.01, 1.0], [0.01, 0.01 - far, 1.0 + far]]);
+        pts.extend([[3e38, 3e38, 3e38], [3e38, 3e38, 3e38], [-3e38, 0.0, 1.0], [3.0e38, 3e38, 2.9e38]]);
+        let grid = CentroidGrid::new(&pts, r);
+        let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
+        let mut checked = 0;
+        for (i, q) in pts.iter().enumerate() {
+            let mut got = Vec::new();
+            grid.within(q, r * r, |j| got.push(j));
+            let mut want: Vec<usize> =
+                tree.within_unsorted::<SquaredEuclidean>(q, r * r).iter().map(|nb| nb.item as usize).collect();
+            got.sort_unstable();
+            want.sort_unstable();
+            assert_eq!(got, want, "query {i} at {q:?}");
+            checked += got.len();
+        }
+        assert!(checked > 10 * pts.len(), "{checked} neighbours in all");
     }
 
     /// A rotation about a random axis by a random angle (four draws of `rnd`).
