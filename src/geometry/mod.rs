@@ -512,16 +512,26 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let centre: Vec<Vector3<f64>> = cells.iter().map(|c| Vector3::from(c.centroid()) + origin).collect();
     let centroids: Vec<[f32; 3]> = centre.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
     let grid = CentroidGrid::new(&centroids, r);
-    // Each voxel's quadric, or the points its patch held when none could be fitted.
+    // Each voxel's quadric, or the points its patch held when none could be fitted, in the grid's order (a cube's
+    // voxels together): the 27 neighbouring cubes looked up once for all the voxels of a cube.
     let fits: Vec<Result<Quadric, u32>> = (0..voxels)
         .into_par_iter()
-        .map(|i| {
-            let mut patch = Moments::default();
-            grid.within(&centroids[i], r * r, |j| patch.merge(&cells[j]));
-            fit_moments(&patch, &origin, &centre[i], &view, params.min_neighbours).ok_or(patch.count() as u32)
-        })
+        .map_init(
+            || (u64::MAX, [(0, 0); 27]),
+            |(key, near), k| {
+                let here = grid.key_at(k);
+                if *key != here {
+                    (*key, *near) = (here, grid.neighbour_runs(k));
+                }
+                let mut patch = Moments::default();
+                grid.within_of(k, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
+                let at = &centre[grid.order[k] as usize];
+                fit_moments(&patch, &origin, at, &view, params.min_neighbours).ok_or(patch.count() as u32)
+            },
+        )
         .collect();
-    fill(cloud.len(), ROW, |row, j| match fits.get(slots[row * ROW + j] as usize) {
+    let rank = grid.ranks();
+    fill(cloud.len(), ROW, |row, j| match rank.get(slots[row * ROW + j] as usize).map(|&k| &fits[k as usize]) {
         Some(Ok(q)) => Eval::At(q, &cloud.positions[row * ROW + j]),
         Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
         None => Eval::Done(NONE),
@@ -530,15 +540,16 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
 
 /// Points (voxel centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
 /// index order: a point within the radius of another lies in one of the 27 cubes about the other's, so a radius
-/// query reads those (a hash lookup each) where a k-d tree descends and scans buckets of 32 (three quarters of the
-/// kd-tree path's time on a frame of far walls, each query returning ~30 voxels). The same points as kiddo's
-/// `within_unsorted` ([`dist2_kd`], bound included), in cube and then index order.
+/// query reads those where a k-d tree descends and scans buckets of 32 (three quarters of the kd-tree path's time on
+/// a frame of far walls, each query returning ~30 voxels). The points of one cube share the 27 lookups
+/// ([`Self::neighbour_runs`]), and each skips the cubes whose box lies beyond its radius ([`Self::within_of`]). The
+/// same points as kiddo's `within_unsorted` ([`dist2_kd`], bound included), in cube and then index order.
 struct CentroidGrid {
     /// Cube width (m).
     cube: f64,
     /// Each occupied cube's run in `order`, by [`Self::key`].
     runs: std::collections::HashMap<u64, (u32, u32), foldhash::fast::FixedState>,
-    /// Point indices by cube, then index.
+    /// Point indices by cube, then index: the grid's order.
     order: Vec<u32>,
     /// The points in that order.
     sorted: Vec<[f32; 3]>,
@@ -568,6 +579,20 @@ impl CentroidGrid {
         Self { cube, runs, order, sorted }
     }
 
+    /// The key of grid position `k`'s cube.
+    fn key_at(&self, k: usize) -> u64 {
+        Self::key(Self::cube_of(self.cube, &self.sorted[k]))
+    }
+
+    /// Each point's grid position, by index (the inverse of `order`).
+    fn ranks(&self) -> Vec<u32> {
+        let mut rank = vec![0; self.order.len()];
+        for (k, &i) in self.order.iter().enumerate() {
+            rank[i as usize] = k as u32;
+        }
+        rank
+    }
+
     /// The cube of `p`: each coordinate over the width, floored (saturating far beyond any frame).
     fn cube_of(cube: f64, p: &[f32; 3]) -> [i64; 3] {
         p.map(|x| (x as f64 / cube).floor() as i64)
@@ -580,21 +605,39 @@ impl CentroidGrid {
         low(c[0]) | low(c[1]) << CUBE_BITS | low(c[2]) << (2 * CUBE_BITS)
     }
 
-    /// `f(index)` of every point within √`r2` of `q`.
+    /// The runs of the 27 cubes about the cube of grid position `k` (empty where a cube holds no point), x fastest,
+    /// then y, then z, each from −1 to +1. The same for every point whose cube shares that cube's key.
+    fn neighbour_runs(&self, k: usize) -> [(u32, u32); 27] {
+        let c = Self::cube_of(self.cube, &self.sorted[k]);
+        std::array::from_fn(|n| {
+            let d = [n % 3, n / 3 % 3, n / 9].map(|x| x as i64 - 1);
+            let at = [0, 1, 2].map(|a| c[a].wrapping_add(d[a]));
+            self.runs.get(&Self::key(at)).copied().unwrap_or((0, 0))
+        })
+    }
+
+    /// `f(m)` of every grid position m within √`r2` of grid position `k`, whose cube's neighbours are `near`
+    /// ([`Self::neighbour_runs`] of a point sharing its cube's key): in cube and then index order, skipping each
+    /// cube whose box lies farther than the radius (the gaps to its faces less a slack of 1e-6 (1 + |x|) m, far more
+    /// than the rounding of the cube's quotient or of [`dist2_kd`]'s f32 sum: a skipped cube held no point within).
     #[inline(always)]
-    fn within(&self, q: &[f32; 3], r2: f32, mut f: impl FnMut(usize)) {
+    fn within_of(&self, k: usize, near: &[(u32, u32); 27], r2: f32, mut f: impl FnMut(usize)) {
+        let q = &self.sorted[k];
         let c = Self::cube_of(self.cube, q);
-        for dz in -1..=1i64 {
-            for dy in -1..=1i64 {
-                for dx in -1..=1i64 {
-                    let at = [c[0].wrapping_add(dx), c[1].wrapping_add(dy), c[2].wrapping_add(dz)];
-                    let Some(&(s, e)) = self.runs.get(&Self::key(at)) else { continue };
-                    let (s, e) = (s as usize, e as usize);
-                    for (p, &i) in self.sorted[s..e].iter().zip(&self.order[s..e]) {
-                        if dist2_kd(p, q) <= r2 {
-                            f(i as usize);
-                        }
-                    }
+        // Per axis, the gap to the cube below, to its own (none) and to the one above.
+        let gap: [[f64; 3]; 3] = std::array::from_fn(|a| {
+            let (x, lo) = (q[a] as f64, c[a] as f64 * self.cube);
+            let slack = 1e-6 * (1.0 + x.abs());
+            [(x - lo - slack).max(0.0), 0.0, (lo + self.cube - x - slack).max(0.0)].map(|g| g * g)
+        });
+        for (n, &(s, e)) in near.iter().enumerate() {
+            if s == e || gap[0][n % 3] + gap[1][n / 3 % 3] + gap[2][n / 9] > r2 as f64 {
+                continue;
+            }
+            let (s, e) = (s as usize, e as usize);
+            for (m, p) in (s..e).zip(&self.sorted[s..e]) {
+                if dist2_kd(p, q) <= r2 {
+                    f(m);
                 }
             }
         }
@@ -1365,20 +1408,43 @@ mod tests {
         let far = (cube * (1u64 << CUBE_BITS) as f64) as f32;
         pts.extend([[0.01, 0.01, 1.0], [0.01 + far, 0.01, 1.0], [0.01, 0.01 - far, 1.0 + far]]);
         pts.extend([[3e38, 3e38, 3e38], [3e38, 3e38, 3e38], [-3e38, 0.0, 1.0], [3.0e38, 3e38, 2.9e38]]);
+        // Pairs r (1 ± 1e-6) apart in every direction, across cube faces, edges and corners (the skipped cubes'
+        // bound), near the origin and 1 km out (where an f32 step is 6e-5 m).
+        for k in 0..4000 {
+            let at = if k % 4 == 0 { 1000.0 } else { 1.0 };
+            let q = [at * (1.0 + rnd()), rnd(), 1.0 + rnd()];
+            let u = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize();
+            let d = r as f64 * (1.0 + 2e-6 * (rnd() - 0.5));
+            pts.push(q.map(|x| x as f32));
+            pts.push([0, 1, 2].map(|a| (q[a] + d * u[a]) as f32));
+        }
         let grid = CentroidGrid::new(&pts, r);
         let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
-        let mut checked = 0;
-        for (i, q) in pts.iter().enumerate() {
+        let mut checked = Vec::new();
+        // As `estimate` reads it: the neighbours of the first point of each run of one key.
+        let mut near = (u64::MAX, [(0, 0); 27]);
+        for k in 0..pts.len() {
+            if grid.key_at(k) != near.0 {
+                near = (grid.key_at(k), grid.neighbour_runs(k));
+            }
+            let (i, q) = (grid.order[k] as usize, &grid.sorted[k]);
+            assert_eq!(q, &pts[i]);
             let mut got = Vec::new();
-            grid.within(q, r * r, |j| got.push(j));
+            grid.within_of(k, &near.1, r * r, |m| got.push(grid.order[m] as usize));
             let mut want: Vec<usize> =
                 tree.within_unsorted::<SquaredEuclidean>(q, r * r).iter().map(|nb| nb.item as usize).collect();
             got.sort_unstable();
             want.sort_unstable();
             assert_eq!(got, want, "query {i} at {q:?}");
-            checked += got.len();
+            checked.push((i, got.len()));
         }
-        assert!(checked > 10 * pts.len(), "{checked} neighbours in all");
+        // Every point queried once; the grid's ranks invert its order.
+        checked.sort_unstable();
+        assert!(checked.iter().enumerate().all(|(n, &(i, _))| n == i) && checked.len() == pts.len());
+        let found: usize = checked.iter().map(|c| c.1).sum();
+        assert!(found > 10 * pts.len(), "{found} neighbours in all");
+        let rank = grid.ranks();
+        assert!((0..pts.len()).all(|i| grid.order[rank[i] as usize] as usize == i));
     }
 
     /// A rotation about a random axis by a random angle (four draws of `rnd`).
