@@ -5,10 +5,11 @@
 //! side), k < 0 where it bends toward it. Seen from the camera, the outside of a nozzle is convex and the inside of
 //! the bell concave, matching the object-curvature sign of [`crate::score`].
 //!
-//! Two neighbourhood searches: a kd-tree (kiddo) for any cloud, and image cells for organized clouds. In radius
-//! mode both sum every point of a patch through per-cell power sums ([`moments`]): the fit's cost is the cells a
-//! patch covers, not its points, so no support is thinned (at D435 density a 20 mm patch holds ~1000 points).
-//! Exact fits from a list of points remain for k-NN mode, [`estimate_at`] and the organized path's depth edges.
+//! Two neighbourhood searches: for any cloud the "kd-tree path" (its voxels' centroids in a hash grid of r-wide cubes
+//! in radius mode, a kiddo k-d tree in k-NN mode), and image cells for organized clouds. In radius mode both sum every
+//! point of a patch through per-cell power sums ([`moments`]): the fit's cost is the cells a patch covers, not its
+//! points, so no support is thinned (at D435 density a 20 mm patch holds ~1000 points). Exact fits from a list of
+//! points remain for k-NN mode, [`estimate_at`] and the organized path's depth edges.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
