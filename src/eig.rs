@@ -353,6 +353,12 @@ fn dot(u: [f64; 3], v: [f64; 3]) -> f64 {
     u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 }
 
+/// The rows of A − λI for the symmetric 3×3 `a` (lower triangle read).
+fn shifted_rows(a: &Mat<3>, lambda: f64) -> [[f64; 3]; 3] {
+    let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
+    std::array::from_fn(|i| [0, 1, 2].map(|j| sym(i, j) - if i == j { lambda } else { 0.0 }))
+}
+
 /// The longer of two vectors (the first when they tie).
 fn best(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
     if dot(u, u) >= dot(v, v) { u } else { v }
@@ -362,9 +368,8 @@ fn best(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
 /// simple: the longest cross product of two rows of A − λI, accurate to about ε‖A‖ over the distance to the nearest
 /// other eigenvalue. `None` where A − λI has no plane of rows (λ not simple, or not finite); its sign is arbitrary.
 pub fn sym3_eigenvector(a: &Mat<3>, lambda: f64) -> Option<[f64; 3]> {
-    let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
-    let row = |i: usize| [0, 1, 2].map(|j| sym(i, j) - if i == j { lambda } else { 0.0 });
-    let n = largest_cross(row(0), row(1), row(2));
+    let [c0, c1, c2] = shifted_rows(a, lambda);
+    let n = largest_cross(c0, c1, c2);
     let nn = dot(n, n);
     (nn > 0.0 && nn.is_finite()).then(|| n.map(|x| x / nn.sqrt()))
 }
@@ -373,8 +378,7 @@ pub fn sym3_eigenvector(a: &Mat<3>, lambda: f64) -> Option<[f64; 3]> {
 /// of `a` on the plane normal to its eigenvector.
 fn deflated_pair(a: &Mat<3>, iso: f64) -> (f64, f64) {
     let sym = |i: usize, j: usize| if i >= j { a[i][j] } else { a[j][i] };
-    let row = |i: usize| [0, 1, 2].map(|j| sym(i, j) - if i == j { iso } else { 0.0 });
-    let (c0, c1, c2) = (row(0), row(1), row(2));
+    let [c0, c1, c2] = shifted_rows(a, iso);
     let n = largest_cross(c0, c1, c2);
     let u = best(best(c0, c1), c2);
     let (nn, uu) = (dot(n, n), dot(u, u));

@@ -520,12 +520,12 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
         .map_init(
             || (u64::MAX, [(0, 0); 27]),
             |(key, near), k| {
-                let here = grid.key_at(k);
-                if *key != here {
-                    (*key, *near) = (here, grid.neighbour_runs(k));
+                let c = grid.cube_at(k);
+                if *key != CentroidGrid::key(c) {
+                    (*key, *near) = (CentroidGrid::key(c), grid.neighbour_runs(c));
                 }
                 let mut patch = Moments::default();
-                grid.within_of(k, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
+                grid.within_of(k, c, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
                 let at = &centre[grid.order[k] as usize];
                 fit_moments(&patch, &origin, at, &view, params.min_neighbours).ok_or(patch.count() as u32)
             },
@@ -580,9 +580,9 @@ impl CentroidGrid {
         Self { cube, runs, order, sorted }
     }
 
-    /// The key of grid position `k`'s cube.
-    fn key_at(&self, k: usize) -> u64 {
-        Self::key(Self::cube_of(self.cube, &self.sorted[k]))
+    /// The cube of grid position `k`.
+    fn cube_at(&self, k: usize) -> [i64; 3] {
+        Self::cube_of(self.cube, &self.sorted[k])
     }
 
     /// Each point's grid position, by index (the inverse of `order`).
@@ -606,10 +606,9 @@ impl CentroidGrid {
         low(c[0]) | low(c[1]) << CUBE_BITS | low(c[2]) << (2 * CUBE_BITS)
     }
 
-    /// The runs of the 27 cubes about the cube of grid position `k` (empty where a cube holds no point), x fastest,
-    /// then y, then z, each from −1 to +1. The same for every point whose cube shares that cube's key.
-    fn neighbour_runs(&self, k: usize) -> [(u32, u32); 27] {
-        let c = Self::cube_of(self.cube, &self.sorted[k]);
+    /// The runs of the 27 cubes about cube `c` (empty where a cube holds no point), x fastest, then y, then z, each
+    /// from −1 to +1. The same for every cube that shares `c`'s key.
+    fn neighbour_runs(&self, c: [i64; 3]) -> [(u32, u32); 27] {
         std::array::from_fn(|n| {
             let d = [n % 3, n / 3 % 3, n / 9].map(|x| x as i64 - 1);
             let at = [0, 1, 2].map(|a| c[a].wrapping_add(d[a]));
@@ -617,14 +616,13 @@ impl CentroidGrid {
         })
     }
 
-    /// `f(m)` of every grid position m within √`r2` of grid position `k`, whose cube's neighbours are `near`
-    /// ([`Self::neighbour_runs`] of a point sharing its cube's key): in cube and then index order, skipping each
+    /// `f(m)` of every grid position m within √`r2` of grid position `k`, whose cube is `c` and its neighbours
+    /// `near` ([`Self::neighbour_runs`] of `c` or of a cube sharing its key): in cube and then index order, skipping each
     /// cube whose box lies farther than the radius (the gaps to its faces less a slack of 1e-6 (1 + |x|) m, far more
     /// than the rounding of the cube's quotient or of [`dist2_kd`]'s f32 sum: a skipped cube held no point within).
     #[inline(always)]
-    fn within_of(&self, k: usize, near: &[(u32, u32); 27], r2: f32, mut f: impl FnMut(usize)) {
+    fn within_of(&self, k: usize, c: [i64; 3], near: &[(u32, u32); 27], r2: f32, mut f: impl FnMut(usize)) {
         let q = &self.sorted[k];
-        let c = Self::cube_of(self.cube, q);
         // Per axis, the gap to the cube below, to its own (none) and to the one above.
         let gap: [[f64; 3]; 3] = std::array::from_fn(|a| {
             let (x, lo) = (q[a] as f64, c[a] as f64 * self.cube);
@@ -1425,13 +1423,14 @@ mod tests {
         // As `estimate` reads it: the neighbours of the first point of each run of one key.
         let mut near = (u64::MAX, [(0, 0); 27]);
         for k in 0..pts.len() {
-            if grid.key_at(k) != near.0 {
-                near = (grid.key_at(k), grid.neighbour_runs(k));
+            let c = grid.cube_at(k);
+            if CentroidGrid::key(c) != near.0 {
+                near = (CentroidGrid::key(c), grid.neighbour_runs(c));
             }
             let (i, q) = (grid.order[k] as usize, &grid.sorted[k]);
             assert_eq!(q, &pts[i]);
             let mut got = Vec::new();
-            grid.within_of(k, &near.1, r * r, |m| got.push(grid.order[m] as usize));
+            grid.within_of(k, c, &near.1, r * r, |m| got.push(grid.order[m] as usize));
             let mut want: Vec<usize> =
                 tree.within_unsorted::<SquaredEuclidean>(q, r * r).iter().map(|nb| nb.item as usize).collect();
             got.sort_unstable();
