@@ -376,8 +376,9 @@ fn the_organized_path_agrees_with_the_kd_tree_on_real_frames() {
     // Kinect frames of a bowl and a pot on a table (mOSD; organized, their intrinsics fitted from the points): the
     // image-cell patches and the voxel patches are different approximations of the same 20 mm ball, so on real
     // noise their normals and, where it is strongly curved, the sign of the larger curvature should agree. Measured
-    // (2026-12-18): normals median 1.4 / 1.6°, p90 5.6 / 7.3°; sign 0.997 / 0.947 (the pot's disagreements are one
-    // blob of a grazing patch, the same magnitude with the other sign, as a normal oriented the other way gives).
+    // (2026-12-25, the kd-tree path fitting at seeds 0.7 r wide): normals median 1.7 / 1.9°, p90 5.9 / 7.6°; sign
+    // 0.998 / 0.936 (2026-12-18, at every voxel: 1.4 / 1.6°, 5.6 / 7.3°, 0.997 / 0.947; the pot's disagreements are
+    // one blob of a grazing patch, the same magnitude with the other sign, as a normal oriented the other way gives).
     const CURVED: f32 = 30.0; // 1/m: radius under 33 mm, the rims and the pot's base corner
     for f in ["mosd/learn34.pcd", "mosd/learn37.pcd"] {
         let path = std::path::Path::new("../shared/real").join(f);

@@ -396,10 +396,14 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
 /// surface, however far the depth noise has carried it from the cell's centre (organized path).
 pub const SAME_SURFACE_RMS: f64 = 3.0;
 
-/// Cells are this fraction of the patch radius wide in the kd-tree path (voxels): a patch is the cells whose
-/// centroids lie within the radius, and each point takes the quadric fitted at its own cell's centroid, evaluated
-/// at its own position.
-pub const SEED_SPACING: f32 = 0.35;
+/// The kd-tree path sums the points into voxels this fraction of the patch radius wide: a patch is the voxels whose
+/// centroids lie within the radius of its seed.
+pub const VOXEL_SPACING: f32 = 0.35;
+
+/// The kd-tree path's seeds (where it fits) gather the voxels in cubes this fraction of the patch radius wide (by
+/// their centroids), as wide as the organized path's cells ([`ORGANIZED_SEED_SPACING`]): each point evaluates its
+/// seed's quadric at its own position.
+pub const SEED_SPACING: f32 = 0.7;
 
 /// Cell width of the organized path, as a fraction of the patch radius at the frame's median depth (in pixels:
 /// this × r × fx / z, at least 1): each pixel evaluates its cell's quadric at its own position.
@@ -475,10 +479,11 @@ fn sums_origin(positions: &[[f32; 3]]) -> Vector3<f64> {
 
 /// Local geometry of every point of `cloud` (kd-tree search; any cloud). Invalid points get NaN.
 ///
-/// In radius mode the points are summed into voxels [`SEED_SPACING`] × r wide (their power sums up to degree 4,
-/// [`moments`]); the patch of a voxel is every voxel whose centroid lies within r of its centroid, and the quadric
-/// fitted there from the patch's sums serves each of the voxel's points at its own position. k-NN mode fits at
-/// every point from its neighbours.
+/// In radius mode the points are summed into voxels [`VOXEL_SPACING`] × r wide (their power sums up to degree 4,
+/// [`moments`]), and the voxels gathered into seeds by their centroids in cubes [`SEED_SPACING`] × r wide. A seed's
+/// patch is every voxel whose centroid lies within r of the seed's points' centroid, and the quadric fitted there
+/// from the patch's sums serves each of the seed's points at its own position. k-NN mode fits at every point from
+/// its neighbours.
 pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
     let view = cloud.viewpoint;
     let r = match params.neighbourhood {
@@ -486,53 +491,62 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
         Neighbourhood::Knn(k) => return estimate_knn(cloud, k, params.min_neighbours),
     };
     let origin = sums_origin(&cloud.positions);
-    let (slots, voxels) = filter::voxel_slots(&cloud.positions, SEED_SPACING * r);
+    let (slots, voxels) = filter::voxel_slots(&cloud.positions, VOXEL_SPACING * r);
     if voxels == 0 {
         return collect(vec![NONE; cloud.len()]);
     }
-    // Each half of the points sums into its own cells, then the halves add.
-    let half = cloud.len().div_ceil(2).max(1);
-    let cells = cloud
-        .positions
-        .par_chunks(half)
-        .zip(slots.par_chunks(half))
-        .map(|(pos, slot)| {
-            let mut cells = vec![Moments::default(); voxels];
-            for (q, &s) in pos.iter().zip(slot) {
-                if s != u32::MAX {
-                    cells[s as usize].add_point(q, &origin);
-                }
+    // Each job sums the points of one range of voxels, reading every point's slot: one array of sums, where an
+    // array of every voxel's for each half of the points cost its pages and a merge (2 × 81 MB on a lab frame).
+    let mut cells = vec![Moments::default(); voxels];
+    let chunk = voxels.div_ceil(4 * rayon::current_num_threads()).max(1);
+    cells.par_chunks_mut(chunk).enumerate().for_each(|(n, part)| {
+        let first = (n * chunk) as u32;
+        for (q, &s) in cloud.positions.iter().zip(&slots) {
+            if let Some(cell) = part.get_mut(s.wrapping_sub(first) as usize).filter(|_| s != u32::MAX) {
+                cell.add_point(q, &origin);
             }
-            cells
-        })
-        .reduce_with(|mut a, b| {
-            a.iter_mut().zip(&b).for_each(|(x, y)| x.merge(y));
-            a
-        })
-        .unwrap_or_default();
-    let centre: Vec<Vector3<f64>> = cells.iter().map(|c| Vector3::from(c.centroid()) + origin).collect();
-    let centroids: Vec<[f32; 3]> = centre.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect();
+        }
+    });
+    let centroids: Vec<[f32; 3]> =
+        cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
     let grid = CentroidGrid::new(&centroids, r);
-    // Each voxel's quadric, or the points its patch held when none could be fitted, in the grid's order (a cube's
-    // voxels together): the 27 neighbouring cubes looked up once for all the voxels of a cube.
-    let fits: Vec<Result<Quadric, u32>> = (0..voxels)
-        .into_par_iter()
+    // The seeds: the voxels gathered in cubes SEED_SPACING × r wide by their centroids, each seed at the centroid of
+    // its voxels' points, in the order the grid first meets them (a cube's seeds together).
+    let (seed_of, seeds) = filter::voxel_slots(&centroids, SEED_SPACING * r);
+    let mut seed_sums = vec![[0.0f64; 4]; seeds];
+    for (c, &s) in cells.iter().zip(&seed_of) {
+        seed_sums[s as usize].iter_mut().zip(c.first()).for_each(|(a, b)| *a += b);
+    }
+    let mut fit_of = vec![u32::MAX; seeds];
+    let mut at: Vec<Vector3<f64>> = Vec::with_capacity(seeds);
+    for &i in &grid.order {
+        let s = seed_of[i as usize] as usize;
+        if fit_of[s] == u32::MAX {
+            fit_of[s] = at.len() as u32;
+            let m = &seed_sums[s];
+            at.push(Vector3::new(m[1] / m[0], m[2] / m[0], m[3] / m[0]) + origin);
+        }
+    }
+    // Each seed's quadric, or the points its patch held when none could be fitted: its patch is every voxel whose
+    // centroid lies within r of it, the 27 neighbouring cubes looked up once for all the seeds of a cube.
+    let fits: Vec<Result<Quadric, u32>> = at
+        .par_iter()
         .map_init(
             || (u64::MAX, [(0, 0); 27]),
-            |(key, near), k| {
-                let c = grid.cube_at(k);
+            |(key, near), p| {
+                let q = p.map(|x| x as f32).into();
+                let c = grid.cube(&q);
                 if *key != CentroidGrid::key(c) {
                     (*key, *near) = (CentroidGrid::key(c), grid.neighbour_runs(c));
                 }
                 let mut patch = Moments::default();
-                grid.within_of(k, c, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
-                let at = &centre[grid.order[k] as usize];
-                fit_moments(&patch, &origin, at, &view, params.min_neighbours).ok_or(patch.count() as u32)
+                grid.within(&q, c, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
+                fit_moments(&patch, &origin, p, &view, params.min_neighbours).ok_or(patch.count() as u32)
             },
         )
         .collect();
-    let rank = grid.ranks();
-    fill(cloud.len(), ROW, |row, j| match rank.get(slots[row * ROW + j] as usize).map(|&k| &fits[k as usize]) {
+    let fit_of: Vec<u32> = seed_of.iter().map(|&s| fit_of[s as usize]).collect();
+    fill(cloud.len(), ROW, |row, j| match fit_of.get(slots[row * ROW + j] as usize).map(|&k| &fits[k as usize]) {
         Some(Ok(q)) => Eval::At(q, &cloud.positions[row * ROW + j]),
         Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
         None => Eval::Done(NONE),
@@ -542,8 +556,8 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
 /// Points (voxel centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
 /// index order: a point within the radius of another lies in one of the 27 cubes about the other's, so a radius
 /// query reads those where a k-d tree descends and scans buckets of 32 (three quarters of the kd-tree path's time on
-/// a frame of far walls, each query returning ~30 voxels). The points of one cube share the 27 lookups
-/// ([`Self::neighbour_runs`]), and each skips the cubes whose box lies beyond its radius ([`Self::within_of`]). The
+/// a frame of far walls, each query returning ~30 voxels). The queries of one cube share the 27 lookups
+/// ([`Self::neighbour_runs`]), and each skips the cubes whose box lies beyond its radius ([`Self::within`]). The
 /// same points as kiddo's `within_unsorted` ([`dist2_kd`], bound included), in cube and then index order.
 struct CentroidGrid {
     /// Cube width (m).
@@ -580,18 +594,9 @@ impl CentroidGrid {
         Self { cube, runs, order, sorted }
     }
 
-    /// The cube of grid position `k`.
-    fn cube_at(&self, k: usize) -> [i64; 3] {
-        Self::cube_of(self.cube, &self.sorted[k])
-    }
-
-    /// Each point's grid position, by index (the inverse of `order`).
-    fn ranks(&self) -> Vec<u32> {
-        let mut rank = vec![0; self.order.len()];
-        for (k, &i) in self.order.iter().enumerate() {
-            rank[i as usize] = k as u32;
-        }
-        rank
+    /// The cube of the point `p`.
+    fn cube(&self, p: &[f32; 3]) -> [i64; 3] {
+        Self::cube_of(self.cube, p)
     }
 
     /// The cube of `p`: each coordinate over the width, floored (saturating far beyond any frame).
@@ -616,13 +621,12 @@ impl CentroidGrid {
         })
     }
 
-    /// `f(m)` of every grid position m within √`r2` of grid position `k`, whose cube is `c` and its neighbours
+    /// `f(m)` of every grid position m within √`r2` of the point `q`, whose cube is `c` and its neighbours
     /// `near` ([`Self::neighbour_runs`] of `c` or of a cube sharing its key): in cube and then index order, skipping each
     /// cube whose box lies farther than the radius (the gaps to its faces less a slack of 1e-6 (1 + |x|) m, far more
     /// than the rounding of the cube's quotient or of [`dist2_kd`]'s f32 sum: a skipped cube held no point within).
     #[inline(always)]
-    fn within_of(&self, k: usize, c: [i64; 3], near: &[(u32, u32); 27], r2: f32, mut f: impl FnMut(usize)) {
-        let q = &self.sorted[k];
+    fn within(&self, q: &[f32; 3], c: [i64; 3], near: &[(u32, u32); 27], r2: f32, mut f: impl FnMut(usize)) {
         // Per axis, the gap to the cube below, to its own (none) and to the one above.
         let gap: [[f64; 3]; 3] = std::array::from_fn(|a| {
             let (x, lo) = (q[a] as f64, c[a] as f64 * self.cube);
@@ -1420,31 +1424,37 @@ mod tests {
         let grid = CentroidGrid::new(&pts, r);
         let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
         let mut checked = Vec::new();
-        // As `estimate` reads it: the neighbours of the first point of each run of one key.
-        let mut near = (u64::MAX, [(0, 0); 27]);
-        for k in 0..pts.len() {
-            let c = grid.cube_at(k);
-            if CentroidGrid::key(c) != near.0 {
-                near = (CentroidGrid::key(c), grid.neighbour_runs(c));
+        // As `estimate` reads it: queries in the grid's order, the neighbours of the first of each run of one key.
+        // Each point, and a point up to r off it (seeds lie between the points).
+        let off: Vec<[f32; 3]> =
+            (0..pts.len()).map(|_| [0; 3].map(|_| ((rnd() - 0.5) * 1.1 * r as f64) as f32)).collect();
+        for pass in 0..2 {
+            let mut near = (u64::MAX, [(0, 0); 27]);
+            for k in 0..pts.len() {
+                let i = grid.order[k] as usize;
+                assert_eq!(grid.sorted[k], pts[i]);
+                let q = if pass == 0 { pts[i] } else { [0, 1, 2].map(|a| pts[i][a] + off[i][a]) };
+                let c = grid.cube(&q);
+                if CentroidGrid::key(c) != near.0 {
+                    near = (CentroidGrid::key(c), grid.neighbour_runs(c));
+                }
+                let mut got = Vec::new();
+                grid.within(&q, c, &near.1, r * r, |m| got.push(grid.order[m] as usize));
+                let mut want: Vec<usize> =
+                    tree.within_unsorted::<SquaredEuclidean>(&q, r * r).iter().map(|nb| nb.item as usize).collect();
+                got.sort_unstable();
+                want.sort_unstable();
+                assert_eq!(got, want, "query {i} (pass {pass}) at {q:?}");
+                if pass == 0 {
+                    checked.push((i, got.len()));
+                }
             }
-            let (i, q) = (grid.order[k] as usize, &grid.sorted[k]);
-            assert_eq!(q, &pts[i]);
-            let mut got = Vec::new();
-            grid.within_of(k, c, &near.1, r * r, |m| got.push(grid.order[m] as usize));
-            let mut want: Vec<usize> =
-                tree.within_unsorted::<SquaredEuclidean>(q, r * r).iter().map(|nb| nb.item as usize).collect();
-            got.sort_unstable();
-            want.sort_unstable();
-            assert_eq!(got, want, "query {i} at {q:?}");
-            checked.push((i, got.len()));
         }
-        // Every point queried once; the grid's ranks invert its order.
+        // Every point queried once.
         checked.sort_unstable();
         assert!(checked.iter().enumerate().all(|(n, &(i, _))| n == i) && checked.len() == pts.len());
         let found: usize = checked.iter().map(|c| c.1).sum();
         assert!(found > 10 * pts.len(), "{found} neighbours in all");
-        let rank = grid.ranks();
-        assert!((0..pts.len()).all(|i| grid.order[rank[i] as usize] as usize == i));
     }
 
     /// A rotation about a random axis by a random angle (four draws of `rnd`).
