@@ -36,23 +36,25 @@ pub fn crop_box(cloud: &mut PointCloud, lo: [f32; 3], hi: [f32; 3]) -> usize {
     cloud.retain_mask(&keep)
 }
 
+/// `q` floored as [`voxel_slots`] floors a coordinate over the voxel size: by truncation where the integer is exact
+/// (baseline x86-64 has no rounding instruction: `floor` is a library call per coordinate), else `floor` itself.
+#[inline(always)]
+pub(crate) fn voxel_floor(q: f64) -> f64 {
+    if q.abs() < 4e18 {
+        let t = q as i64 as f64;
+        if t > q { t - 1.0 } else { t }
+    } else {
+        q.floor()
+    }
+}
+
 /// Each point's voxel of side `size` (m, positive), numbered by its first point's order (u32::MAX for an invalid
 /// point), and how many voxels there are.
 pub fn voxel_slots(positions: &[[f32; 3]], size: f32) -> (Vec<u32>, usize) {
     // Voxel indices in f64 (exact integers up to 2^53, finite for any f32 point over any positive f32 size), keyed
     // by their bits: no integer cast that could saturate and merge distant voxels.
     let size = size as f64;
-    // floor by truncation where the integer is exact (baseline x86-64 has no rounding instruction: `floor` is a
-    // library call per coordinate), else `floor` itself.
-    let floor = |q: f64| {
-        if q.abs() < 4e18 {
-            let t = q as i64 as f64;
-            if t > q { t - 1.0 } else { t }
-        } else {
-            q.floor()
-        }
-    };
-    let key_of = |x: f32| (floor(x as f64 / size) + 0.0).to_bits();
+    let key_of = |x: f32| (voxel_floor(x as f64 / size) + 0.0).to_bits();
     // First each point's voxel (numbered by first appearance), then the sums in arrays of the final size: sums
     // kept in one growing array of structs cost several times the hashing (fresh pages and copies at each growth).
     // A fast, fixed-seed hasher (the default SipHash dominated the cost on small clouds); the voxels' order is

@@ -5,11 +5,12 @@
 //! side), k < 0 where it bends toward it. Seen from the camera, the outside of a nozzle is convex and the inside of
 //! the bell concave, matching the object-curvature sign of [`crate::score`].
 //!
-//! Two neighbourhood searches: for any cloud the "kd-tree path" (its voxels' centroids in a hash grid of r-wide cubes
-//! in radius mode, a kiddo k-d tree in k-NN mode), and image cells for organized clouds. In radius mode both sum every
-//! point of a patch through per-cell power sums ([`moments`]): the fit's cost is the cells a patch covers, not its
-//! points, so no support is thinned (at D435 density a 20 mm patch holds ~1000 points). Exact fits from a list of
-//! points remain for k-NN mode, [`estimate_at`] and the organized path's depth edges.
+//! Two neighbourhood searches: for any cloud the "kd-tree path" (its points or its voxels' centroids in a hash grid of
+//! r-wide cubes in radius mode, a kiddo k-d tree in k-NN mode), and image cells for organized clouds. In radius mode
+//! both sum every point of a patch through power sums ([`moments`]), per cell where cells hold many points: the fit's
+//! cost is then the cells a patch covers, not its points, so no support is thinned (at D435 density a 20 mm patch
+//! holds ~1000 points). Exact fits from a list of points remain for k-NN mode, [`estimate_at`] and the organized
+//! path's depth edges.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
@@ -396,14 +397,15 @@ fn collect(est: Vec<Estimate>) -> LocalGeometry {
 /// surface, however far the depth noise has carried it from the cell's centre (organized path).
 pub const SAME_SURFACE_RMS: f64 = 3.0;
 
-/// The kd-tree path sums the points into voxels this fraction of the patch radius wide: a patch is the voxels whose
-/// centroids lie within the radius of its seed.
+/// Where its seeds hold many points, the kd-tree path sums them into voxels this fraction of the patch radius wide:
+/// a patch is then the voxels whose centroids lie within the radius of its seed.
 pub const VOXEL_SPACING: f32 = 0.35;
 
-/// The kd-tree path's seeds (where it fits) gather the voxels in cubes this fraction of the patch radius wide (by
-/// their centroids), as wide as the organized path's cells ([`ORGANIZED_SEED_SPACING`]): each point evaluates its
-/// seed's quadric at its own position.
+/// The kd-tree path's seeds (where it fits) gather the points in cubes this fraction of the patch radius wide, as
+/// wide as the organized path's cells ([`ORGANIZED_SEED_SPACING`]): each point evaluates its seed's quadric at its
+/// own position.
 pub const SEED_SPACING: f32 = 0.7;
+const _: () = assert!(SEED_SPACING == 2.0 * VOXEL_SPACING, "a seed's cube holds 2 × 2 × 2 voxels");
 
 /// Cell width of the organized path, as a fraction of the patch radius at the frame's median depth (in pixels:
 /// this × r × fx / z, at least 1): each pixel evaluates its cell's quadric at its own position.
@@ -479,55 +481,123 @@ fn sums_origin(positions: &[[f32; 3]]) -> Vector3<f64> {
 
 /// Local geometry of every point of `cloud` (kd-tree search; any cloud). Invalid points get NaN.
 ///
-/// In radius mode the points are summed into voxels [`VOXEL_SPACING`] × r wide (their power sums up to degree 4,
-/// [`moments`]), and the voxels gathered into seeds by their centroids in cubes [`SEED_SPACING`] × r wide. A seed's
-/// patch is every voxel whose centroid lies within r of the seed's points' centroid, and the quadric fitted there
-/// from the patch's sums serves each of the seed's points at its own position. k-NN mode fits at every point from
-/// its neighbours.
+/// In radius mode the points are gathered into seeds, cubes [`SEED_SPACING`] × r wide. A seed's patch is every
+/// point within r of its points' centroid, and the quadric fitted there from the patch's power sums (up to degree 4,
+/// [`moments`]) serves each of the seed's points at its own position. Where the seeds hold many points the patch
+/// takes them through voxels [`VOXEL_SPACING`] × r wide instead, each voxel's sums if its centroid lies within r
+/// ([`SPARSE_SEED`]). k-NN mode fits at every point from its neighbours.
 pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
-    let view = cloud.viewpoint;
     let r = match params.neighbourhood {
         Neighbourhood::Radius(r) => r,
         Neighbourhood::Knn(k) => return estimate_knn(cloud, k, params.min_neighbours),
     };
-    let origin = sums_origin(&cloud.positions);
-    let (slots, voxels) = filter::voxel_slots(&cloud.positions, VOXEL_SPACING * r);
-    if voxels == 0 {
+    estimate_radius(cloud, r, params, None)
+}
+
+/// [`estimate`] in radius mode, its patches made of points (`Some(true)`), of voxels (`Some(false)`) or as the
+/// seeds' density chooses (`None`, [`SPARSE_SEED`]).
+fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: Option<bool>) -> LocalGeometry {
+    let view = cloud.viewpoint;
+    let pos = &cloud.positions;
+    let origin = sums_origin(pos);
+    // The seeds: the points in cubes SEED_SPACING × r wide, each seed at the centroid of its points.
+    let voxel = VOXEL_SPACING * r;
+    let (seed_of, seeds) = filter::voxel_slots(pos, 2.0 * voxel);
+    if seeds == 0 {
         return collect(vec![NONE; cloud.len()]);
     }
-    // Each job sums the points of one range of voxels, reading every point's slot: one array of sums, where an
-    // array of every voxel's for each half of the points cost its pages and a merge (2 × 81 MB on a lab frame).
-    let mut cells = vec![Moments::default(); voxels];
-    let chunk = voxels.div_ceil(4 * rayon::current_num_threads()).max(1);
-    cells.par_chunks_mut(chunk).enumerate().for_each(|(n, part)| {
-        let first = (n * chunk) as u32;
-        for (q, &s) in cloud.positions.iter().zip(&slots) {
-            if let Some(cell) = part.get_mut(s.wrapping_sub(first) as usize).filter(|_| s != u32::MAX) {
-                cell.add_point(q, &origin);
+    let mut seed_sums = vec![[0.0f64; 4]; seeds];
+    for (q, &s) in pos.iter().zip(&seed_of) {
+        if s != u32::MAX {
+            let d = moments::offset(q, &origin);
+            let t = &mut seed_sums[s as usize];
+            (t[0], t[1], t[2], t[3]) = (t[0] + 1.0, t[1] + d[0], t[2] + d[1], t[3] + d[2]);
+        }
+    }
+    let valid: f64 = seed_sums.iter().map(|t| t[0]).sum();
+    // A patch's members: where seeds hold few points (far walls), the points themselves, each added once; else
+    // voxels of them, each merged once.
+    let members = if points.unwrap_or(valid < SPARSE_SEED * seeds as f64) {
+        let index: Vec<u32> = (0..pos.len() as u32).filter(|&i| seed_of[i as usize] != u32::MAX).collect();
+        let points: Vec<[f32; 3]> = index.iter().map(|&i| pos[i as usize]).collect();
+        let seed: Vec<u32> = index.iter().map(|&i| seed_of[i as usize]).collect();
+        Members::Points { points, seed }
+    } else {
+        // Each seed's cube holds eight voxels' (a floor over the voxel size is twice the floor over the seed's, or
+        // one more: the quotients are exact halvings of each other), numbered by seed and then octant, the empty
+        // ones left out.
+        let half = voxel as f64;
+        let octant: Vec<u8> = pos
+            .par_iter()
+            .zip(&seed_of)
+            .map(|(q, &s)| {
+                let bit = |a: usize| {
+                    let x = q[a] as f64;
+                    (filter::voxel_floor(x / half) - 2.0 * filter::voxel_floor(x / (2.0 * half)) >= 1.0) as u8
+                };
+                if s == u32::MAX { 0 } else { bit(0) | bit(1) << 1 | bit(2) << 2 }
+            })
+            .collect();
+        let mut mask = vec![0u8; seeds];
+        for (&s, &o) in seed_of.iter().zip(&octant) {
+            if s != u32::MAX {
+                mask[s as usize] |= 1 << o;
             }
         }
-    });
-    let centroids: Vec<[f32; 3]> =
-        cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
-    let grid = CentroidGrid::new(&centroids, r);
-    // The seeds: the voxels gathered in cubes SEED_SPACING × r wide by their centroids, each seed at the centroid of
-    // its voxels' points, in the order the grid first meets them (a cube's seeds together).
-    let (seed_of, seeds) = filter::voxel_slots(&centroids, SEED_SPACING * r);
-    let mut seed_sums = vec![[0.0f64; 4]; seeds];
-    for (c, &s) in cells.iter().zip(&seed_of) {
-        seed_sums[s as usize].iter_mut().zip(c.first()).for_each(|(a, b)| *a += b);
-    }
+        let mut base = Vec::with_capacity(seeds);
+        let mut voxels = 0u32;
+        for &m in &mask {
+            base.push(voxels);
+            voxels += m.count_ones();
+        }
+        let slots: Vec<u32> = seed_of
+            .iter()
+            .zip(&octant)
+            .map(|(&s, &o)| {
+                if s == u32::MAX {
+                    u32::MAX
+                } else {
+                    base[s as usize] + (mask[s as usize] & ((1u8 << o) - 1)).count_ones()
+                }
+            })
+            .collect();
+        let voxels = voxels as usize;
+        // Each job sums the points of one range of voxels, reading every point's slot: one array of sums, where
+        // an array of every voxel's for each half of the points cost its pages and a merge.
+        let mut cells = vec![Moments::default(); voxels];
+        let chunk = voxels.div_ceil(4 * rayon::current_num_threads()).max(1);
+        cells.par_chunks_mut(chunk).enumerate().for_each(|(n, part)| {
+            let first = (n * chunk) as u32;
+            for (q, &s) in pos.iter().zip(&slots) {
+                if let Some(cell) = part.get_mut(s.wrapping_sub(first) as usize).filter(|_| s != u32::MAX) {
+                    cell.add_point(q, &origin);
+                }
+            }
+        });
+        let centroids = cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
+        let mut seed = vec![0; voxels];
+        for (s, (&b, &m)) in base.iter().zip(&mask).enumerate() {
+            seed[b as usize..(b + m.count_ones()) as usize].fill(s as u32);
+        }
+        Members::Voxels { cells, centroids, seed }
+    };
+    let (centroids, member_seed) = match &members {
+        Members::Points { points, seed } => (points, seed),
+        Members::Voxels { centroids, seed, .. } => (centroids, seed),
+    };
+    let grid = CentroidGrid::new(centroids, r);
+    // The seeds in the order the grid first meets them (a cube's seeds together).
     let mut fit_of = vec![u32::MAX; seeds];
     let mut at: Vec<Vector3<f64>> = Vec::with_capacity(seeds);
     for &i in &grid.order {
-        let s = seed_of[i as usize] as usize;
+        let s = member_seed[i as usize] as usize;
         if fit_of[s] == u32::MAX {
             fit_of[s] = at.len() as u32;
             let m = &seed_sums[s];
             at.push(Vector3::new(m[1] / m[0], m[2] / m[0], m[3] / m[0]) + origin);
         }
     }
-    // Each seed's quadric, or the points its patch held when none could be fitted: its patch is every voxel whose
+    // Each seed's quadric, or the points its patch held when none could be fitted: its patch is every member whose
     // centroid lies within r of it, the 27 neighbouring cubes looked up once for all the seeds of a cube.
     let fits: Vec<Result<Quadric, u32>> = at
         .par_iter()
@@ -540,20 +610,37 @@ pub fn estimate(cloud: &PointCloud, params: &GeometryParams) -> LocalGeometry {
                     (*key, *near) = (CentroidGrid::key(c), grid.neighbour_runs(c));
                 }
                 let mut patch = Moments::default();
-                grid.within(&q, c, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]));
+                match &members {
+                    Members::Points { .. } => {
+                        grid.within(&q, c, near, r * r, |m| patch.add_point(&grid.sorted[m], &origin))
+                    }
+                    Members::Voxels { cells, .. } => {
+                        grid.within(&q, c, near, r * r, |m| patch.merge(&cells[grid.order[m] as usize]))
+                    }
+                }
                 fit_moments(&patch, &origin, p, &view, params.min_neighbours).ok_or(patch.count() as u32)
             },
         )
         .collect();
-    let fit_of: Vec<u32> = seed_of.iter().map(|&s| fit_of[s as usize]).collect();
-    fill(cloud.len(), ROW, |row, j| match fit_of.get(slots[row * ROW + j] as usize).map(|&k| &fits[k as usize]) {
-        Some(Ok(q)) => Eval::At(q, &cloud.positions[row * ROW + j]),
+    fill(cloud.len(), ROW, |row, j| match fit_of.get(seed_of[row * ROW + j] as usize).map(|&k| &fits[k as usize]) {
+        Some(Ok(q)) => Eval::At(q, &pos[row * ROW + j]),
         Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
         None => Eval::Done(NONE),
     })
 }
 
-/// Points (voxel centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
+/// The kd-tree path's patches are made of its points where its seeds hold fewer than this many points on average
+/// (about 4 a voxel on a surface, where merging a voxel's sums costs what adding its points does), else of voxels.
+const SPARSE_SEED: f64 = 16.0;
+
+/// What the kd-tree path's patches are made of: the valid points, or voxels [`VOXEL_SPACING`] × r wide (their
+/// sums and centroids); with each member's seed.
+enum Members {
+    Points { points: Vec<[f32; 3]>, seed: Vec<u32> },
+    Voxels { cells: Vec<Moments>, centroids: Vec<[f32; 3]>, seed: Vec<u32> },
+}
+
+/// Points (a cloud's, or its voxels' centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
 /// index order: a point within the radius of another lies in one of the 27 cubes about the other's, so a radius
 /// query reads those where a k-d tree descends and scans buckets of 32 (three quarters of the kd-tree path's time on
 /// a frame of far walls, each query returning ~30 voxels). The queries of one cube share the 27 lookups
@@ -1455,6 +1542,55 @@ mod tests {
         assert!(checked.iter().enumerate().all(|(n, &(i, _))| n == i) && checked.len() == pts.len());
         let found: usize = checked.iter().map(|c| c.1).sum();
         assert!(found > 10 * pts.len(), "{found} neighbours in all");
+    }
+
+    #[test]
+    fn the_kd_tree_path_s_patches_of_points_and_of_voxels_give_a_sphere_s_curvature() {
+        // A sphere of radius 50 mm seen from 0.3 m (424 px focal length), every pixel and every third: the seeds
+        // density picks voxels for the first and points for the second, and either kind of patch, on either
+        // cloud, gives the curvature 20 1/m within 2 % (median) and the normal within 0.5° on the sphere's middle.
+        let (zc, rs, f) = (0.3f64, 0.05f64, 424.0f64);
+        for (step, auto_points) in [(1, false), (3, true)] {
+            let mut pts = Vec::new();
+            for v in (0..200).step_by(step) {
+                for u in (0..200).step_by(step) {
+                    let d = Vector3::new((u as f64 + 0.5 - 100.0) / f, (v as f64 + 0.5 - 100.0) / f, 1.0).normalize();
+                    let b = d.z * zc;
+                    let disc = b * b - (zc * zc - rs * rs);
+                    if disc > 0.0 {
+                        let p = d * (b - disc.sqrt());
+                        pts.push([p.x as f32, p.y as f32, p.z as f32]);
+                    }
+                }
+            }
+            let cloud = PointCloud::from_positions(pts);
+            let params = GeometryParams::default();
+            let seeds = filter::voxel_slots(&cloud.positions, SEED_SPACING * 0.01).1;
+            assert_eq!(
+                (cloud.len() as f64) < SPARSE_SEED * seeds as f64,
+                auto_points,
+                "{} points, {seeds} seeds",
+                cloud.len()
+            );
+            for points in [false, true] {
+                let g = estimate_radius(&cloud, 0.01, &params, Some(points));
+                let (mut errs, mut worst_normal) = (Vec::new(), 0.0f64);
+                for (i, p) in cloud.positions.iter().enumerate() {
+                    if (p[0] as f64).hypot(p[1] as f64) > 0.025 {
+                        continue;
+                    }
+                    assert!(g.k1[i].is_finite(), "step {step}, points {points}: no estimate at {p:?}");
+                    errs.push(((g.k1[i] + g.k2[i]) as f64 / 2.0 - 1.0 / rs).abs() * rs);
+                    let out = (Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64 - zc)).normalize();
+                    let n = Vector3::new(g.normals[i][0] as f64, g.normals[i][1] as f64, g.normals[i][2] as f64);
+                    worst_normal = worst_normal.max(n.dot(&out).clamp(-1.0, 1.0).acos().to_degrees());
+                }
+                errs.sort_by(f64::total_cmp);
+                let median = errs[errs.len() / 2];
+                assert!(errs.len() > 100 && median < 0.02, "step {step}, points {points}: median error {median}");
+                assert!(worst_normal < 0.5, "step {step}, points {points}: normal {worst_normal}°");
+            }
+        }
     }
 
     /// A rotation about a random axis by a random angle (four draws of `rnd`).

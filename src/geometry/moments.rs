@@ -278,11 +278,6 @@ impl Moments {
         self.0[0]
     }
 
-    /// The sums of degree ≤ 1: the count and Σ x, Σ y, Σ z (about the origin).
-    pub fn first(&self) -> [f64; 4] {
-        [self.0[0], self.0[1], self.0[2], self.0[3]]
-    }
-
     /// The centroid (relative to the origin), for a non-empty set.
     pub fn centroid(&self) -> [f64; 3] {
         let n = self.0[0];
