@@ -515,13 +515,13 @@ fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: 
         }
     }
     let valid: f64 = seed_sums.iter().map(|t| t[0]).sum();
-    // A patch's members: where seeds hold few points (far walls), the points themselves, each added once; else
-    // voxels of them, each merged once.
-    let members = if points.unwrap_or(valid < SPARSE_SEED * seeds as f64) {
+    // A patch's members, in a grid of their points or centroids: where seeds hold few points (far walls), the
+    // points themselves, each added once; else voxels of them, each merged once.
+    let (grid, members) = if points.unwrap_or(valid < SPARSE_SEED * seeds as f64) {
         let index: Vec<u32> = (0..pos.len() as u32).filter(|&i| seed_of[i as usize] != u32::MAX).collect();
         let points: Vec<[f32; 3]> = index.iter().map(|&i| pos[i as usize]).collect();
-        let seed: Vec<u32> = index.iter().map(|&i| seed_of[i as usize]).collect();
-        Members::Points { points, seed }
+        let seed = index.iter().map(|&i| seed_of[i as usize]).collect();
+        (CentroidGrid::new(&points, r), Members::Points { seed })
     } else {
         // Each seed's cube holds eight voxels' (a floor over the voxel size is twice the floor over the seed's, or
         // one more: the quotients are exact halvings of each other), numbered by seed and then octant, the empty
@@ -574,18 +574,15 @@ fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: 
                 }
             }
         });
-        let centroids = cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
+        let centroids: Vec<[f32; 3]> =
+            cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
         let mut seed = vec![0; voxels];
         for (s, (&b, &m)) in base.iter().zip(&mask).enumerate() {
             seed[b as usize..(b + m.count_ones()) as usize].fill(s as u32);
         }
-        Members::Voxels { cells, centroids, seed }
+        (CentroidGrid::new(&centroids, r), Members::Voxels { cells, seed })
     };
-    let (centroids, member_seed) = match &members {
-        Members::Points { points, seed } => (points, seed),
-        Members::Voxels { centroids, seed, .. } => (centroids, seed),
-    };
-    let grid = CentroidGrid::new(centroids, r);
+    let (Members::Points { seed: member_seed } | Members::Voxels { seed: member_seed, .. }) = &members;
     // The seeds in the order the grid first meets them (a cube's seeds together).
     let mut fit_of = vec![u32::MAX; seeds];
     let mut at: Vec<Vector3<f64>> = Vec::with_capacity(seeds);
@@ -633,19 +630,20 @@ fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: 
 /// (about 4 a voxel on a surface, where merging a voxel's sums costs what adding its points does), else of voxels.
 const SPARSE_SEED: f64 = 16.0;
 
-/// What the kd-tree path's patches are made of: the valid points, or voxels [`VOXEL_SPACING`] × r wide (their
-/// sums and centroids); with each member's seed.
+/// What the kd-tree path's patches are made of, in its grid's index order: the valid points, or voxels
+/// [`VOXEL_SPACING`] × r wide (their sums); with each member's seed.
 enum Members {
-    Points { points: Vec<[f32; 3]>, seed: Vec<u32> },
-    Voxels { cells: Vec<Moments>, centroids: Vec<[f32; 3]>, seed: Vec<u32> },
+    Points { seed: Vec<u32> },
+    Voxels { cells: Vec<Moments>, seed: Vec<u32> },
 }
 
-/// Points (a cloud's, or its voxels' centroids) bucketed in cubes a little over the patch radius wide, each cube's points together in
-/// index order: a point within the radius of another lies in one of the 27 cubes about the other's, so a radius
-/// query reads those where a k-d tree descends and scans buckets of 32 (three quarters of the kd-tree path's time on
-/// a frame of far walls, each query returning ~30 voxels). The queries of one cube share the 27 lookups
-/// ([`Self::neighbour_runs`]), and each skips the cubes whose box lies beyond its radius ([`Self::within`]). The
-/// same points as kiddo's `within_unsorted` ([`dist2_kd`], bound included), in cube and then index order.
+/// Points (a cloud's, or its voxels' centroids) bucketed in cubes a little over the patch radius wide, each cube's
+/// points together in index order: a point within the radius of another lies in one of the 27 cubes about the
+/// other's, so a radius query reads those where a k-d tree descends and scans buckets of 32 (three quarters of the
+/// kd-tree path's time on a frame of far walls, each query returning ~30 voxels). The queries of one cube share the
+/// 27 lookups ([`Self::neighbour_runs`]), and each skips the cubes whose box lies beyond its radius
+/// ([`Self::within`]). The same points as kiddo's `within_unsorted` ([`dist2_kd`], bound included), in cube and then
+/// index order.
 struct CentroidGrid {
     /// Cube width (m).
     cube: f64,
@@ -708,8 +706,8 @@ impl CentroidGrid {
         })
     }
 
-    /// `f(m)` of every grid position m within √`r2` of the point `q`, whose cube is `c` and its neighbours
-    /// `near` ([`Self::neighbour_runs`] of `c` or of a cube sharing its key): in cube and then index order, skipping each
+    /// `f(m)` of every grid position m within √`r2` of the point `q`, whose cube is `c` and its neighbours `near`
+    /// ([`Self::neighbour_runs`] of `c` or of a cube sharing its key): in cube and then index order, skipping each
     /// cube whose box lies farther than the radius (the gaps to its faces less a slack of 1e-6 (1 + |x|) m, far more
     /// than the rounding of the cube's quotient or of [`dist2_kd`]'s f32 sum: a skipped cube held no point within).
     #[inline(always)]
