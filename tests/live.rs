@@ -207,11 +207,18 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     times.sort_by(f64::total_cmp);
     eprintln!("per-frame plan time (ms, this build's profile): {times:?}");
     // The same bag through librealsense's post-processing: decimation halves each side, the report names the
-    // filters, and the rim is still found on every frame within 3 mm of its radius.
+    // filters and warns what each does to the rim's measurement, and the rim is still found on every frame within
+    // 3 mm of its radius. (The filters bias it: +1.5 to +3.7 mm over 30 frames of this bag, README, Live camera.)
     let (lines, err) = live(&["--filters", "temporal,decimation,spatial"]);
     assert_eq!(lines.len(), scenes.len(), "{err}");
+    assert!(err.contains("warning: librealsense's depth filters change what the rim is measured from"), "{err}");
     for (k, v) in lines.iter().enumerate() {
         assert_eq!(v["depth_filters"], serde_json::json!(["decimation", "spatial", "temporal"]), "applied in order");
+        let warned = v["warnings"].as_array().unwrap().iter().filter_map(|w| w.as_str()).any(|w| {
+            ["2×2 block", "spatial smoothing", "temporal smoothing"].iter().all(|c| w.contains(c))
+                && !w.contains("hole filling")
+        });
+        assert!(warned, "frame {k}: every filter applied is named in the warnings: {}", v["warnings"]);
         assert_eq!(v["points"], 424 * 240, "frame {k}: decimated");
         let r = v["rim"]["radius"].as_f64().unwrap_or(f64::NAN);
         assert!((r - t.nozzle.exit_radius).abs() < 0.003, "frame {k}: rim radius {r}: {err}");

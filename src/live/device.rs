@@ -65,6 +65,46 @@ pub enum DepthFilter {
     HoleFilling,
 }
 
+impl DepthFilter {
+    /// What this filter does to the depth the rim is measured from, where that moves the measurement
+    /// (README, Live camera, gives the sizes measured on a synthetic bag).
+    pub fn caveat(self) -> &'static str {
+        match self {
+            DepthFilter::Decimation => {
+                "decimation takes a median of each 2×2 block, which moves the lip's edges where a block straddles \
+                 them (the rim reads wider)"
+            }
+            DepthFilter::Spatial => {
+                "spatial smoothing blends depth across steps below its threshold: the lip's edges move and the \
+                 bore's contour bends"
+            }
+            DepthFilter::Temporal => {
+                "temporal smoothing blends successive frames: a moving target's rim lags behind it"
+            }
+            DepthFilter::HoleFilling => {
+                "hole filling invents depth where there was none: beside a lip with nothing behind it, the \
+                 exterior test then rejects the rim"
+            }
+        }
+    }
+}
+
+/// The warning each frame's report carries when `filters` are applied: what each does to the rim's measurement.
+/// With decimation and spatial smoothing the measured radius and contour are biased beyond their reported σ.
+pub fn filter_warning(filters: &[DepthFilter]) -> Option<String> {
+    let mut f = filters.to_vec();
+    f.sort();
+    f.dedup();
+    (!f.is_empty()).then(|| {
+        let each: Vec<&str> = f.iter().map(|k| k.caveat()).collect();
+        format!(
+            "librealsense's depth filters change what the rim is measured from ({}); the measured radius and \
+             contour can be off by more than their reported σ: plan unfiltered frames where the frame rate allows",
+            each.join("; ")
+        )
+    })
+}
+
 /// One processing block with the queue its output goes to.
 struct Block {
     block: *mut sys::rs2_processing_block,

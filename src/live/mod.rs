@@ -13,7 +13,7 @@ pub use crate::track::GraspTracker;
 #[cfg(feature = "realsense")]
 mod device;
 #[cfg(feature = "realsense")]
-pub use device::{DepthFilter, LiveError, Source, SourceOptions};
+pub use device::{DepthFilter, LiveError, Source, SourceOptions, filter_warning};
 
 /// One depth frame as an organized cloud.
 #[derive(Debug, Clone)]

@@ -20,6 +20,10 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
     };
     let to_stdout = a.json_lines.as_deref() == Some(Path::new("-"));
     let filters = filters_named(&a);
+    let filter_warning = filter_warning(&a);
+    if let Some(w) = filter_warning.as_ref().filter(|_| verbosity != Verbosity::Quiet) {
+        eprintln!("warning: {w}");
+    }
     let run_opts = live::RunOptions { frames: a.frames, every: a.every, track: !a.no_track };
     let on_frame = |o: &FrameOutcome| {
         if let Some(w) = out.as_mut() {
@@ -27,6 +31,12 @@ pub(crate) fn run_live(a: LiveArgs, verbosity: Verbosity) -> Result<(), Failure>
             let mut v = live::frame_json(&name, o.frame, o.dropped, o.result.as_ref(), o.tracked, target, gripper);
             if let Some(f) = &filters {
                 v["depth_filters"] = f.clone();
+            }
+            if let Some(w) = &filter_warning {
+                match v["warnings"].as_array_mut() {
+                    Some(all) => all.push(w.as_str().into()),
+                    None => v["warnings"] = serde_json::json!([w]),
+                }
             }
             if writeln!(w, "{}", serde_json::to_string(&v).expect("serialisable")).and_then(|_| w.flush()).is_err() {
                 return false;

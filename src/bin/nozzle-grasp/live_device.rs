@@ -47,3 +47,14 @@ pub(crate) fn filters_named(a: &LiveArgs) -> Option<serde_json::Value> {
 pub(crate) fn filters_named(_: &LiveArgs) -> Option<serde_json::Value> {
     None
 }
+
+/// The warning each frame's report carries about the depth filters applied ([`nozzle_grasp::live::filter_warning`]).
+#[cfg(feature = "realsense")]
+pub(crate) fn filter_warning(a: &LiveArgs) -> Option<String> {
+    a.replay.is_none().then(|| nozzle_grasp::live::filter_warning(&a.filters)).flatten()
+}
+
+#[cfg(not(feature = "realsense"))]
+pub(crate) fn filter_warning(_: &LiveArgs) -> Option<String> {
+    None
+}
