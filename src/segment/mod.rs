@@ -700,12 +700,40 @@ pub fn find_circles(edges: &[EdgePoint], prior: &RimPrior, seed: u64) -> Vec<Cir
 
 /// [`find_circles`] with at least `min_hypotheses` (at most [`RANSAC_MAX`]).
 fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypotheses: usize) -> Vec<CircleFit> {
+    ransac(edges, prior, seed, min_hypotheses).refine_all(0)
+}
+
+/// RANSAC's best distinct circles before refinement, best supported first, over the edge points `pts`.
+struct Hypotheses {
+    pts: Vec<Vector3<f64>>,
+    /// (centre, normal, radius) of each.
+    best: Vec<(Vector3<f64>, Vector3<f64>, f64)>,
+    /// Hypotheses drawn.
+    drawn: usize,
+}
+
+impl Hypotheses {
+    /// Hypothesis `k` refined ([`refine`]); `None` where its refinement keeps too few inliers.
+    fn refine(&self, k: usize) -> Option<CircleFit> {
+        let (c, n, r) = self.best[k];
+        refine(&self.pts, c, n, r, self.drawn)
+    }
+
+    /// The hypotheses from `from` on, each refined on its own, side by side, in order (those that refine).
+    fn refine_all(&self, from: usize) -> Vec<CircleFit> {
+        use rayon::prelude::*;
+        (from..self.best.len()).into_par_iter().filter_map(|k| self.refine(k)).collect()
+    }
+}
+
+/// [`find_circles_from`]'s search, its circles not yet refined.
+fn ransac(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypotheses: usize) -> Hypotheses {
     use rayon::prelude::*;
     let pts: Vec<Vector3<f64>> = edges.iter().map(|e| e.p).collect();
     let r_lo = prior.inner_radius * (1.0 - prior.radius_tolerance);
     let r_hi = (prior.inner_radius + prior.wall_thickness) * (1.0 + prior.radius_tolerance);
     if pts.len() < 20 {
-        return Vec::new();
+        return Hypotheses { pts, best: Vec::new(), drawn: 0 };
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // The best hypotheses so far, by count, distinct in centre (> r/4 apart) or radius (> 10 %).
@@ -782,8 +810,7 @@ fn find_circles_from(edges: &[EdgePoint], prior: &RimPrior, seed: u64, min_hypot
             }
         }
     }
-    // Each circle refined on its own, side by side, in order.
-    best.into_par_iter().filter_map(|(_, c, n, r)| refine(&pts, c, n, r, it)).collect()
+    Hypotheses { best: best.into_iter().map(|(_, c, n, r)| (c, n, r)).collect(), pts, drawn: it }
 }
 
 /// Refines a circle: plane by PCA of the inliers, then the circle in that plane by algebraic least squares; 5 times,
@@ -963,12 +990,22 @@ fn rim_for(
         candidates: edges.len(),
     };
     let least = if tracked.is_some() { RANSAC_MIN_TRACKED } else { RANSAC_MIN };
-    let circles = find_circles_from(edges, prior, seed, least);
-    if circles.is_empty() {
+    let hypotheses = ransac(edges, prior, seed, least);
+    if hypotheses.best.is_empty() {
         return Err(no_edge());
     }
-    let mut first_failure: Option<NoRim> = None;
-    for fit in &circles {
+    // The best supported circle is refined alone, since it verifies on most frames; the others (in parallel) only
+    // when it does not. The circles are the same, verified in the same order, as refining all of them first.
+    let mut circles: Vec<CircleFit> = hypotheses.refine(0).into_iter().collect();
+    let (mut first_failure, mut rest_refined, mut k): (Option<NoRim>, _, _) = (None, false, 0);
+    while k < circles.len() || !rest_refined {
+        if k == circles.len() {
+            circles.extend(hypotheses.refine_all(1));
+            rest_refined = true;
+            continue;
+        }
+        let fit = &circles[k];
+        k += 1;
         let pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
         let arc = covered_deg(&arc_bins(pts.iter().copied(), &fit.centre, &fit.normal));
         if arc < 60.0 {
