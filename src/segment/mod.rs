@@ -1033,7 +1033,7 @@ mod tests {
     fn a_search_about_the_last_rim_draws_fewer_hypotheses_and_finds_the_same_rim() {
         // The lab sample and a real bowl: the search about the full search's rim stops before RANSAC_MIN hypotheses
         // (at RANSAC_MIN_TRACKED on these), where the full one drew RANSAC_MIN or more (3000 on the bowl's
-        // clutter), and its rim is the same within a tenth of a millimetre.
+        // clutter), and its rim is the same within a tenth of a millimetre, also about a circle 12 % too large.
         for (file, target) in [
             ("data/star24c-lab-depth.png", "models/targets/star24c.toml"),
             ("../shared/real/mosd/learn34.pcd", "tests/targets/bowl.toml"),
@@ -1050,6 +1050,14 @@ mod tests {
             assert!(tracked.evidence.hypotheses < RANSAC_MIN, "{file}: {}", tracked.evidence.hypotheses);
             assert!((Vector3::from(tracked.center) - c).norm() < 1e-4, "{file}: {:?} {:?}", tracked.center, c);
             assert!((tracked.radius - full.radius).abs() < 1e-4, "{file}: {} {}", tracked.radius, full.radius);
+            // About a circle 12 % too large (the target moved or was misjudged; still inside the annulus searched):
+            // the same rim, not the circle nearest the one searched about. (Refining that circle on the frame's
+            // edges as a first hypothesis, tried on 2026-12-25, verified a circle 5.7 mm off on the bowl.)
+            let reach = 0.15 * full.radius + 0.025;
+            let wide = RimSearch::along(&cloud, &cloud, (&c, &a, 1.12 * full.radius), reach, valid).unwrap();
+            let wide = wide.find(&prior, 1).unwrap();
+            assert!((Vector3::from(wide.center) - c).norm() < 1e-4, "{file}: {:?} {:?}", wide.center, c);
+            assert!((wide.radius - full.radius).abs() < 1e-4, "{file}: {} {}", wide.radius, full.radius);
         }
     }
 
