@@ -208,7 +208,7 @@ fn a_recorded_bag_plays_back_through_live_with_a_grasp_on_every_frame() {
     eprintln!("per-frame plan time (ms, this build's profile): {times:?}");
     // The same bag through librealsense's post-processing: decimation halves each side, the report names the
     // filters and warns what each does to the rim's measurement, and the rim is still found on every frame within
-    // 3 mm of its radius. (The filters bias it: +1.5 to +3.7 mm over 30 frames of this bag, README, Live camera.)
+    // 3 mm of its radius. (The filters bias it: −0.2 to +3.7 mm over 30 frames of this bag, README, Live camera.)
     let (lines, err) = live(&["--filters", "temporal,decimation,spatial"]);
     assert_eq!(lines.len(), scenes.len(), "{err}");
     assert!(err.contains("warning: librealsense's depth filters change what the rim is measured from"), "{err}");
