@@ -523,64 +523,7 @@ fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: 
         let seed = index.iter().map(|&i| seed_of[i as usize]).collect();
         (CentroidGrid::new(&points, r), Members::Points { seed })
     } else {
-        // Each seed's cube holds eight voxels' (a floor over the voxel size is twice the floor over the seed's, or
-        // one more: the quotients are exact halvings of each other), numbered by seed and then octant, the empty
-        // ones left out.
-        let half = voxel as f64;
-        let octant: Vec<u8> = pos
-            .par_iter()
-            .zip(&seed_of)
-            .map(|(q, &s)| {
-                let bit = |a: usize| {
-                    let x = q[a] as f64;
-                    (filter::voxel_floor(x / half) - 2.0 * filter::voxel_floor(x / (2.0 * half)) >= 1.0) as u8
-                };
-                if s == u32::MAX { 0 } else { bit(0) | bit(1) << 1 | bit(2) << 2 }
-            })
-            .collect();
-        let mut mask = vec![0u8; seeds];
-        for (&s, &o) in seed_of.iter().zip(&octant) {
-            if s != u32::MAX {
-                mask[s as usize] |= 1 << o;
-            }
-        }
-        let mut base = Vec::with_capacity(seeds);
-        let mut voxels = 0u32;
-        for &m in &mask {
-            base.push(voxels);
-            voxels += m.count_ones();
-        }
-        let slots: Vec<u32> = seed_of
-            .iter()
-            .zip(&octant)
-            .map(|(&s, &o)| {
-                if s == u32::MAX {
-                    u32::MAX
-                } else {
-                    base[s as usize] + (mask[s as usize] & ((1u8 << o) - 1)).count_ones()
-                }
-            })
-            .collect();
-        let voxels = voxels as usize;
-        // Each job sums the points of one range of voxels, reading every point's slot: one array of sums, where
-        // an array of every voxel's for each half of the points cost its pages and a merge.
-        let mut cells = vec![Moments::default(); voxels];
-        let chunk = voxels.div_ceil(4 * rayon::current_num_threads()).max(1);
-        cells.par_chunks_mut(chunk).enumerate().for_each(|(n, part)| {
-            let first = (n * chunk) as u32;
-            for (q, &s) in pos.iter().zip(&slots) {
-                if let Some(cell) = part.get_mut(s.wrapping_sub(first) as usize).filter(|_| s != u32::MAX) {
-                    cell.add_point(q, &origin);
-                }
-            }
-        });
-        let centroids: Vec<[f32; 3]> =
-            cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
-        let mut seed = vec![0; voxels];
-        for (s, (&b, &m)) in base.iter().zip(&mask).enumerate() {
-            seed[b as usize..(b + m.count_ones()) as usize].fill(s as u32);
-        }
-        (CentroidGrid::new(&centroids, r), Members::Voxels { cells, seed })
+        voxel_members(pos, &seed_of, seeds, voxel, &origin, r)
     };
     let (Members::Points { seed: member_seed } | Members::Voxels { seed: member_seed, .. }) = &members;
     // The seeds in the order the grid first meets them (a cube's seeds together).
@@ -624,6 +567,72 @@ fn estimate_radius(cloud: &PointCloud, r: f32, params: &GeometryParams, points: 
         Some(&Err(count)) => Eval::Done(Estimate { count, ..NONE }),
         None => Eval::Done(NONE),
     })
+}
+
+/// [`estimate_radius`]'s members where its seeds are dense: the valid points of `pos` summed into voxels `voxel`
+/// (m) wide, a seed's cube (`seed_of`, of `seeds`) holding eight of them, and the grid of their centroids.
+fn voxel_members(
+    pos: &[[f32; 3]],
+    seed_of: &[u32],
+    seeds: usize,
+    voxel: f32,
+    origin: &Vector3<f64>,
+    r: f32,
+) -> (CentroidGrid, Members) {
+    // Each seed's cube holds eight voxels' (a floor over the voxel size is twice the floor over the seed's, or
+    // one more: the quotients are exact halvings of each other), numbered by seed and then octant, the empty
+    // ones left out.
+    let half = voxel as f64;
+    let octant: Vec<u8> = pos
+        .par_iter()
+        .zip(seed_of)
+        .map(|(q, &s)| {
+            let bit = |a: usize| {
+                let x = q[a] as f64;
+                (filter::voxel_floor(x / half) - 2.0 * filter::voxel_floor(x / (2.0 * half)) >= 1.0) as u8
+            };
+            if s == u32::MAX { 0 } else { bit(0) | bit(1) << 1 | bit(2) << 2 }
+        })
+        .collect();
+    let mut mask = vec![0u8; seeds];
+    for (&s, &o) in seed_of.iter().zip(&octant) {
+        if s != u32::MAX {
+            mask[s as usize] |= 1 << o;
+        }
+    }
+    let mut base = Vec::with_capacity(seeds);
+    let mut voxels = 0u32;
+    for &m in &mask {
+        base.push(voxels);
+        voxels += m.count_ones();
+    }
+    let slots: Vec<u32> = seed_of
+        .iter()
+        .zip(&octant)
+        .map(|(&s, &o)| {
+            if s == u32::MAX { u32::MAX } else { base[s as usize] + (mask[s as usize] & ((1u8 << o) - 1)).count_ones() }
+        })
+        .collect();
+    let voxels = voxels as usize;
+    // Each job sums the points of one range of voxels, reading every point's slot: one array of sums, where
+    // an array of every voxel's for each half of the points cost its pages and a merge.
+    let mut cells = vec![Moments::default(); voxels];
+    let chunk = voxels.div_ceil(4 * rayon::current_num_threads()).max(1);
+    cells.par_chunks_mut(chunk).enumerate().for_each(|(n, part)| {
+        let first = (n * chunk) as u32;
+        for (q, &s) in pos.iter().zip(&slots) {
+            if let Some(cell) = part.get_mut(s.wrapping_sub(first) as usize).filter(|_| s != u32::MAX) {
+                cell.add_point(q, origin);
+            }
+        }
+    });
+    let centroids: Vec<[f32; 3]> =
+        cells.iter().map(|c| (Vector3::from(c.centroid()) + origin).map(|x| x as f32).into()).collect();
+    let mut seed = vec![0; voxels];
+    for (s, (&b, &m)) in base.iter().zip(&mask).enumerate() {
+        seed[b as usize..(b + m.count_ones()) as usize].fill(s as u32);
+    }
+    (CentroidGrid::new(&centroids, r), Members::Voxels { cells, seed })
 }
 
 /// The kd-tree path's patches are made of its points where its seeds hold fewer than this many points on average

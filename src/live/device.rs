@@ -66,6 +66,14 @@ pub enum DepthFilter {
 }
 
 impl DepthFilter {
+    /// `filters` in the order they are applied ([`DepthFilter`]'s), each once.
+    pub fn in_order(filters: &[DepthFilter]) -> Vec<DepthFilter> {
+        let mut f = filters.to_vec();
+        f.sort();
+        f.dedup();
+        f
+    }
+
     /// What this filter does to the depth the rim is measured from, where that moves the measurement
     /// (README, Live camera, gives the sizes measured on a synthetic bag).
     pub fn caveat(self) -> &'static str {
@@ -92,9 +100,7 @@ impl DepthFilter {
 /// The warning each frame's report carries when `filters` are applied: what each does to the rim's measurement.
 /// With decimation and spatial smoothing the measured radius and contour are biased beyond their reported σ.
 pub fn filter_warning(filters: &[DepthFilter]) -> Option<String> {
-    let mut f = filters.to_vec();
-    f.sort();
-    f.dedup();
+    let f = DepthFilter::in_order(filters);
     (!f.is_empty()).then(|| {
         let each: Vec<&str> = f.iter().map(|k| k.caveat()).collect();
         format!(
@@ -213,10 +219,7 @@ impl Source {
                 blocks: Vec::new(),
                 dropped: 0,
             };
-            let mut kinds = opts.filters.clone();
-            kinds.sort();
-            kinds.dedup();
-            for k in kinds {
+            for k in DepthFilter::in_order(&opts.filters) {
                 s.blocks.push(Block::new(k)?);
             }
             s.start()?;

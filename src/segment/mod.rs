@@ -996,23 +996,16 @@ fn rim_for(
     }
     // The best supported circle is refined alone, since it verifies on most frames; the others (in parallel) only
     // when it does not. The circles are the same, verified in the same order, as refining all of them first.
-    let mut circles: Vec<CircleFit> = hypotheses.refine(0).into_iter().collect();
-    let (mut first_failure, mut rest_refined, mut k): (Option<NoRim>, _, _) = (None, false, 0);
-    while k < circles.len() || !rest_refined {
-        if k == circles.len() {
-            circles.extend(hypotheses.refine_all(1));
-            rest_refined = true;
-            continue;
-        }
-        let fit = &circles[k];
-        k += 1;
+    let rest = std::iter::once_with(|| hypotheses.refine_all(1)).flatten();
+    let mut first_failure: Option<NoRim> = None;
+    for fit in hypotheses.refine(0).into_iter().chain(rest) {
         let pts: Vec<&Vector3<f64>> = fit.inliers.iter().map(|&i| &edges[i].p).collect();
         let arc = covered_deg(&arc_bins(pts.iter().copied(), &fit.centre, &fit.normal));
         if arc < 60.0 {
             first_failure.get_or_insert(NoRim::ArcTooShort(arc));
             continue;
         }
-        match verify::verify_in(view, edges, tracked, fit, prior, sensor) {
+        match verify::verify_in(view, edges, tracked, &fit, prior, sensor) {
             Ok(rim) => return Ok(rim),
             Err(e) => {
                 // Keep the failure of the best-supported hypothesis.

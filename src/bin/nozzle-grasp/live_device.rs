@@ -37,9 +37,7 @@ pub(crate) fn device(
 /// The depth filters applied, in the order applied, for the report (`None` without any).
 #[cfg(feature = "realsense")]
 pub(crate) fn filters_named(a: &LiveArgs) -> Option<serde_json::Value> {
-    let mut f = a.filters.clone();
-    f.sort();
-    f.dedup();
+    let f = nozzle_grasp::live::DepthFilter::in_order(&a.filters);
     (!f.is_empty() && a.replay.is_none()).then(|| serde_json::to_value(f).expect("serialisable"))
 }
 
