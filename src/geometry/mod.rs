@@ -12,6 +12,8 @@
 //! holds ~1000 points). Exact fits from a list of points remain for k-NN mode, [`estimate_at`] and the organized
 //! path's depth edges.
 
+use std::ops::Range;
+
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
@@ -411,6 +413,11 @@ const _: () = assert!(SEED_SPACING == 2.0 * VOXEL_SPACING, "a seed's cube holds 
 /// this × r × fx / z, at least 1): each pixel evaluates its cell's quadric at its own position.
 pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
 
+/// On the organized path each cell that spans a depth edge is split into this many sub-cells a side (when its
+/// cells are at least this many times 2 px wide): a patch whose ball holds a sub-cell's bounds whole takes its
+/// sums, one that misses them skips it, and only the sub-cells its sphere cuts are read a pixel at a time.
+pub const SUB_CELLS: usize = 4;
+
 /// A voxel or pixel block's power sums about the frame's origin, and its points' bounds.
 #[derive(Debug, Clone, Copy)]
 struct Cell {
@@ -460,6 +467,25 @@ impl Cell {
     /// The centroid in the cloud's frame.
     fn centroid(&self, origin: &Vector3<f64>) -> Vector3<f64> {
         Vector3::from(self.sums.centroid()) + origin
+    }
+
+    /// Whether all of this cell's points lie within `r` of `p` (`Some(true)`: its bounds' farthest corner does),
+    /// none does (`Some(false)`: their nearest point is farther), or it cannot tell (`None`).
+    #[inline(always)]
+    fn in_ball(&self, p: &[f32; 3], r: f32) -> Option<bool> {
+        let (mut near, mut far) = (0.0, 0.0);
+        for ((lo, hi), x) in self.lo.iter().zip(&self.hi).zip(p) {
+            let (below, above) = (lo - x, x - hi);
+            near += below.max(above).max(0.0).powi(2);
+            far += below.abs().max(above.abs()).powi(2);
+        }
+        if far <= r * r {
+            Some(true)
+        } else if near > r * r {
+            Some(false)
+        } else {
+            None
+        }
     }
 
     fn diagonal2(&self) -> f32 {
@@ -852,6 +878,9 @@ pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalG
 pub struct Workspace {
     cells: Vec<Cell>,
     mixed: Vec<bool>,
+    /// The depth-edge cells' sub-cells ([`SubCells`]), and each cell's first.
+    subs: Vec<Cell>,
+    sub_first: Vec<u32>,
     centre: Vec<Vector3<f64>>,
     fits: Vec<Option<Quadric>>,
     pixel_cell: Vec<u32>,
@@ -861,6 +890,9 @@ pub struct Workspace {
     /// Tests: fill a row at a time ([`fill_into`]) instead of by cells ([`fill_cells`]), to compare the two.
     #[cfg(test)]
     fill_by_rows: bool,
+    /// Tests: read depth-edge cells a pixel at a time, without sub-cells, to compare the two.
+    #[cfg(test)]
+    no_sub_cells: bool,
 }
 
 impl Workspace {
@@ -913,6 +945,35 @@ impl Workspace {
         );
         self.centre.clear();
         self.centre.extend(cells.iter().map(|c| c.centroid(&origin)));
+        // The depth-edge cells' sub-cells, where a sub-cell holds more than a pixel.
+        let sub_stride = stride.div_ceil(SUB_CELLS);
+        let side = if sub_stride >= 2 { stride.div_ceil(sub_stride) } else { 0 };
+        #[cfg(test)]
+        let side = if self.no_sub_cells { 0 } else { side };
+        self.sub_first.clear();
+        let mut next = 0;
+        self.sub_first.extend(self.mixed.iter().map(|&m| {
+            if !m || side == 0 {
+                return u32::MAX;
+            }
+            next += side * side;
+            (next - side * side) as u32
+        }));
+        self.subs.clear();
+        self.subs.resize(next, Cell::default());
+        if side > 0 {
+            let edge_cells = self.sub_first.iter().enumerate().filter(|(_, at)| **at != u32::MAX).map(|(k, _)| k);
+            let edge_cells: Vec<usize> = edge_cells.collect();
+            self.subs.par_chunks_mut(side * side).zip(&edge_cells).for_each(|(subs, &k)| {
+                #[cfg(target_arch = "x86_64")]
+                if isa.avx2() {
+                    // SAFETY: the CPU has AVX2.
+                    return unsafe { image.sum_subs_avx2(subs, k % gw, k / gw, sub_stride, &origin) };
+                }
+                image.sum_subs::<false>(subs, k % gw, k / gw, sub_stride, &origin)
+            });
+        }
+        let subs = SubCells { cells: &self.subs, first: &self.sub_first, stride: sub_stride, side };
         let (mixed, centre) = (&self.mixed, &self.centre);
         let patches = Patches {
             image,
@@ -927,6 +988,7 @@ impl Workspace {
             view,
             min_n: params.min_neighbours,
             isa,
+            subs,
         };
         self.fits.clear();
         (0..gw * gh)
@@ -1029,12 +1091,85 @@ impl Image<'_> {
         }
     }
 
+    /// Sums the finite pixels of cell (gx, gy) into its sub-cells `subs` (row by row, `sub_stride` px wide), about
+    /// `origin`; `AVX` as in [`Self::sum_band`].
+    #[inline(always)]
+    fn sum_subs<const AVX: bool>(
+        &self,
+        subs: &mut [Cell],
+        gx: usize,
+        gy: usize,
+        sub_stride: usize,
+        origin: &Vector3<f64>,
+    ) {
+        let (w, h, stride) = (self.w, self.h, self.stride);
+        let side = stride.div_ceil(sub_stride);
+        let (u0, v0) = (gx * stride, gy * stride);
+        for (j, sub) in subs.iter_mut().enumerate() {
+            let (us, vs) = sub_cell_pixels(j, side, sub_stride, (u0, v0), stride, (w, h));
+            for v in vs {
+                for q in self.pos[v * w + us.start..v * w + us.end].iter().filter(|q| is_finite(q)) {
+                    #[cfg(target_arch = "x86_64")]
+                    if AVX {
+                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
+                        unsafe { sub.add_avx(q, origin) };
+                        continue;
+                    }
+                    sub.add(q, origin);
+                }
+            }
+        }
+    }
+
+    /// [`Self::sum_subs`] compiled for AVX2 ([`crate::isa`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn sum_subs_avx2(&self, subs: &mut [Cell], gx: usize, gy: usize, sub_stride: usize, origin: &Vector3<f64>) {
+        self.sum_subs::<true>(subs, gx, gy, sub_stride, origin)
+    }
+
     /// [`Self::sum_band`] compiled for AVX2 ([`crate::isa`]), its sums in AVX registers.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn sum_band_avx2(&self, band: &mut [Cell], gy: usize, origin: &Vector3<f64>) {
         self.sum_band::<true>(band, gy, origin)
     }
+}
+
+/// The sub-cells of the organized path's depth-edge cells ([`SUB_CELLS`]): `side` × `side` sub-cells `stride` px
+/// wide per cell, row by row, the cell's first at `first[cell]` in `cells` (`u32::MAX`: a cell without).
+#[derive(Clone, Copy)]
+struct SubCells<'a> {
+    cells: &'a [Cell],
+    first: &'a [u32],
+    stride: usize,
+    side: usize,
+}
+
+impl<'a> SubCells<'a> {
+    /// Cell `k`'s sub-cells, if it has them.
+    #[inline(always)]
+    fn of(&self, k: usize) -> Option<&'a [Cell]> {
+        let at = *self.first.get(k)? as usize;
+        self.cells.get(at..at + self.side * self.side)
+    }
+}
+
+/// The pixel columns and rows of sub-cell `j` (of `side` × `side`, `sub_stride` px wide) of the cell `stride` px
+/// wide whose first pixel is `first`, in a `size` (w, h) image: empty past the image's edge.
+fn sub_cell_pixels(
+    j: usize,
+    side: usize,
+    sub_stride: usize,
+    first: (usize, usize),
+    stride: usize,
+    size: (usize, usize),
+) -> (Range<usize>, Range<usize>) {
+    let span = |start: usize, cell: usize, len: usize| {
+        let lo = (cell + start * sub_stride).min(len);
+        lo..(lo + sub_stride).min(cell + stride).min(len).max(lo)
+    };
+    (span(j % side, first.0, size.0), span(j / side, first.1, size.1))
 }
 
 /// What the organized path's patch fits read: the image, its cells (power sums, depth-edge flags, centroids) on
@@ -1052,13 +1187,15 @@ struct Patches<'a> {
     view: [f32; 3],
     min_n: usize,
     isa: Isa,
+    subs: SubCells<'a>,
 }
 
 impl Patches<'_> {
-    /// The fit of the patch about `p`, a point of cell (gx, gy).
+    /// The fit of the patch about `p`, a point of cell (gx, gy); `AVX`: the points of depth-edge cells added by
+    /// [`Moments::add_avx`] (only in the AVX2 build).
     #[inline(always)]
-    fn fit(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
-        let Image { pos, w, h, stride } = self.image;
+    fn fit<const AVX: bool>(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
+        let Image { w, h, stride, .. } = self.image;
         let (gw, gh, r) = (self.gw, self.gh, self.r);
         let reach2 = (1.25 * r as f64).powi(2);
         let m = ((r as f64 * self.fx / (p.z * stride as f64) - 0.5).round() as usize).clamp(1, 16);
@@ -1076,16 +1213,56 @@ impl Patches<'_> {
                     }
                     continue;
                 }
-                for v in ny * stride..((ny + 1) * stride).min(h) {
-                    for q in &pos[v * w + nx * stride..v * w + ((nx + 1) * stride).min(w)] {
-                        if is_finite(q) && dist2(q, &pf) <= r * r {
-                            patch.add_point(q, &self.origin);
-                        }
+                // A depth-edge cell (more than 2 r across, so never inside the ball whole): nothing if it lies
+                // outside the ball, else its sub-cells (each whole, skipped or read by pixels), or its pixels.
+                if self.cells[k].in_ball(&pf, r) == Some(false) {
+                    continue;
+                }
+                let (u0, v0) = (nx * stride, ny * stride);
+                let Some(subs) = self.subs.of(k) else {
+                    self.add_within::<AVX>(&mut patch, v0..(v0 + stride).min(h), u0..(u0 + stride).min(w), &pf);
+                    continue;
+                };
+                let (ss, side) = (self.subs.stride, self.subs.side);
+                for (j, sub) in subs.iter().enumerate() {
+                    if sub.is_empty() {
+                        continue;
                     }
+                    match sub.in_ball(&pf, r) {
+                        Some(true) => {
+                            patch.merge(&sub.sums);
+                            continue;
+                        }
+                        Some(false) => continue,
+                        None => {}
+                    }
+                    let (us, vs) = sub_cell_pixels(j, side, ss, (u0, v0), stride, (w, h));
+                    self.add_within::<AVX>(&mut patch, vs, us, &pf);
                 }
             }
         }
         fit_moments(&patch, &self.origin, p, &self.view, self.min_n)
+    }
+
+    /// Adds the finite points of the pixels `vs` × `us` that lie within r of `pf` to `patch` (`AVX`: as in
+    /// [`Self::fit`]).
+    #[inline(always)]
+    fn add_within<const AVX: bool>(&self, patch: &mut Moments, vs: Range<usize>, us: Range<usize>, pf: &[f32; 3]) {
+        let Image { pos, w, .. } = self.image;
+        let r = self.r;
+        for v in vs {
+            for q in &pos[v * w + us.start..v * w + us.end] {
+                if is_finite(q) && dist2(q, pf) <= r * r {
+                    #[cfg(target_arch = "x86_64")]
+                    if AVX {
+                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
+                        unsafe { patch.add_avx(moments::offset(q, &self.origin)) };
+                        continue;
+                    }
+                    patch.add_point(q, &self.origin);
+                }
+            }
+        }
     }
 
     /// The estimate of the point `p` (`p64` in f64) of cell (gx, gy) that its own cell's quadric (of `fits`) does not
@@ -1126,14 +1303,14 @@ impl Patches<'_> {
             // SAFETY: the CPU has AVX2.
             return unsafe { self.fit_avx2(p, gx, gy) };
         }
-        self.fit(p, gx, gy)
+        self.fit::<false>(p, gx, gy)
     }
 
     /// [`Self::fit`] compiled for AVX2 ([`crate::isa`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn fit_avx2(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
-        self.fit(p, gx, gy)
+        self.fit::<true>(p, gx, gy)
     }
 }
 
@@ -1742,6 +1919,50 @@ mod tests {
                     let first = got.iter().zip(&want).position(|(a, b)| a != b);
                     assert!(first.is_none(), "{file}, r {r}, {isa:?}: first difference at word {first:?}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn sub_cells_give_the_patches_of_the_pixels_they_hold() {
+        // Real RealSense frames (17 px cells at r = 20 mm, 8-9 px at 10 mm) and a synthetic close-up: a patch
+        // reading a depth-edge cell by its sub-cells takes the same points as reading it pixel by pixel, only
+        // summed in another order, so every estimate agrees to rounding (amplified where a patch is ill-conditioned:
+        // 2e-5 rad measured) and the same pixels get one.
+        let files = [
+            "../shared/real/6dof_graspnet/blue_mug-depth.png",
+            "../shared/real/6dof_graspnet/green_bowl-depth.png",
+            "data/star13b-cone-depth.png",
+        ];
+        for file in files {
+            let cloud = crate::cloud::io::read(std::path::Path::new(file), None).expect(file);
+            for r in [0.02, 0.01] {
+                let params = GeometryParams { neighbourhood: Neighbourhood::Radius(r), ..Default::default() };
+                let by_pixels = Workspace { no_sub_cells: true, ..Workspace::default() }
+                    .estimate_organized(&cloud, &params)
+                    .clone();
+                let mut ws = Workspace::default();
+                let by_subs = ws.estimate_organized(&cloud, &params).clone();
+                assert!(!ws.subs.is_empty(), "{file}, r {r}: no sub-cells");
+                let (mut changed, mut worst_angle, mut worst_k) = (0, 0.0f64, 0.0f64);
+                for i in 0..cloud.len() {
+                    let (a, b) = ((by_pixels.normals[i], by_pixels.k1[i]), (by_subs.normals[i], by_subs.k1[i]));
+                    assert_eq!(a.1.is_finite(), b.1.is_finite(), "{file}, r {r}: pixel {i} estimated by one only");
+                    if !a.1.is_finite() || a == b {
+                        continue;
+                    }
+                    changed += 1;
+                    let (na, nb) = (Vector3::from(a.0).cast::<f64>(), Vector3::from(b.0).cast::<f64>());
+                    worst_angle = worst_angle.max(na.cross(&nb).norm().asin());
+                    let (ka, kb) = ([a.1, by_pixels.k2[i]], [b.1, by_subs.k2[i]]);
+                    for (x, y) in ka.iter().zip(&kb) {
+                        worst_k = worst_k.max(((x - y).abs() / x.abs().max(y.abs()).max(1.0)) as f64);
+                    }
+                }
+                eprintln!(
+                    "{file}, r {r}: {changed} estimates differ in their bits; worst {worst_angle:.1e} rad, {worst_k:.1e}"
+                );
+                assert!(worst_angle < 1e-4 && worst_k < 1e-3, "{file}, r {r}: {worst_angle} rad, κ {worst_k}");
             }
         }
     }
