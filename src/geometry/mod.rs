@@ -1267,7 +1267,8 @@ impl Patches<'_> {
 
     /// The estimate of the point `p` (`p64` in f64) of cell (gx, gy) that its own cell's quadric (of `fits`) does not
     /// serve within `bound2` (m²): the nearest neighbouring cell's that serves it, else a patch about the point
-    /// itself. Kept out of the fill's loop (only pixels at depth edges come here).
+    /// itself (unless the cells are single pixels). Kept out of the fill's loop (only pixels at depth edges come
+    /// here).
     #[inline(never)]
     fn across_edge<'f>(
         &self,
@@ -1292,6 +1293,8 @@ impl Patches<'_> {
         }
         match best {
             Some((_, q)) => Eval::At(q, p),
+            // Cells of one pixel: the pixel's own patch is its cell's, which has no fit (it would serve the pixel).
+            None if self.image.stride == 1 => Eval::Done(NONE),
             None => Eval::Done(self.fit_isa(p64, gx, gy).map_or(NONE, |q| q.at(p))),
         }
     }
