@@ -1,6 +1,7 @@
 //! Point-cloud stages on an 848×480 D435-like frame (~300k valid points): reading a binary PLY, and normals +
 //! principal curvatures at r = 20 mm through the kd-tree path and the organized (image-cell) path, fresh and into a
-//! reused workspace; and both paths on the shipped lab scene. Targets (issue 14): unorganized geometry ≤ 0.3 s;
+//! reused workspace; both paths on the shipped lab scene; the organized path on real RealSense and Kinect frames
+//! (`../shared/real`). Targets (issue 14): unorganized geometry ≤ 0.3 s;
 //! organized ≤ 10 ms (2 cores).
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -82,6 +83,23 @@ fn bench(c: &mut Criterion) {
     g.bench_function("normals_curvatures_organized_r20mm_workspace", |b| {
         b.iter(|| ws.estimate_organized(&lab, &params).k1.len())
     });
+    g.finish();
+
+    // Real frames, organized path into the workspace: RealSense D435 640×480 (a mug on a table at ~0.5 m: 17 px
+    // cells, depth edges at the mug's rim and sides) and Kinect (mOSD bowl), from ../shared/real when it is there.
+    let mut g = c.benchmark_group("cloud_real");
+    g.sample_size(10);
+    for (name, file) in [("d435_blue_mug", "6dof_graspnet/blue_mug-depth.png"), ("kinect_learn34", "mosd/learn34.pcd")]
+    {
+        let path = std::path::Path::new("../shared/real").join(file);
+        let Ok(cloud) = io::read(&path, None) else {
+            eprintln!("{}: not there, its bench skipped", path.display());
+            continue;
+        };
+        g.bench_function(format!("{name}_organized_r20mm_workspace"), |b| {
+            b.iter(|| ws.estimate_organized(&cloud, &params).k1.len())
+        });
+    }
     g.finish();
 }
 
