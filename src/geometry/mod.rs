@@ -413,9 +413,9 @@ const _: () = assert!(SEED_SPACING == 2.0 * VOXEL_SPACING, "a seed's cube holds 
 /// this × r × fx / z, at least 1): each pixel evaluates its cell's quadric at its own position.
 pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
 
-/// On the organized path each cell that spans a depth edge is split into this many sub-cells a side (when its
-/// cells are at least this many times 2 px wide): a patch whose ball holds a sub-cell's bounds whole takes its
-/// sums, one that misses them skips it, and only the sub-cells its sphere cuts are read a pixel at a time.
+/// On the organized path each cell that spans a depth edge is split into this many sub-cells a side (when that
+/// makes them wider than a pixel: cells of 5 px or more): a patch whose ball holds a sub-cell's bounds whole takes
+/// its sums, one that misses them skips it, and only the sub-cells its sphere cuts are read a pixel at a time.
 pub const SUB_CELLS: usize = 4;
 
 /// A voxel or pixel block's power sums about the frame's origin, and its points' bounds.
