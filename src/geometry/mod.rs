@@ -418,6 +418,20 @@ pub const ORGANIZED_SEED_SPACING: f32 = 0.7;
 /// its sums, one that misses them skips it, and only the sub-cells its sphere cuts are read a pixel at a time.
 pub const SUB_CELLS: usize = 4;
 
+/// Adds the point `q` to the sums `m` about `origin`: by [`Moments::add_avx`] when `AVX`, which only the organized
+/// path's AVX2 builds set ([`crate::isa`]: they run where the CPU has it), else by [`Moments::add_point`]; the same
+/// bits either way.
+#[inline(always)]
+fn add_point_as<const AVX: bool>(m: &mut Moments, q: &[f32; 3], origin: &Vector3<f64>) {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is set only by the AVX2 builds, which run where the CPU has it.
+        unsafe { m.add_avx(moments::offset(q, origin)) };
+        return;
+    }
+    m.add_point(q, origin);
+}
+
 /// A voxel or pixel block's power sums about the frame's origin, and its points' bounds.
 #[derive(Debug, Clone, Copy)]
 struct Cell {
@@ -433,22 +447,14 @@ impl Default for Cell {
 }
 
 impl Cell {
-    /// Adds a finite point (plain comparisons: `f32::min`'s care for NaN costs more than the sums' adds).
-    fn add(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
-        self.sums.add_point(q, origin);
-        self.bound(q);
-    }
-
-    /// [`Self::add`] by [`Moments::add_avx`].
-    ///
-    /// # Safety
-    /// The CPU must have AVX.
-    #[cfg(target_arch = "x86_64")]
+    /// Adds the finite points of `qs` (`AVX` as in [`add_point_as`]); plain comparisons grow the bounds
+    /// (`f32::min`'s care for NaN costs more than the sums' adds).
     #[inline(always)]
-    unsafe fn add_avx(&mut self, q: &[f32; 3], origin: &Vector3<f64>) {
-        // SAFETY: the caller's.
-        unsafe { self.sums.add_avx(moments::offset(q, origin)) };
-        self.bound(q);
+    fn add_finite<const AVX: bool>(&mut self, qs: &[[f32; 3]], origin: &Vector3<f64>) {
+        for q in qs.iter().filter(|q| is_finite(q)) {
+            add_point_as::<AVX>(&mut self.sums, q, origin);
+            self.bound(q);
+        }
     }
 
     /// Grows the bounds to `q`.
@@ -946,10 +952,10 @@ impl Workspace {
         self.centre.clear();
         self.centre.extend(cells.iter().map(|c| c.centroid(&origin)));
         // The depth-edge cells' sub-cells, where a sub-cell holds more than a pixel.
-        let sub_stride = stride.div_ceil(SUB_CELLS);
-        let side = if sub_stride >= 2 { stride.div_ceil(sub_stride) } else { 0 };
+        let grid = SubGrid::of(stride);
         #[cfg(test)]
-        let side = if self.no_sub_cells { 0 } else { side };
+        let grid = if self.no_sub_cells { SubGrid { side: 0, ..grid } } else { grid };
+        let side = grid.side;
         self.sub_first.clear();
         let mut next = 0;
         self.sub_first.extend(self.mixed.iter().map(|&m| {
@@ -968,12 +974,12 @@ impl Workspace {
                 #[cfg(target_arch = "x86_64")]
                 if isa.avx2() {
                     // SAFETY: the CPU has AVX2.
-                    return unsafe { image.sum_subs_avx2(subs, k % gw, k / gw, sub_stride, &origin) };
+                    return unsafe { image.sum_subs_avx2(subs, k, grid, &origin) };
                 }
-                image.sum_subs::<false>(subs, k % gw, k / gw, sub_stride, &origin)
+                image.sum_subs::<false>(subs, k, grid, &origin)
             });
         }
-        let subs = SubCells { cells: &self.subs, first: &self.sub_first, stride: sub_stride, side };
+        let subs = SubCells { cells: &self.subs, first: &self.sub_first, grid };
         let (mixed, centre) = (&self.mixed, &self.centre);
         let patches = Patches {
             image,
@@ -1078,45 +1084,19 @@ impl Image<'_> {
         band.fill(Cell::default());
         for v in gy * stride..((gy + 1) * stride).min(self.h) {
             for (cell, row) in band.iter_mut().zip(self.pos[v * w..(v + 1) * w].chunks(stride)) {
-                for q in row.iter().filter(|q| is_finite(q)) {
-                    #[cfg(target_arch = "x86_64")]
-                    if AVX {
-                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
-                        unsafe { cell.add_avx(q, origin) };
-                        continue;
-                    }
-                    cell.add(q, origin);
-                }
+                cell.add_finite::<AVX>(row, origin);
             }
         }
     }
 
-    /// Sums the finite pixels of cell (gx, gy) into its sub-cells `subs` (row by row, `sub_stride` px wide), about
-    /// `origin`; `AVX` as in [`Self::sum_band`].
+    /// Sums the finite pixels of cell `k` into its sub-cells `subs` (of `grid`), about `origin`; `AVX` as in
+    /// [`Self::sum_band`].
     #[inline(always)]
-    fn sum_subs<const AVX: bool>(
-        &self,
-        subs: &mut [Cell],
-        gx: usize,
-        gy: usize,
-        sub_stride: usize,
-        origin: &Vector3<f64>,
-    ) {
-        let (w, h, stride) = (self.w, self.h, self.stride);
-        let side = stride.div_ceil(sub_stride);
-        let (u0, v0) = (gx * stride, gy * stride);
+    fn sum_subs<const AVX: bool>(&self, subs: &mut [Cell], k: usize, grid: SubGrid, origin: &Vector3<f64>) {
         for (j, sub) in subs.iter_mut().enumerate() {
-            let (us, vs) = sub_cell_pixels(j, side, sub_stride, (u0, v0), stride, (w, h));
+            let (us, vs) = grid.pixels(j, k, self);
             for v in vs {
-                for q in self.pos[v * w + us.start..v * w + us.end].iter().filter(|q| is_finite(q)) {
-                    #[cfg(target_arch = "x86_64")]
-                    if AVX {
-                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
-                        unsafe { sub.add_avx(q, origin) };
-                        continue;
-                    }
-                    sub.add(q, origin);
-                }
+                sub.add_finite::<AVX>(&self.pos[v * self.w + us.start..v * self.w + us.end], origin);
             }
         }
     }
@@ -1124,8 +1104,8 @@ impl Image<'_> {
     /// [`Self::sum_subs`] compiled for AVX2 ([`crate::isa`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn sum_subs_avx2(&self, subs: &mut [Cell], gx: usize, gy: usize, sub_stride: usize, origin: &Vector3<f64>) {
-        self.sum_subs::<true>(subs, gx, gy, sub_stride, origin)
+    fn sum_subs_avx2(&self, subs: &mut [Cell], k: usize, grid: SubGrid, origin: &Vector3<f64>) {
+        self.sum_subs::<true>(subs, k, grid, origin)
     }
 
     /// [`Self::sum_band`] compiled for AVX2 ([`crate::isa`]), its sums in AVX registers.
@@ -1136,14 +1116,39 @@ impl Image<'_> {
     }
 }
 
-/// The sub-cells of the organized path's depth-edge cells ([`SUB_CELLS`]): `side` × `side` sub-cells `stride` px
-/// wide per cell, row by row, the cell's first at `first[cell]` in `cells` (`u32::MAX`: a cell without).
+/// How the organized path's depth-edge cells are split ([`SUB_CELLS`]): `side` × `side` sub-cells `stride` px wide
+/// a cell, row by row (`side` 0: none).
+#[derive(Clone, Copy)]
+struct SubGrid {
+    stride: usize,
+    side: usize,
+}
+
+impl SubGrid {
+    /// The split of cells `cell_stride` px wide: sub-cells where they are wider than a pixel.
+    fn of(cell_stride: usize) -> Self {
+        let stride = cell_stride.div_ceil(SUB_CELLS);
+        Self { stride, side: if stride >= 2 { cell_stride.div_ceil(stride) } else { 0 } }
+    }
+
+    /// The pixel columns and rows of sub-cell `j` of cell `k` (of a grid `image.w` / stride cells wide): empty past
+    /// the image's edge.
+    fn pixels(&self, j: usize, k: usize, image: &Image<'_>) -> (Range<usize>, Range<usize>) {
+        let (cell, gw) = (image.stride, image.w.div_ceil(image.stride));
+        let span = |start: usize, first: usize, len: usize| {
+            let lo = (first + start * self.stride).min(len);
+            lo..(lo + self.stride).min(first + cell).min(len).max(lo)
+        };
+        (span(j % self.side, k % gw * cell, image.w), span(j / self.side, k / gw * cell, image.h))
+    }
+}
+
+/// The depth-edge cells' sub-cells: cell k's `grid.side`² start at `first[k]` in `cells` (`u32::MAX`: none).
 #[derive(Clone, Copy)]
 struct SubCells<'a> {
     cells: &'a [Cell],
     first: &'a [u32],
-    stride: usize,
-    side: usize,
+    grid: SubGrid,
 }
 
 impl<'a> SubCells<'a> {
@@ -1151,25 +1156,8 @@ impl<'a> SubCells<'a> {
     #[inline(always)]
     fn of(&self, k: usize) -> Option<&'a [Cell]> {
         let at = *self.first.get(k)? as usize;
-        self.cells.get(at..at + self.side * self.side)
+        self.cells.get(at..at + self.grid.side * self.grid.side)
     }
-}
-
-/// The pixel columns and rows of sub-cell `j` (of `side` × `side`, `sub_stride` px wide) of the cell `stride` px
-/// wide whose first pixel is `first`, in a `size` (w, h) image: empty past the image's edge.
-fn sub_cell_pixels(
-    j: usize,
-    side: usize,
-    sub_stride: usize,
-    first: (usize, usize),
-    stride: usize,
-    size: (usize, usize),
-) -> (Range<usize>, Range<usize>) {
-    let span = |start: usize, cell: usize, len: usize| {
-        let lo = (cell + start * sub_stride).min(len);
-        lo..(lo + sub_stride).min(cell + stride).min(len).max(lo)
-    };
-    (span(j % side, first.0, size.0), span(j / side, first.1, size.1))
 }
 
 /// What the organized path's patch fits read: the image, its cells (power sums, depth-edge flags, centroids) on
@@ -1191,8 +1179,8 @@ struct Patches<'a> {
 }
 
 impl Patches<'_> {
-    /// The fit of the patch about `p`, a point of cell (gx, gy); `AVX`: the points of depth-edge cells added by
-    /// [`Moments::add_avx`] (only in the AVX2 build).
+    /// The fit of the patch about `p`, a point of cell (gx, gy); `AVX` as in [`add_point_as`] for the points of
+    /// depth-edge cells.
     #[inline(always)]
     fn fit<const AVX: bool>(&self, p: &Vector3<f64>, gx: usize, gy: usize) -> Option<Quadric> {
         let Image { w, h, stride, .. } = self.image;
@@ -1223,7 +1211,6 @@ impl Patches<'_> {
                     self.add_within::<AVX>(&mut patch, v0..(v0 + stride).min(h), u0..(u0 + stride).min(w), &pf);
                     continue;
                 };
-                let (ss, side) = (self.subs.stride, self.subs.side);
                 for (j, sub) in subs.iter().enumerate() {
                     if sub.is_empty() {
                         continue;
@@ -1236,7 +1223,7 @@ impl Patches<'_> {
                         Some(false) => continue,
                         None => {}
                     }
-                    let (us, vs) = sub_cell_pixels(j, side, ss, (u0, v0), stride, (w, h));
+                    let (us, vs) = self.subs.grid.pixels(j, k, &self.image);
                     self.add_within::<AVX>(&mut patch, vs, us, &pf);
                 }
             }
@@ -1253,13 +1240,7 @@ impl Patches<'_> {
         for v in vs {
             for q in &pos[v * w + us.start..v * w + us.end] {
                 if is_finite(q) && dist2(q, pf) <= r * r {
-                    #[cfg(target_arch = "x86_64")]
-                    if AVX {
-                        // SAFETY: AVX is set only by the AVX2 build, which runs where the CPU has it.
-                        unsafe { patch.add_avx(moments::offset(q, &self.origin)) };
-                        continue;
-                    }
-                    patch.add_point(q, &self.origin);
+                    add_point_as::<AVX>(patch, q, &self.origin);
                 }
             }
         }
