@@ -468,28 +468,32 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                     own.extend((c0..c1).map(|u| depth(kept.at(v * w + u))));
                     &own[..]
                 };
-                let mut u = c0;
-                while u + 4 <= c1 {
-                    let i = u - a;
-                    let lane = |z: &[f32], j: usize| f32x4::new([z[j], z[j + 1], z[j + 2], z[j + 3]]);
-                    let z = lane(centre, u - c0);
+                // Pixel u's own depth is centre[u − c0], its neighbours two columns left and right mid[u − c0]
+                // and mid[u − c0 + 4], two rows up and down up[u − c0 + 2] and down[u − c0 + 2]: the lanes of
+                // four pixels are four consecutive depths of each, read by chunks (one load each, no index
+                // checks).
+                let n4 = (c1 - c0) / 4 * 4;
+                fn quads(z: &[f32]) -> impl Iterator<Item = f32x4> + '_ {
+                    z.chunks_exact(4).map(|q| f32x4::new(q.try_into().expect("four depths")))
+                }
+                let lanes = quads(&centre[..n4])
+                    .zip(quads(&mid[..n4]))
+                    .zip(quads(&mid[4..4 + n4]))
+                    .zip(quads(&up[2..2 + n4]))
+                    .zip(quads(&down[2..2 + n4]));
+                for (k, ((((z, left), right), above), below)) in lanes.enumerate() {
                     let thresh = (f32x4::splat(jump) * z).max(f32x4::splat(five_sigma) * z * z);
                     let inside = |q: f32x4| (q - z).simd_le(thresh);
-                    let all = inside(lane(mid, i - 2))
-                        & inside(lane(mid, i + 2))
-                        & inside(lane(up, i))
-                        & inside(lane(down, i));
-                    let mask = all.to_bitmask();
+                    let mask = (inside(left) & inside(right) & inside(above) & inside(below)).to_bitmask();
                     if mask != 0b1111 {
                         for j in 0..4 {
                             if mask & (1 << j) == 0 {
-                                scan.pixel(v, u + j, &mut out);
+                                scan.pixel(v, c0 + 4 * k + j, &mut out);
                             }
                         }
                     }
-                    u += 4;
                 }
-                for u in u..c1 {
+                for u in c0 + n4..c1 {
                     scan.pixel(v, u, &mut out);
                 }
             }
