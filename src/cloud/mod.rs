@@ -273,6 +273,26 @@ pub fn count_finite(points: &[[f32; 3]]) -> usize {
     points.len() - rest - bad + tail.iter().filter(|p| is_finite(p)).count()
 }
 
+/// A point's depth z where all three coordinates are finite, else NaN (as [`is_finite`] tests), in arithmetic, not a
+/// test: z + (0·x + 0·y + 0·z) is z wherever all three are finite (the bracket is ±0), and NaN wherever one is
+/// NaN or ±∞ (0·∞ is NaN), so the compiler can run many points through SIMD lanes. A depth of −0 may read +0,
+/// equal to it in every comparison.
+#[inline(always)]
+pub fn finite_depth(p: &[f32; 3]) -> f32 {
+    p[2] + (0.0 * p[0] + 0.0 * p[1] + 0.0 * p[2])
+}
+
+/// Appends each point's [`finite_depth`] to `out`, eight points at a time.
+pub fn extend_depths(points: &[[f32; 3]], out: &mut Vec<f32>) {
+    out.reserve(points.len());
+    let mut blocks = points.chunks_exact(8);
+    for b in &mut blocks {
+        let z: [f32; 8] = std::array::from_fn(|j| finite_depth(&b[j]));
+        out.extend_from_slice(&z);
+    }
+    out.extend(blocks.remainder().iter().map(finite_depth));
+}
+
 /// `true` when all three coordinates are finite: none has its exponent bits all ones ([`f32::is_finite`]), tested
 /// without branches (the hot loops test every pixel, a quarter of a frame's invalid, in no predictable pattern).
 #[inline(always)]
@@ -362,8 +382,9 @@ pub fn units_warning(cloud: &PointCloud, given: Units) -> Option<UnitsWarning> {
 mod tests {
     use super::*;
 
-    /// The eight-at-a-time count is the per-point test's: points with one, two or three coordinates NaN, ±∞ or
-    /// the largest finite values, at random places, in clouds of every length from 0 to 70 (every remainder).
+    /// The eight-at-a-time count is the per-point test's, and each depth [`extend_depths`] gives is the point's z
+    /// where it is finite, else NaN: points with one, two or three coordinates NaN, ±∞ or the largest finite
+    /// values, at random places, in clouds of every length from 0 to 70 (every remainder).
     #[test]
     fn counting_finite_points_eight_at_a_time_counts_each_point() {
         use rand::{Rng, SeedableRng};
@@ -380,6 +401,16 @@ mod tests {
                     .collect();
                 let each = points.iter().filter(|p| p.iter().all(|x| x.is_finite())).count();
                 assert_eq!(count_finite(&points), each, "{points:?}");
+                let mut depths = vec![7.0];
+                extend_depths(&points, &mut depths);
+                assert_eq!(depths.len(), len + 1);
+                assert_eq!(depths[0], 7.0, "appended after what was there");
+                for (p, z) in points.iter().zip(&depths[1..]) {
+                    match p.iter().all(|x| x.is_finite()) {
+                        true => assert_eq!(*z, p[2], "{p:?}"),
+                        false => assert!(z.is_nan(), "{p:?}: {z}"),
+                    }
+                }
             }
         }
     }

@@ -12,6 +12,8 @@
 pub mod measure;
 pub mod verify;
 
+use std::ops::Range;
+
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -225,12 +227,25 @@ pub use crate::cloud::sensor::Sensor;
 /// The points of a depth image by pixel (row-major), NaN where none.
 pub(crate) trait Pixels: Sync {
     fn at(&self, k: usize) -> &[f32; 3];
+
+    /// Appends the depth of each pixel of `ks` to `out` for the lanes of [`edges_of`]: NaN unless every coordinate
+    /// is finite ([`crate::cloud::finite_depth`]), so a comparison with it fails where the scalar test's
+    /// `is_finite` would.
+    #[inline(always)]
+    fn depths(&self, ks: Range<usize>, out: &mut Vec<f32>) {
+        out.extend(ks.map(|k| crate::cloud::finite_depth(self.at(k))));
+    }
 }
 
 impl Pixels for [[f32; 3]] {
     #[inline(always)]
     fn at(&self, k: usize) -> &[f32; 3] {
         &self[k]
+    }
+
+    #[inline(always)]
+    fn depths(&self, ks: Range<usize>, out: &mut Vec<f32>) {
+        crate::cloud::extend_depths(&self[ks], out);
     }
 }
 
@@ -453,7 +468,7 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                     let mut z = spare.map(|i| rows.swap_remove(i).3).unwrap_or_default();
                     let (s, e) = (a.saturating_sub(pad), (b + pad).min(w));
                     z.clear();
-                    z.extend((s..e).map(|u| depth(img.at(r * w + u))));
+                    img.depths(r * w + s..r * w + e, &mut z);
                     rows.push((r, s, e, z));
                 }
                 let row = |r: usize| {
@@ -465,7 +480,7 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                     &mid[2..]
                 } else {
                     own.clear();
-                    own.extend((c0..c1).map(|u| depth(kept.at(v * w + u))));
+                    kept.depths(v * w + c0..v * w + c1, &mut own);
                     &own[..]
                 };
                 // Pixel u's own depth is centre[u − c0], its neighbours two columns left and right mid[u − c0]
@@ -569,13 +584,6 @@ impl<K: Pixels + ?Sized, I: Pixels + ?Sized> EdgeScan<'_, K, I> {
             break;
         }
     }
-}
-
-/// A pixel's depth for the lanes of [`edges_of`]: NaN unless every coordinate is finite (as [`is_finite`]), so a
-/// comparison with it fails where the scalar test's `is_finite` would.
-#[inline(always)]
-fn depth(q: &[f32; 3]) -> f32 {
-    if is_finite(q) { q[2] } else { f32::NAN }
 }
 
 /// The pixel spans (`[v, u0, u1]`, as [`edge_points_in_spans`] takes) whose rays can see a point within `reach` (m)
