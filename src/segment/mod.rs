@@ -411,6 +411,11 @@ const ROWS_KEPT: usize = 16;
 /// The columns (px) a row read for an arc holds beyond it on each side, for the arcs of the rows two up and down.
 const ARC_PAD: usize = 16;
 
+/// The lanes of [`edges_of`]: `z` (a multiple of four long) as consecutive fours.
+fn quads(z: &[f32]) -> impl Iterator<Item = wide::f32x4> + '_ {
+    z.chunks_exact(4).map(|q| wide::f32x4::new(q.try_into().expect("four depths")))
+}
+
 /// [`edge_points_in_spans`] of the `w`×`h` image `kept`, judged against `img`.
 fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
     kept: &K,
@@ -488,9 +493,6 @@ fn edges_of<K: Pixels + ?Sized, I: Pixels + ?Sized>(
                 // four pixels are four consecutive depths of each, read by chunks (one load each, no index
                 // checks).
                 let n4 = (c1 - c0) / 4 * 4;
-                fn quads(z: &[f32]) -> impl Iterator<Item = f32x4> + '_ {
-                    z.chunks_exact(4).map(|q| f32x4::new(q.try_into().expect("four depths")))
-                }
                 let lanes = quads(&centre[..n4])
                     .zip(quads(&mid[..n4]))
                     .zip(quads(&mid[4..4 + n4]))
