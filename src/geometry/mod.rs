@@ -884,7 +884,9 @@ pub fn estimate_organized(cloud: &PointCloud, params: &GeometryParams) -> LocalG
 pub struct Workspace {
     cells: Vec<Cell>,
     mixed: Vec<bool>,
-    /// The depth-edge cells' sub-cells ([`SubCells`]), and each cell's first.
+    /// The depth-edge cells that have sub-cells, their sub-cells ([`SubCells`]) in that order, and each cell's
+    /// first.
+    edge_cells: Vec<u32>,
     subs: Vec<Cell>,
     sub_first: Vec<u32>,
     centre: Vec<Vector3<f64>>,
@@ -955,28 +957,26 @@ impl Workspace {
         let grid = SubGrid::of(stride);
         #[cfg(test)]
         let grid = if self.no_sub_cells { SubGrid { side: 0, ..grid } } else { grid };
-        let side = grid.side;
+        let per_cell = grid.side * grid.side;
+        self.edge_cells.clear();
+        if per_cell > 0 {
+            self.edge_cells.extend((0..self.mixed.len() as u32).filter(|&k| self.mixed[k as usize]));
+        }
         self.sub_first.clear();
-        let mut next = 0;
-        self.sub_first.extend(self.mixed.iter().map(|&m| {
-            if !m || side == 0 {
-                return u32::MAX;
-            }
-            next += side * side;
-            (next - side * side) as u32
-        }));
+        self.sub_first.resize(gw * gh, u32::MAX);
+        for (n, &k) in self.edge_cells.iter().enumerate() {
+            self.sub_first[k as usize] = (n * per_cell) as u32;
+        }
         self.subs.clear();
-        self.subs.resize(next, Cell::default());
-        if side > 0 {
-            let edge_cells = self.sub_first.iter().enumerate().filter(|(_, at)| **at != u32::MAX).map(|(k, _)| k);
-            let edge_cells: Vec<usize> = edge_cells.collect();
-            self.subs.par_chunks_mut(side * side).zip(&edge_cells).for_each(|(subs, &k)| {
+        self.subs.resize(self.edge_cells.len() * per_cell, Cell::default());
+        if per_cell > 0 {
+            self.subs.par_chunks_mut(per_cell).zip(&self.edge_cells).for_each(|(subs, &k)| {
                 #[cfg(target_arch = "x86_64")]
                 if isa.avx2() {
                     // SAFETY: the CPU has AVX2.
-                    return unsafe { image.sum_subs_avx2(subs, k, grid, &origin) };
+                    return unsafe { image.sum_subs_avx2(subs, k as usize, grid, &origin) };
                 }
-                image.sum_subs::<false>(subs, k, grid, &origin)
+                image.sum_subs::<false>(subs, k as usize, grid, &origin)
             });
         }
         let subs = SubCells { cells: &self.subs, first: &self.sub_first, grid };
